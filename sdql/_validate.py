@@ -1,0 +1,96 @@
+"""Checks shared by every parameter dataclass: one message shape for every bad value.
+
+Every check raises ``ValueError`` whose message names the parameter, the allowed range
+and the value received, so a user can fix a config from the message alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+
+def _as_real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return number
+
+
+def positive(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise unless it is finite and > 0."""
+    number = _as_real(name, value)
+    if number <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return number
+
+
+def non_negative(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise unless it is finite and >= 0."""
+    number = _as_real(name, value)
+    if number < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return number
+
+
+def finite(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise unless it is finite."""
+    return _as_real(name, value)
+
+
+def in_range(
+    name: str,
+    value: Any,
+    low: float,
+    high: float,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """Return ``value`` as a float, or raise unless it lies in the given interval."""
+    number = _as_real(name, value)
+    below = number <= low if low_open else number < low
+    above = number >= high if high_open else number > high
+    if below or above:
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+    return number
+
+
+def one_of(name: str, value: Any, allowed: Iterable[Any]) -> Any:
+    """Return ``value``, or raise unless it is one of ``allowed``."""
+    options = tuple(allowed)
+    if isinstance(value, bool) or value not in options:
+        listed = ", ".join(repr(option) for option in options)
+        raise ValueError(f"{name} must be one of {listed}, got {value!r}")
+    return value
+
+
+def positive_int(name: str, value: Any, *, minimum: int = 1) -> int:
+    """Return ``value``, or raise unless it is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def interval(name: str, value: Any) -> tuple[float, float]:
+    """Return ``(low, high)`` from a two-element sequence of finite numbers with low <= high."""
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"{name} must be [low, high], got {value!r}")
+    low, high = (_as_real(name, v) for v in value)
+    if low > high:
+        raise ValueError(f"{name} must be [low, high] with low <= high, got {list(value)}")
+    return low, high
+
+
+def point(name: str, value: Any) -> tuple[float, float]:
+    """Return a two-element sequence of finite numbers as a tuple (a point, not a range)."""
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"{name} must be [x, y], got {value!r}")
+    first, second = (_as_real(name, v) for v in value)
+    return first, second

@@ -1,0 +1,44 @@
+"""Gymnasium environments for the built-in plants and tasks, and ``SampleTimeWrapper``.
+
+Importing :mod:`sdql` registers ``sdql/CartPole-v0``, ``sdql/PlanarRobot-v0``,
+``sdql/HeadingRobot-v0`` and ``sdql/SpeedHeadingRobot-v0``. Their time limits are
+in seconds of simulated time (the task's ``max_time``), reported as truncation.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from sdql.envs.base import SampledDataEnv
+from sdql.envs.cartpole import CartPoleEnv
+from sdql.envs.heading_robot import HeadingRobotEnv
+from sdql.envs.planar_robot import PlanarRobotEnv
+from sdql.envs.speed_heading_robot import SpeedHeadingRobotEnv
+from sdql.envs.wrappers import SampleTimeWrapper
+
+#: Registered ids and their entry points.
+ENV_IDS = {
+    "sdql/CartPole-v0": "sdql.envs.cartpole:CartPoleEnv",
+    "sdql/PlanarRobot-v0": "sdql.envs.planar_robot:PlanarRobotEnv",
+    "sdql/HeadingRobot-v0": "sdql.envs.heading_robot:HeadingRobotEnv",
+    "sdql/SpeedHeadingRobot-v0": "sdql.envs.speed_heading_robot:SpeedHeadingRobotEnv",
+}
+
+
+def register_envs() -> None:
+    """Register every sdql environment with Gymnasium (idempotent)."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry_point)
+
+
+__all__ = [
+    "ENV_IDS",
+    "CartPoleEnv",
+    "HeadingRobotEnv",
+    "PlanarRobotEnv",
+    "SampleTimeWrapper",
+    "SampledDataEnv",
+    "SpeedHeadingRobotEnv",
+    "register_envs",
+]

@@ -1,0 +1,127 @@
+"""One Gymnasium environment class for every built-in plant and task.
+
+The environment steps the same compiled plant, integrator and task functions as the
+training loops, so a policy learned by the compiled loop behaves identically here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sdql import _validate
+from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.systems.base import Plant
+from sdql.tasks.base import OUTCOME_NAMES, RUNNING, TIMEOUT, Task, is_success
+
+# Float slack when comparing the elapsed time with the limit, so that 500 samples of
+# 0.01 s reach t_f = 5 s although their float sum is 4.999999999999.
+_TIME_SLACK = 1e-9
+
+
+class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
+    """A plant under a task, sampled every ``sample_time`` seconds.
+
+    Each step holds the input chosen by the action for one sample time T, integrating
+    with RK4 steps of at most ``h``. The reward is the task's constant reward r_c;
+    sample-time shaping belongs to the learner, not the environment.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant's parameter dataclass.
+    task : Task
+        The task's dataclass.
+    sample_time : float
+        Sample time T in s (> 0). Also settable per episode with
+        ``reset(options={"sample_time": T})``.
+    h : float
+        Largest RK4 step in s (> 0).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - Gymnasium's convention
+
+    def __init__(self, plant: Plant, task: Task, sample_time: float, h: float = DEFAULT_STEP):
+        super().__init__()
+        self.plant = plant
+        self.task = task
+        self.sample_time = _validate.positive("sample_time", sample_time)
+        self.h = _validate.positive("h", h)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=(task.n_obs,), dtype=np.float64
+        )
+        self.action_space = gym.spaces.Discrete(task.n_actions)
+        n_states = len(plant.state_names)
+        self.state = np.zeros(n_states, dtype=np.float64)
+        self.time = 0.0
+        self._prev_state = np.zeros(n_states, dtype=np.float64)
+        self._ctrl = np.zeros(task.n_ctrl, dtype=np.float64)
+        self._u = np.zeros(len(plant.input_names), dtype=np.float64)
+        self._obs = np.zeros(task.n_obs, dtype=np.float64)
+        self._work = work_array(n_states)
+        self._configure(task)
+
+    def _configure(self, task: Task) -> None:
+        self.task = task
+        self._tp = task.as_array()
+        self._params = self.plant.as_array()
+        self._reset_fn, self._observe_fn, self._command_fn, self._evaluate_fn = task.kernels
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options`` may set ``sample_time`` (s) and ``goal`` ([x, y] m)."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        if "sample_time" in options:
+            self.sample_time = _validate.positive("sample_time", options.pop("sample_time"))
+        if "goal" in options:
+            goal = options.pop("goal")
+            if not hasattr(self.task, "goal"):
+                raise ValueError(f"goal is not an option of {type(self.task).__name__}")
+            self._configure(dataclasses.replace(self.task, goal=tuple(goal)))  # type: ignore[type-var]
+        if options:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(options)}; allowed: sample_time, goal"
+            )
+        uniforms = self.np_random.random(self.task.n_uniforms)
+        self._reset_fn(uniforms, self._tp, self.state, self._ctrl)
+        self._prev_state[:] = self.state
+        self.time = 0.0
+        self._observe_fn(
+            self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
+        )
+        return self._obs.copy(), {"time": 0.0, "sample_time": self.sample_time}
+
+    def step(
+        self, action: np.integer | int
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = int(action)
+        if not 0 <= a < self.task.n_actions:
+            raise ValueError(f"action must be an integer in [0, {self.task.n_actions - 1}], got {a}")
+        self._command_fn(a, self.state, self._ctrl, self._tp, self._u)
+        self._prev_state[:] = self.state
+        rk4_steps = advance_inplace(
+            self.plant.derivative, self.state, self._u, self._params,
+            self.sample_time, self.h, self._work,
+        )
+        self.time += self.sample_time
+        reward, status = self._evaluate_fn(self.state, self._tp)
+        self._observe_fn(
+            self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
+        )
+        terminated = status != RUNNING
+        truncated = not terminated and self.time >= self.task.max_time - _TIME_SLACK
+        if truncated:
+            status = TIMEOUT
+        info = {
+            "time": self.time,
+            "outcome": OUTCOME_NAMES[int(status)],
+            "success": is_success(self.task, int(status)),
+            "rk4_steps": int(rk4_steps),
+            "command": self._u.copy(),
+        }
+        return self._obs.copy(), float(reward), terminated, truncated, info

@@ -1,0 +1,137 @@
+"""Fixed-step RK4 and the sampled-data hold (Eq. 2.10–2.15).
+
+A sampled-data controller holds its input for one sample time T. :func:`advance`
+integrates the plant over exactly T with equal RK4 steps no longer than h:
+``n = ceil(T/h)`` steps of ``T/n``. A T shorter than h is one step of T, and a T that
+is not a multiple of h is split into equal steps that sum to T, so the simulated time
+never drifts from the sample clock.
+
+The compiled functions take the plant's derivative as their first argument; numba
+specialises them for each plant, so every plant shares this one integrator. They write
+into a caller-owned ``work`` array of shape ``(5, n_states)`` and allocate nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sdql import _validate
+from sdql.systems.base import Plant
+
+#: Default integration step h in s (dissertation §3.4.1).
+DEFAULT_STEP = 0.01
+
+# Relative slack when counting steps, so T = 0.07 with h = 0.01 is 7 steps and not 8
+# because 0.07 / 0.01 evaluates to 7.000000000000001 in floating point.
+_STEP_SLACK = 1e-9
+
+
+@njit(cache=True, inline="always")
+def substeps(sample_time, h):  # pragma: no cover - compiled
+    """Number of equal RK4 steps of at most ``h`` covering ``sample_time``."""
+    n = math.ceil(sample_time / h * (1.0 - _STEP_SLACK))
+    return max(n, 1)
+
+
+@njit(cache=True)
+def rk4_step(derivative, state, u, params, dt, work):  # pragma: no cover - compiled
+    """One classical RK4 step of length ``dt`` in place (Eq. 2.11–2.15)."""
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    probe = work[4]
+    n = state.shape[0]
+    derivative(state, u, params, k1)
+    half = 0.5 * dt
+    for i in range(n):
+        probe[i] = state[i] + half * k1[i]
+    derivative(probe, u, params, k2)
+    for i in range(n):
+        probe[i] = state[i] + half * k2[i]
+    derivative(probe, u, params, k3)
+    for i in range(n):
+        probe[i] = state[i] + dt * k3[i]
+    derivative(probe, u, params, k4)
+    sixth = dt / 6.0
+    for i in range(n):
+        state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def advance_inplace(derivative, state, u, params, sample_time, h, work):  # pragma: no cover
+    """Hold ``u`` for ``sample_time`` seconds, integrating ``state`` in place.
+
+    Returns the number of RK4 steps taken.
+    """
+    n = substeps(sample_time, h)
+    dt = sample_time / n
+    for _ in range(n):
+        rk4_step(derivative, state, u, params, dt, work)
+    return n
+
+
+def work_array(n_states: int) -> np.ndarray:
+    """Scratch space for :func:`advance_inplace`: five rows of ``n_states``."""
+    return np.empty((5, n_states), dtype=np.float64)
+
+
+def step_plan(sample_time: float, h: float = DEFAULT_STEP) -> tuple[int, float]:
+    """Return ``(n, dt)``: the number and length of the RK4 steps covering ``sample_time``.
+
+    >>> step_plan(0.07)
+    (7, 0.01)
+    >>> step_plan(0.015)
+    (2, 0.0075)
+    """
+    t = _validate.positive("sample_time", sample_time)
+    step = _validate.positive("h", h)
+    n = int(substeps(t, step))
+    return n, t / n
+
+
+def advance(
+    plant: Plant,
+    state: np.ndarray,
+    action: np.ndarray | float,
+    sample_time: float,
+    h: float = DEFAULT_STEP,
+) -> np.ndarray:
+    """Return the plant state after holding ``action`` for ``sample_time`` seconds.
+
+    Parameters
+    ----------
+    plant : Plant
+        Any parameter dataclass of :mod:`sdql.systems`.
+    state : array_like
+        Current state, in ``plant.state_names`` order.
+    action : array_like or float
+        Plant input held constant over the sample, in ``plant.input_names`` order.
+    sample_time : float
+        Sample time T in s (> 0).
+    h : float
+        Largest RK4 step in s (> 0), 0.01 by default.
+
+    Returns
+    -------
+    numpy.ndarray
+        The new state; the input ``state`` is not modified.
+    """
+    _validate.positive("sample_time", sample_time)
+    _validate.positive("h", h)
+    x = np.array(state, dtype=np.float64, copy=True).reshape(-1)
+    u = np.atleast_1d(np.asarray(action, dtype=np.float64))
+    expected = len(plant.state_names)
+    if x.shape[0] != expected:
+        raise ValueError(f"state must have {expected} entries {plant.state_names}, got {x.shape[0]}")
+    if u.shape[0] != len(plant.input_names):
+        raise ValueError(
+            f"action must have {len(plant.input_names)} entries {plant.input_names}, "
+            f"got {u.shape[0]}"
+        )
+    advance_inplace(plant.derivative, x, u, plant.as_array(), float(sample_time), float(h),
+                    work_array(expected))
+    return x

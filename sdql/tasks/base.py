@@ -1,0 +1,74 @@
+"""The compiled task interface shared by environments and training loops.
+
+A task turns a plant into a control problem. It is four compiled functions over a
+float64 parameter array ``tp`` (built by the task dataclass's ``as_array``):
+
+``reset(uniforms, tp, state, ctrl)``
+    Write an initial plant state and the controller's memory (``ctrl``, e.g. the last
+    commanded heading) from ``uniforms``, draws from U[0, 1). The caller supplies the
+    draws, so a Gymnasium environment (``self.np_random``) and a compiled training loop
+    (its own generator) share one initial-state distribution.
+``observe(state, prev_state, ctrl, sample_time, tp, obs)``
+    Write the learner's observation (the RL state without T).
+``command(action, state, ctrl, tp, u)``
+    Map a discrete action index to the plant input ``u``, updating ``ctrl``.
+``evaluate(state, tp) -> (r_c, status)``
+    The constant reward r_c of the state just reached and its status.
+
+The episode time limit is the task's ``max_time`` and is applied by the caller, which
+reports it as :data:`TIMEOUT`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+#: The episode goes on.
+RUNNING = 0
+#: The goal was reached; the episode ends.
+GOAL = 1
+#: A boundary was crossed; the episode ends.
+BOUNDARY = 2
+#: The time limit was reached (set by the caller, never by ``evaluate``).
+TIMEOUT = 3
+
+OUTCOME_NAMES = {RUNNING: "running", GOAL: "goal", BOUNDARY: "boundary", TIMEOUT: "timeout"}
+
+
+class Task(Protocol):
+    """What a task dataclass provides."""
+
+    max_time: float
+    success_on_timeout: bool
+
+    @property
+    def n_actions(self) -> int: ...
+
+    @property
+    def n_obs(self) -> int: ...
+
+    @property
+    def n_ctrl(self) -> int: ...
+
+    @property
+    def n_uniforms(self) -> int: ...
+
+    @property
+    def action_labels(self) -> tuple[str, ...]: ...
+
+    @property
+    def obs_names(self) -> tuple[str, ...]: ...
+
+    @property
+    def kernels(self) -> tuple[Any, Any, Any, Any]:
+        """The compiled ``(reset, observe, command, evaluate)``."""
+        ...
+
+    def as_array(self) -> np.ndarray: ...
+
+
+def is_success(task: Task, status: int) -> bool:
+    """Whether an episode that ended with ``status`` counts as a success for ``task``."""
+    return status == GOAL or (status == TIMEOUT and task.success_on_timeout)

@@ -1,0 +1,337 @@
+"""Driving a robot into a goal box inside a square arena (§2.4, §3.4.2, §4.3.3).
+
+Rewards are constant (r_c): +100 on reaching the goal box ``goal ± goal_tolerance``
+(in x and in y), −10 on leaving the arena ``±arena``, 0 otherwise; either event ends
+the episode. The planar robot moves its commanded position (Eq. 2.16–2.19); the
+heading robots change their commanded heading (Eq. 3.55), and the speed-and-heading
+robot is always commanded to its top speed while it drives to the goal (§4.3.3).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from sdql import _validate
+from sdql.tasks.base import BOUNDARY, GOAL, RUNNING
+
+_GX, _GY, _TOL, _ARENA = 0, 1, 2, 3
+_R_GOAL, _R_BOUNDARY, _R_NEUTRAL = 4, 5, 6
+_X0_LO, _X0_HI, _Y0_LO, _Y0_HI, _PSI0_LO, _PSI0_HI = 7, 8, 9, 10, 11, 12
+_PSI_INDEX, _SPEED_INDEX, _HEADING_REF, _SPEED_COMMAND = 13, 14, 15, 16
+_N_ACTIONS = 17
+_ACTIONS = 18
+
+# Initial positions inside the goal box are redrawn; this many (x, y) pairs are
+# supplied, so the chance that all of them land in a 2 m box of an 18 m square is ~1e-14.
+_POSITION_TRIES = 8
+HEADING_REFERENCES = ("heading", "command")
+
+
+@njit(cache=True, inline="always")
+def wrap_angle(angle):  # pragma: no cover - compiled
+    """Angle wrapped to [−π, π)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, inline="always")
+def _in_goal(x, y, tp):  # pragma: no cover - compiled
+    return abs(x - tp[_GX]) <= tp[_TOL] and abs(y - tp[_GY]) <= tp[_TOL]
+
+
+@njit(cache=True)
+def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
+    """Uniform position outside the goal box, uniform heading, at rest."""
+    for i in range(state.shape[0]):
+        state[i] = 0.0
+    x = 0.0
+    y = 0.0
+    for k in range(_POSITION_TRIES):
+        x = tp[_X0_LO] + (tp[_X0_HI] - tp[_X0_LO]) * uniforms[2 * k]
+        y = tp[_Y0_LO] + (tp[_Y0_HI] - tp[_Y0_LO]) * uniforms[2 * k + 1]
+        if not _in_goal(x, y, tp):
+            break
+    state[0] = x
+    state[1] = y
+    psi_index = int(tp[_PSI_INDEX])
+    if psi_index >= 0:
+        psi = tp[_PSI0_LO] + (tp[_PSI0_HI] - tp[_PSI0_LO]) * uniforms[2 * _POSITION_TRIES]
+        state[psi_index] = psi
+        ctrl[0] = psi
+    else:
+        ctrl[0] = x
+        ctrl[1] = y
+
+
+@njit(cache=True)
+def goal_observe(state, prev_state, ctrl, sample_time, tp, obs):  # pragma: no cover
+    """(x, y) for the planar robot, (x, y, ψ wrapped to [−π, π)) for the heading robots."""
+    obs[0] = state[0]
+    obs[1] = state[1]
+    psi_index = int(tp[_PSI_INDEX])
+    if psi_index >= 0:
+        obs[2] = wrap_angle(state[psi_index])
+
+
+@njit(cache=True)
+def planar_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
+    """Eq. 2.16–2.19: actions (+y, −y, +x, −x, stay) move the commanded position."""
+    step = tp[_ACTIONS]
+    if action == 0:
+        ctrl[1] += step
+    elif action == 1:
+        ctrl[1] -= step
+    elif action == 2:
+        ctrl[0] += step
+    elif action == 3:
+        ctrl[0] -= step
+    u[0] = ctrl[0]
+    u[1] = ctrl[1]
+
+
+@njit(cache=True)
+def heading_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
+    """Eq. 3.55: a commanded change of heading from the heading or from the last command."""
+    if tp[_HEADING_REF] == 0.0:
+        reference = state[int(tp[_PSI_INDEX])]
+    else:
+        reference = ctrl[0]
+    ctrl[0] = reference + tp[_ACTIONS + action]
+    if tp[_SPEED_INDEX] >= 0.0:
+        u[0] = tp[_SPEED_COMMAND]
+        u[1] = ctrl[0]
+    else:
+        u[0] = ctrl[0]
+
+
+@njit(cache=True)
+def goal_evaluate(state, tp):  # pragma: no cover - compiled
+    """Goal box first, then the arena boundary; a non-finite state is a boundary."""
+    x = state[0]
+    y = state[1]
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return tp[_R_BOUNDARY], BOUNDARY
+    if _in_goal(x, y, tp):
+        return tp[_R_GOAL], GOAL
+    if abs(x) > tp[_ARENA] or abs(y) > tp[_ARENA]:
+        return tp[_R_BOUNDARY], BOUNDARY
+    return tp[_R_NEUTRAL], RUNNING
+
+
+@dataclass(frozen=True)
+class GoalTask:
+    """Shared goal, arena, reward and start settings of the robot tasks.
+
+    Parameters
+    ----------
+    goal : tuple of float
+        Goal position (x, y) in m.
+    goal_tolerance : float
+        Half-width of the goal box in m (±1 m in the dissertation).
+    arena : float
+        Half-width of the square arena in m (±10 m).
+    reward_goal, reward_boundary, reward_neutral : float
+        Constant rewards r_c (+100, −10, 0 in §3.4.2).
+    initial_x, initial_y : tuple of float
+        Ranges of the uniform initial position in m; starts inside the goal box are
+        redrawn. The dissertation starts "from randomly initialized points"; the
+        default keeps 1 m clear of the walls.
+    max_time : float
+        Episode time limit in s. The dissertation gives none for training; 30 s is its
+        Chapter 5 mission limit, enough to cross the arena at 1 m/s.
+    """
+
+    goal: tuple[float, float] = (0.0, 0.0)  # m
+    goal_tolerance: float = 1.0  # m
+    arena: float = 10.0  # m, half-width
+    reward_goal: float = 100.0
+    reward_boundary: float = -10.0
+    reward_neutral: float = 0.0
+    initial_x: tuple[float, float] = (-9.0, 9.0)  # m
+    initial_y: tuple[float, float] = (-9.0, 9.0)  # m
+    max_time: float = 30.0  # s
+    success_on_timeout: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "goal", _validate.point("task.goal", self.goal))
+        for name in ("goal_tolerance", "arena", "max_time"):
+            object.__setattr__(self, name, _validate.positive(f"task.{name}", getattr(self, name)))
+        for name in ("reward_goal", "reward_boundary", "reward_neutral"):
+            object.__setattr__(self, name, _validate.finite(f"task.{name}", getattr(self, name)))
+        for name in ("initial_x", "initial_y"):
+            low, high = _validate.interval(f"task.{name}", getattr(self, name))
+            if low < -self.arena or high > self.arena:
+                raise ValueError(
+                    f"task.{name} must lie inside the arena [-{self.arena:g}, {self.arena:g}], "
+                    f"got {[low, high]}"
+                )
+            object.__setattr__(self, name, (low, high))
+        if any(abs(g) > self.arena for g in self.goal):
+            raise ValueError(
+                f"task.goal must lie inside the arena ±{self.arena:g} m, got {list(self.goal)}"
+            )
+
+    @property
+    def n_uniforms(self) -> int:
+        return 2 * _POSITION_TRIES + 1
+
+    def _head(self, psi_index: int, speed_index: int, heading_ref: int, speed_command: float,
+              psi0: tuple[float, float]) -> list[float]:
+        return [
+            self.goal[0], self.goal[1], self.goal_tolerance, self.arena,
+            self.reward_goal, self.reward_boundary, self.reward_neutral,
+            self.initial_x[0], self.initial_x[1], self.initial_y[0], self.initial_y[1],
+            psi0[0], psi0[1], float(psi_index), float(speed_index), float(heading_ref),
+            speed_command,
+        ]
+
+
+@dataclass(frozen=True)
+class PlanarGoalTask(GoalTask):
+    """Planar robot task of §2.4: move the commanded position by ``step`` metres.
+
+    Parameters
+    ----------
+    step : float
+        Size of one move in m (5 m for the coarse case, 1 m for the fine one).
+    """
+
+    step: float = 1.0  # m
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "step", _validate.positive("task.step", self.step))
+
+    @property
+    def n_actions(self) -> int:
+        return 5
+
+    @property
+    def n_obs(self) -> int:
+        return 2
+
+    @property
+    def n_ctrl(self) -> int:
+        return 2
+
+    @property
+    def action_labels(self) -> tuple[str, ...]:
+        return ("+y", "-y", "+x", "-x", "stay")
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        return ("x", "y")
+
+    @property
+    def kernels(self):
+        return goal_reset, goal_observe, planar_command, goal_evaluate
+
+    def as_array(self) -> np.ndarray:
+        head = self._head(-1, -1, 0, 0.0, (0.0, 0.0))
+        return np.array([*head, 5.0, self.step], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class HeadingGoalTask(GoalTask):
+    """Heading robot task of §3.4.2 (and §4.3.3 with a speed state).
+
+    Parameters
+    ----------
+    heading_changes_deg : tuple of float
+        The actions: commanded heading changes in degrees (−45°, 0°, +45°).
+    heading_reference : str
+        ``"heading"``: ψ_c = ψ + Δ, the change is taken from the measured heading;
+        ``"command"``: ψ_c = ψ_c,prev + Δ, from the last command. The dissertation does
+        not say; ``"heading"`` keeps ψ_c within 45° of ψ, so a command never winds up.
+    initial_heading_deg : tuple of float
+        Range of the uniform initial heading in degrees.
+    psi_index, speed_index : int
+        Where ψ and V sit in the plant state (set by the environment from the plant;
+        ``speed_index = -1`` for a robot without a speed state).
+    speed_command : float
+        Commanded speed V_c in m/s for a robot with a speed state (its V_max).
+    """
+
+    heading_changes_deg: tuple[float, ...] = (-45.0, 0.0, 45.0)
+    heading_reference: str = "heading"
+    initial_heading_deg: tuple[float, float] = (-180.0, 180.0)
+    psi_index: int = 2
+    speed_index: int = -1
+    speed_command: float = 0.0  # m/s
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.heading_changes_deg) < 2:
+            raise ValueError(
+                "task.heading_changes_deg must list at least 2 changes, "
+                f"got {list(self.heading_changes_deg)}"
+            )
+        changes = tuple(
+            _validate.finite("task.heading_changes_deg", c) for c in self.heading_changes_deg
+        )
+        object.__setattr__(self, "heading_changes_deg", changes)
+        _validate.one_of("task.heading_reference", self.heading_reference, HEADING_REFERENCES)
+        object.__setattr__(
+            self,
+            "initial_heading_deg",
+            _validate.interval("task.initial_heading_deg", self.initial_heading_deg),
+        )
+        object.__setattr__(
+            self, "speed_command", _validate.non_negative("task.speed_command", self.speed_command)
+        )
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.heading_changes_deg)
+
+    @property
+    def n_obs(self) -> int:
+        return 3
+
+    @property
+    def n_ctrl(self) -> int:
+        return 1
+
+    @property
+    def action_labels(self) -> tuple[str, ...]:
+        return tuple(f"{c:+g}°" for c in self.heading_changes_deg)
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        return ("x", "y", "psi")
+
+    @property
+    def kernels(self):
+        return goal_reset, goal_observe, heading_command, goal_evaluate
+
+    def as_array(self) -> np.ndarray:
+        psi0 = (math.radians(self.initial_heading_deg[0]), math.radians(self.initial_heading_deg[1]))
+        head = self._head(
+            self.psi_index,
+            self.speed_index,
+            HEADING_REFERENCES.index(self.heading_reference),
+            self.speed_command,
+            psi0,
+        )
+        changes = [math.radians(c) for c in self.heading_changes_deg]
+        return np.array([*head, float(len(changes)), *changes], dtype=np.float64)
+
+
+def heading_task_for(task: HeadingGoalTask, plant: object) -> HeadingGoalTask:
+    """``task`` with the state layout and speed command of ``plant`` filled in.
+
+    The heading robot keeps ψ at index 2 and has no speed; the speed-and-heading robot
+    keeps V at 2 and ψ at 3 and is commanded to its ``max_speed``.
+    """
+    names = tuple(getattr(plant, "state_names", ()))
+    if "psi" not in names:
+        raise ValueError(f"a heading task needs a plant with a heading state, got {names}")
+    speed_index = names.index("speed") if "speed" in names else -1
+    speed_command = float(getattr(plant, "max_speed", 0.0)) if speed_index >= 0 else 0.0
+    return dataclasses.replace(
+        task, psi_index=names.index("psi"), speed_index=speed_index, speed_command=speed_command
+    )

@@ -1,0 +1,60 @@
+"""Sample-time reward shaping f(T) of §3.3 (Eq. 3.23, 3.27, 3.33–3.35)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Names of f(T), in the order of their compiled codes.
+SHAPINGS = ("none", "linear", "square", "cube", "exp", "quadratic")
+#: ``multiplicative``: r = r_c f(T) (Eq. 3.27); ``additive``: r = r_c + f(T) (Eq. 3.23).
+SHAPING_FORMS = ("multiplicative", "additive")
+
+
+@njit(cache=True)
+def shaping_factor(code, sample_time):  # pragma: no cover - compiled
+    """f(T) for the shaping with index ``code`` in :data:`SHAPINGS`."""
+    t = sample_time
+    if code == 0:
+        return 1.0
+    if code == 1:
+        return t
+    if code == 2:
+        return t * t
+    if code == 3:
+        return t * t * t
+    if code == 4:
+        return math.exp(t)
+    # Eq. 3.35: √T below one second, T² from one second on.
+    return math.sqrt(t) if t < 1.0 else t * t
+
+
+@njit(cache=True)
+def shaped_reward(r_c, factor, form):  # pragma: no cover - compiled
+    """Shaped reward from the constant reward r_c and f(T) (form 0 multiplicative)."""
+    if form == 0:
+        return r_c * factor
+    return r_c + factor
+
+
+def shaping_code(name: str) -> int:
+    """Compiled code of a shaping name; raises ``ValueError`` naming the allowed ones."""
+    if name not in SHAPINGS:
+        raise ValueError(f"sdql.shaping must be one of {', '.join(SHAPINGS)}, got {name!r}")
+    return SHAPINGS.index(name)
+
+
+def form_code(name: str) -> int:
+    """Compiled code of a shaping form name."""
+    if name not in SHAPING_FORMS:
+        allowed = ", ".join(SHAPING_FORMS)
+        raise ValueError(f"sdql.shaping_form must be one of {allowed}, got {name!r}")
+    return SHAPING_FORMS.index(name)
+
+
+def f_of_t(name: str, sample_times: np.ndarray) -> np.ndarray:
+    """f(T) evaluated on an array of sample times, for reports and plots."""
+    code = shaping_code(name)
+    return np.array([shaping_factor(code, float(t)) for t in np.ravel(sample_times)])
