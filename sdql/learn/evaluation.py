@@ -1,0 +1,119 @@
+"""Monte Carlo evaluation results: success rate with a Wilson interval, and trajectories."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sdql.tasks.base import OUTCOME_NAMES
+
+_Z95 = 1.959963984540054  # two-sided 95% normal quantile
+
+
+def wilson_interval(successes: int, n: int, z: float = _Z95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (95% by default).
+
+    >>> [round(v, 4) for v in wilson_interval(85, 100)]
+    [0.7672, 0.9069]
+    """
+    if n <= 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    center = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, center - half), min(1.0, center + half))
+
+
+@dataclass
+class Evaluation:
+    """Greedy rollouts of a learned policy at one sample time.
+
+    Attributes
+    ----------
+    sample_time : float
+        T in s at which the policy ran.
+    outcomes : numpy.ndarray
+        Final status of each rollout (see :mod:`sdql.tasks.base`).
+    successes : numpy.ndarray of bool
+        Whether each rollout counts as a success for the task.
+    steps, returns : numpy.ndarray
+        Decisions and total shaped reward of each rollout.
+    trajectories : list of (states, actions)
+        States (one row per sample, the last after the final step) and actions of the
+        first rollouts, in the plant's state order.
+    state_names : tuple of str
+        Names of the state columns.
+    """
+
+    sample_time: float
+    outcomes: np.ndarray
+    successes: np.ndarray
+    steps: np.ndarray
+    returns: np.ndarray
+    trajectories: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    state_names: tuple[str, ...] = ()
+
+    @property
+    def n(self) -> int:
+        return int(self.outcomes.shape[0])
+
+    @property
+    def success_rate(self) -> float:
+        return float(self.successes.mean()) if self.n else 0.0
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(int(self.successes.sum()), self.n)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (no trajectories)."""
+        low, high = self.interval
+        counts = {name: int((self.outcomes == code).sum()) for code, name in OUTCOME_NAMES.items()
+                  if code != 0}
+        return {
+            "sample_time": self.sample_time,
+            "episodes": self.n,
+            "success_rate": self.success_rate,
+            "success_ci95": [low, high],
+            "outcomes": counts,
+            "mean_steps": float(self.steps.mean()) if self.n else 0.0,
+        }
+
+    def plot(self, max_paths: int = 8) -> Any:
+        """Draw the kept trajectories: state histories, or x–y paths for the robots."""
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        names = self.state_names
+        paths = self.trajectories[:max_paths]
+        if names[:2] == ("x", "y"):
+            fig, ax = plt.subplots(figsize=(5, 5))
+            for states, _ in paths:
+                ax.plot(states[:, 0], states[:, 1], lw=1)
+                ax.plot(states[0, 0], states[0, 1], "o", mfc="none", color="k")
+                ax.plot(states[-1, 0], states[-1, 1], "*", color="k")
+            ax.set_xlabel("x [m]")
+            ax.set_ylabel("y [m]")
+            ax.set_aspect("equal")
+            ax.set_title(f"Greedy paths at T = {self.sample_time:g} s")
+            return fig
+        fig, axes = plt.subplots(len(names), 1, figsize=(6, 1.8 * len(names)), sharex=True)
+        for states, _ in paths:
+            t = np.arange(states.shape[0]) * self.sample_time
+            for i, ax in enumerate(np.atleast_1d(axes)):
+                values = states[:, i]
+                if names[i].startswith("theta"):
+                    values = np.degrees(values)
+                ax.plot(t, values, lw=1)
+        for i, ax in enumerate(np.atleast_1d(axes)):
+            unit = " [deg]" if names[i].startswith("theta") else ""
+            ax.set_ylabel(names[i] + unit)
+        np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+        fig.suptitle(f"Greedy rollouts at T = {self.sample_time:g} s")
+        return fig

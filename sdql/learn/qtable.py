@@ -1,0 +1,216 @@
+"""The discretized Q table with nearest-grid-point or k-NN lookup (Alg. 2.3, Eq. 2.8).
+
+Each observation dimension c has a regular grid of ``bins[c]`` points from ``low[c]``
+to ``high[c]``. A state's value is the average of the Q rows of its k nearest grid
+points by the scaled Euclidean distance
+
+.. math:: d(s, g) = \\sqrt{\\textstyle\\sum_c ((s_c - g_c) / w_c)^2},
+
+with the widths ``w_c`` defaulting to the grid spacing (distance in grid cells).
+k = 1 is the nearest grid point, a plain table.
+
+Update rule for k > 1 (the dissertation gives only the lookup): every one of the k
+neighbours moves by α δ, with δ the TD error of the k-NN estimate. The estimate then
+moves by exactly α δ, as a tabular entry would under Eq. 2.3.
+
+The neighbour search is exact: it scans a block of grid points around the nearest one
+and widens it until no point outside the block can be closer than the k-th found.
+Ties in distance go to the lower flat index, in the search and in brute force alike.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from sdql import _validate
+
+#: Default memory budget of a Q table (float64 entries over all sample times), in bytes.
+DEFAULT_MEMORY_BUDGET = 2 * 1024**3
+
+
+@njit(cache=True)
+def _insert(idx, dist, count, k, cand, d):  # pragma: no cover - compiled
+    """Insert candidate (d, cand) into the sorted best-k lists; return the new count."""
+    if count == k and (d > dist[k - 1] or (d == dist[k - 1] and cand > idx[k - 1])):
+        return count
+    pos = count if count < k else k - 1
+    while pos > 0 and (dist[pos - 1] > d or (dist[pos - 1] == d and idx[pos - 1] > cand)):
+        if pos < k:
+            dist[pos] = dist[pos - 1]
+            idx[pos] = idx[pos - 1]
+        pos -= 1
+    dist[pos] = d
+    idx[pos] = cand
+    return min(count + 1, k)
+
+
+@njit(cache=True)
+def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo):
+    """Write the flat indices of the k grid points nearest ``obs`` into ``idx[:k]``.
+
+    ``pos``, ``nearest`` and ``odo`` are scratch arrays of the grid's dimension.
+    ``sigma[c] = spacing[c] / w[c]`` converts grid cells to scaled distance.
+    """  # pragma: no cover - compiled
+    ndim = bins.shape[0]
+    flat = 0
+    for c in range(ndim):
+        p = (obs[c] - low[c]) / spacing[c]
+        if not math.isfinite(p):
+            p = 0.0
+        pos[c] = p
+        n = int(math.ceil(p - 0.5))  # halves round down: ties go to the lower index
+        n = min(max(n, 0), bins[c] - 1)
+        nearest[c] = n
+        flat += n * strides[c]
+    if k == 1:
+        idx[0] = flat
+        return
+    radius = 1
+    while True:
+        count = 0
+        # Odometer over the block [nearest - radius, nearest + radius], clipped.
+        for c in range(ndim):
+            odo[c] = max(nearest[c] - radius, 0)
+        done = False
+        while not done:
+            d2 = 0.0
+            cand = 0
+            for c in range(ndim):
+                delta = (pos[c] - odo[c]) * sigma[c]
+                d2 += delta * delta
+                cand += odo[c] * strides[c]
+            count = _insert(idx, dist, count, k, cand, d2)
+            c = ndim - 1
+            while c >= 0:
+                odo[c] += 1
+                if odo[c] <= min(nearest[c] + radius, bins[c] - 1):
+                    break
+                odo[c] = max(nearest[c] - radius, 0)
+                c -= 1
+            done = c < 0
+        # Closest any point outside the block can be (squared), dimension by dimension.
+        bound = np.inf
+        covers_all = True
+        for c in range(ndim):
+            below = nearest[c] - radius - 1
+            above = nearest[c] + radius + 1
+            if below >= 0:
+                covers_all = False
+                gap = (pos[c] - below) * sigma[c]
+                bound = min(bound, gap * gap)
+            if above <= bins[c] - 1:
+                covers_all = False
+                gap = (above - pos[c]) * sigma[c]
+                bound = min(bound, gap * gap)
+        if count == k and (covers_all or dist[k - 1] < bound):
+            return
+        if covers_all:
+            return
+        radius += 1
+
+
+@njit(cache=True)
+def estimate(q_slice, idx, k, n_actions, out):  # pragma: no cover - compiled
+    """Write the k-NN average Q(s, ·) over the neighbours ``idx[:k]`` into ``out``."""
+    inv_k = 1.0 / k
+    for a in range(n_actions):
+        total = 0.0
+        for j in range(k):
+            total += q_slice[idx[j], a]
+        out[a] = total * inv_k
+
+
+@dataclass(frozen=True)
+class QGrid:
+    """A regular grid over the observation, one (low, high, bins) per dimension.
+
+    Parameters
+    ----------
+    low, high : tuple of float
+        Grid limits per dimension, in the observation's units; values outside are
+        looked up at the nearest edge point.
+    bins : tuple of int
+        Grid points per dimension (>= 2).
+    k : int
+        Neighbours averaged by the lookup (1 = nearest grid point).
+    widths : tuple of float or None
+        Distance scale w_c per dimension for Eq. 2.8; ``None`` uses the grid spacing.
+    """
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    bins: tuple[int, ...]
+    k: int = 1
+    widths: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.bins)
+        if n == 0 or len(self.low) != n or len(self.high) != n:
+            raise ValueError(
+                "learning.grid low, high and bins must have one entry per observation "
+                f"dimension, got {len(self.low)}, {len(self.high)} and {n}"
+            )
+        for c in range(n):
+            _validate.positive_int(f"learning.grid.bins[{c}]", self.bins[c], minimum=2)
+            lo = _validate.finite(f"learning.grid.low[{c}]", self.low[c])
+            hi = _validate.finite(f"learning.grid.high[{c}]", self.high[c])
+            if hi <= lo:
+                raise ValueError(f"learning.grid.high[{c}] must be > low[{c}] = {lo:g}, got {hi:g}")
+        _validate.positive_int("learning.k", self.k)
+        if self.k > self.n_cells:
+            raise ValueError(f"learning.k must be <= the {self.n_cells} grid points, got {self.k}")
+        if self.widths is not None:
+            if len(self.widths) != n:
+                raise ValueError(f"learning.knn_widths must have {n} entries, got {len(self.widths)}")
+            for c, w in enumerate(self.widths):
+                _validate.positive(f"learning.knn_widths[{c}]", w)
+
+    @property
+    def ndim(self) -> int:
+        return len(self.bins)
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.bins, dtype=np.int64))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(low, spacing, sigma, bins, strides)`` for the compiled lookup."""
+        low = np.asarray(self.low, dtype=np.float64)
+        high = np.asarray(self.high, dtype=np.float64)
+        bins = np.asarray(self.bins, dtype=np.int64)
+        spacing = (high - low) / (bins - 1)
+        widths = spacing if self.widths is None else np.asarray(self.widths, dtype=np.float64)
+        strides = np.ones(self.ndim, dtype=np.int64)
+        for c in range(self.ndim - 2, -1, -1):
+            strides[c] = strides[c + 1] * bins[c + 1]
+        return low, spacing, spacing / widths, bins, strides
+
+    def points(self) -> np.ndarray:
+        """Every grid point, shape ``(n_cells, ndim)``, in flat-index order."""
+        axes = [np.linspace(lo, hi, b) for lo, hi, b in zip(self.low, self.high, self.bins, strict=True)]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+    def check_budget(self, n_sample_times: int, n_actions: int,
+                     budget: int = DEFAULT_MEMORY_BUDGET) -> None:
+        """Raise ``ValueError`` if the Q table would exceed ``budget`` bytes."""
+        size = self.n_cells * n_sample_times * n_actions * 8
+        if size > budget:
+            raise ValueError(
+                f"learning.grid gives a Q table of {size / 1024**2:.0f} MiB "
+                f"({self.n_cells} points x {n_sample_times} sample times x {n_actions} actions), "
+                f"over the {budget / 1024**2:.0f} MiB budget; use fewer bins"
+            )
+
+    def lookup(self, obs: np.ndarray) -> np.ndarray:
+        """Flat indices of the k nearest grid points of one observation (for Python use)."""
+        low, spacing, sigma, bins, strides = self.arrays()
+        idx = np.zeros(self.k, dtype=np.int64)
+        scratch = [np.zeros(self.ndim, dtype=dt) for dt in (np.float64, np.int64, np.int64)]
+        neighbours(np.asarray(obs, dtype=np.float64), low, spacing, sigma, bins, strides,
+                   self.k, idx, np.zeros(self.k), *scratch)
+        return idx

@@ -1,0 +1,401 @@
+"""Sampled-Data Q-learning (Alg. 3.1) as an estimator; Q-learning is its one-T case.
+
+State layout: T is appended to the RL state (Eq. 3.3) as a separate Q slice per
+candidate sample time, ``q_table_[i_T, grid point, action]``. T never changes within
+an episode, so a slice per T is exactly a state dimension that no action can move,
+and it keeps the k-NN search from mixing policies of different sample times.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql import _io, _validate
+from sdql.integrate import DEFAULT_STEP
+from sdql.learn import kernels
+from sdql.learn import rng as _rng
+from sdql.learn.evaluation import Evaluation
+from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
+from sdql.learn.schedules import EpsilonSchedule
+from sdql.systems import CartPoleParams, HeadingRobotParams, PlanarRobotParams, SpeedHeadingRobotParams
+from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask, is_success
+from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
+
+#: Version of the checkpoint layout; a different one is refused on load.
+FORMAT_VERSION = 1
+
+_DATACLASSES = {
+    cls.__name__: cls
+    for cls in (CartPoleParams, PlanarRobotParams, HeadingRobotParams, SpeedHeadingRobotParams,
+                BalanceTask, PlanarGoalTask, HeadingGoalTask)
+}
+
+#: Called after each chunk of episodes; returning False stops :meth:`SDQL.learn`.
+Callback = Callable[["SDQL"], bool | None]
+
+
+def _dataclass_to_dict(obj: Any) -> dict[str, Any]:
+    fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}
+    return {"type": type(obj).__name__, "fields": {k: list(v) if isinstance(v, tuple) else v
+                                                   for k, v in fields.items()}}
+
+
+def _dataclass_from_dict(data: dict[str, Any]) -> Any:
+    cls = _DATACLASSES[data["type"]]
+    fields = {k: tuple(v) if isinstance(v, list) else v for k, v in data["fields"].items()}
+    return cls(**fields)
+
+
+class SDQL:
+    """Learn a sample time and a policy together (Alg. 3.1).
+
+    Parameters
+    ----------
+    plant, task
+        A plant dataclass of :mod:`sdql.systems` and a task of :mod:`sdql.tasks`.
+    grid : QGrid
+        Discretization of the task's observation and the k of the k-NN lookup.
+    sample_times : sequence of float
+        Candidate sample times T in s (> 0). One candidate is plain Q-learning.
+    shaping : str
+        f(T): ``none``, ``linear``, ``square``, ``cube``, ``exp`` or ``quadratic``.
+    shaping_form : str
+        ``multiplicative`` (r = r_c f(T), Eq. 3.27) or ``additive`` (r = r_c + f(T)).
+    alpha : float
+        Q-learning step size α in (0, 1].
+    gamma : float
+        Discount γ in [0, 1).
+    alpha_sample_time : float or None
+        Step size of the V_T update (Eq. 3.1); ``None`` uses ``alpha`` as Alg. 3.1 does.
+    epsilon : EpsilonSchedule or float
+        ε for actions.
+    epsilon_sample_time : EpsilonSchedule or float
+        ε for the choice of T at the start of each episode (0.7 in §3.4.1).
+    h : float
+        Largest RK4 step in s.
+    seed : int
+        Root seed; training and evaluation draw from independent child streams.
+    memory_budget : int
+        Largest Q table allowed, in bytes.
+    """
+
+    def __init__(
+        self,
+        plant: Any,
+        task: Any,
+        grid: QGrid,
+        sample_times: Sequence[float] = (0.01,),
+        shaping: str = "none",
+        shaping_form: str = "multiplicative",
+        alpha: float = 0.1,
+        gamma: float = 0.9,
+        alpha_sample_time: float | None = None,
+        epsilon: EpsilonSchedule | float = 0.1,
+        epsilon_sample_time: EpsilonSchedule | float = 0.7,
+        h: float = DEFAULT_STEP,
+        seed: int = 0,
+        memory_budget: int = DEFAULT_MEMORY_BUDGET,
+    ):
+        self.plant = plant
+        self.task = task
+        self.grid = grid
+        self.sample_times = tuple(float(t) for t in sample_times)
+        self.shaping = shaping
+        self.shaping_form = shaping_form
+        self.alpha = alpha
+        self.gamma = gamma
+        self.alpha_sample_time = alpha_sample_time
+        self.epsilon = EpsilonSchedule.parse(epsilon, "learning.epsilon")
+        self.epsilon_sample_time = EpsilonSchedule.parse(epsilon_sample_time, "sdql.epsilon")
+        self.h = h
+        self.seed = seed
+        self.memory_budget = memory_budget
+        self._validate()
+        self.reset_learning()
+
+    # ------------------------------------------------------------------ setup
+    def _validate(self) -> None:
+        if not self.sample_times:
+            raise ValueError("sdql.sample_times must list at least one sample time, got []")
+        for i, t in enumerate(self.sample_times):
+            _validate.positive(f"sdql.sample_times[{i}]", t)
+        shaping_code(self.shaping)
+        form_code(self.shaping_form)
+        _validate.in_range("learning.alpha", self.alpha, 0.0, 1.0, low_open=True)
+        _validate.in_range("learning.gamma", self.gamma, 0.0, 1.0, high_open=True)
+        if self.alpha_sample_time is not None:
+            _validate.in_range("sdql.alpha", self.alpha_sample_time, 0.0, 1.0, low_open=True)
+        _validate.positive("learning.h", self.h)
+        if self.grid.ndim != self.task.n_obs:
+            raise ValueError(
+                f"learning.grid must have {self.task.n_obs} dimensions "
+                f"({', '.join(self.task.obs_names)}), got {self.grid.ndim}"
+            )
+        self.grid.check_budget(len(self.sample_times), self.task.n_actions, self.memory_budget)
+
+    def reset_learning(self) -> None:
+        """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
+        n_t = len(self.sample_times)
+        self.q_table_ = np.zeros((n_t, self.grid.n_cells, self.task.n_actions))
+        self.v_sample_time_ = np.zeros(n_t)
+        self.sample_time_visits_ = np.zeros(n_t, dtype=np.int64)
+        train_seed, _ = np.random.SeedSequence(self.seed).spawn(2)
+        self.rng_state_ = _rng.new_state(train_seed)
+        self.counters_ = np.zeros(2, dtype=np.int64)  # decisions, RK4 steps
+        self.curves_ = {
+            "sample_time_index": np.zeros(0, dtype=np.int64),
+            "average_reward": np.zeros(0),
+            "steps": np.zeros(0, dtype=np.int64),
+            "outcome": np.zeros(0, dtype=np.int64),
+        }
+        self.wall_time_s_ = 0.0
+
+    def hyper_array(self) -> np.ndarray:
+        hp = np.zeros(kernels.HP_SIZE)
+        hp[kernels.HP_ALPHA] = self.alpha
+        hp[kernels.HP_GAMMA] = self.gamma
+        hp[kernels.HP_ALPHA_T] = self.alpha if self.alpha_sample_time is None else self.alpha_sample_time
+        hp[kernels.HP_EPS:kernels.HP_EPS + 4] = self.epsilon.as_array()
+        hp[kernels.HP_EPS_T:kernels.HP_EPS_T + 4] = self.epsilon_sample_time.as_array()
+        hp[kernels.HP_H] = self.h
+        hp[kernels.HP_MAX_TIME] = self.task.max_time
+        hp[kernels.HP_SHAPING] = shaping_code(self.shaping)
+        hp[kernels.HP_FORM] = form_code(self.shaping_form)
+        return hp
+
+    def _problem_args(self) -> tuple[Any, ...]:
+        reset, observe, command, evaluate = self.task.kernels
+        low, spacing, sigma, bins, strides = self.grid.arrays()
+        return (self.plant.derivative, self.plant.as_array(), reset, observe, command, evaluate,
+                self.task.as_array(), low, spacing, sigma, bins, strides, self.grid.k)
+
+    def _sizes(self) -> tuple[int, int, int, int, int]:
+        return (len(self.plant.state_names), len(self.plant.input_names), self.task.n_ctrl,
+                self.task.n_obs, self.task.n_uniforms)
+
+    # --------------------------------------------------------------- learning
+    @property
+    def episodes_(self) -> int:
+        """Episodes learned so far."""
+        return int(self.curves_["steps"].shape[0])
+
+    def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> SDQL:
+        """Run ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
+
+        The result does not depend on ``chunk``: the loop keeps all its state in arrays.
+        """
+        _validate.positive_int("learning.episodes", episodes, minimum=0)
+        _validate.positive_int("chunk", chunk)
+        start = self.episodes_
+        stop = start + episodes
+        for name, arr in self.curves_.items():
+            grown = np.zeros(stop, dtype=arr.dtype)
+            grown[:start] = arr
+            self.curves_[name] = grown
+        curves = self.curves_
+        args = self._problem_args()
+        hp = self.hyper_array()
+        sample_times = np.asarray(self.sample_times)
+        done = start
+        while done < stop:
+            upto = min(done + chunk, stop)
+            began = time.perf_counter()
+            kernels.train_episodes(
+                *args, self.q_table_, self.v_sample_time_, self.sample_time_visits_,
+                sample_times, hp, self.rng_state_, self.counters_,
+                curves["sample_time_index"], curves["average_reward"], curves["steps"],
+                curves["outcome"], *self._sizes(), done, upto,
+            )
+            self.wall_time_s_ += time.perf_counter() - began
+            done = upto
+            if callback is not None and callback(self) is False:
+                for name in curves:
+                    curves[name] = curves[name][:done]
+                break
+        return self
+
+    @property
+    def best_sample_time_(self) -> float:
+        """argmax V_T (the lowest T among equal values)."""
+        return self.sample_times[int(np.argmax(self.v_sample_time_))]
+
+    @property
+    def decisions_(self) -> int:
+        return int(self.counters_[0])
+
+    @property
+    def rk4_steps_(self) -> int:
+        return int(self.counters_[1])
+
+    def sample_time_index(self, sample_time: float | None) -> int:
+        """Index of a candidate T (the best one when ``None``)."""
+        if sample_time is None:
+            return int(np.argmax(self.v_sample_time_))
+        matches = np.flatnonzero(np.isclose(self.sample_times, sample_time, rtol=0, atol=1e-12))
+        if matches.size == 0:
+            listed = ", ".join(f"{t:g}" for t in self.sample_times)
+            raise ValueError(f"sample_time must be one of the candidates {listed}, got {sample_time!r}")
+        return int(matches[0])
+
+    # ------------------------------------------------------------- evaluating
+    def evaluate(
+        self,
+        episodes: int = 100,
+        sample_time: float | None = None,
+        policy_sample_time: float | None = None,
+        seed: int | None = None,
+        keep: int = 10,
+    ) -> Evaluation:
+        """Monte Carlo greedy rollouts from ``episodes`` sampled initial states.
+
+        Parameters
+        ----------
+        sample_time : float or None
+            T at which the plant is sampled; the learned best T by default. Any T > 0
+            works, e.g. to run a policy learned at 0.05 s at 0.08 s (§3.4.2).
+        policy_sample_time : float or None
+            Which learned Q slice acts; by default the one of ``sample_time`` if it is a
+            candidate, else the best T's.
+        seed : int or None
+            Seed of the initial states; by default a stream independent of training.
+        keep : int
+            Number of rollouts whose trajectories are kept.
+        """
+        _validate.positive_int("episodes", episodes)
+        run_t = self.best_sample_time_ if sample_time is None else _validate.positive(
+            "sample_time", sample_time)
+        if policy_sample_time is None:
+            candidates = np.isclose(self.sample_times, run_t, rtol=0, atol=1e-12)
+            i_t = int(np.flatnonzero(candidates)[0]) if candidates.any() else self.sample_time_index(None)
+        else:
+            i_t = self.sample_time_index(policy_sample_time)
+        sequence = (np.random.SeedSequence(self.seed).spawn(2)[1] if seed is None
+                    else np.random.SeedSequence(seed))
+        rng = _rng.new_state(sequence)
+        n_states = len(self.plant.state_names)
+        cap = int(np.ceil(self.task.max_time / run_t - 1e-9)) + 1
+        keep = min(keep, episodes)
+        traj_states = np.zeros((keep, cap + 1, n_states))
+        traj_actions = np.zeros((keep, cap), dtype=np.int64)
+        traj_len = np.zeros(keep, dtype=np.int64)
+        outcomes = np.zeros(episodes, dtype=np.int64)
+        steps = np.zeros(episodes, dtype=np.int64)
+        returns = np.zeros(episodes)
+        args = self._problem_args()
+        factor = shaping_factor(shaping_code(self.shaping), run_t)
+        kernels.greedy_rollouts(
+            *args, self.q_table_[i_t], run_t, factor, form_code(self.shaping_form), self.h,
+            self.task.max_time, rng, *self._sizes(), outcomes, steps, returns,
+            traj_states, traj_actions, traj_len,
+        )
+        successes = np.array([is_success(self.task, int(o)) for o in outcomes], dtype=bool)
+        trajectories = [(traj_states[i, : traj_len[i] + 1].copy(), traj_actions[i, : traj_len[i]].copy())
+                        for i in range(keep)]
+        return Evaluation(run_t, outcomes, successes, steps, returns, trajectories,
+                          tuple(self.plant.state_names))
+
+    def predict(self, observation: np.ndarray, sample_time: float | None = None) -> int:
+        """Greedy action for one observation under the Q slice of ``sample_time``."""
+        q_slice = self.q_table_[self.sample_time_index(sample_time)]
+        idx = self.grid.lookup(observation)
+        return int(np.argmax(q_slice[idx].mean(axis=0)))
+
+    # ---------------------------------------------------------- persistence
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters, JSON-ready, enough to rebuild an identical learner."""
+        return {
+            "plant": _dataclass_to_dict(self.plant),
+            "task": _dataclass_to_dict(self.task),
+            "grid": {"low": list(self.grid.low), "high": list(self.grid.high),
+                     "bins": list(self.grid.bins), "k": self.grid.k,
+                     "widths": None if self.grid.widths is None else list(self.grid.widths)},
+            "sample_times": list(self.sample_times),
+            "shaping": self.shaping,
+            "shaping_form": self.shaping_form,
+            "alpha": self.alpha,
+            "gamma": self.gamma,
+            "alpha_sample_time": self.alpha_sample_time,
+            "epsilon": self.epsilon.to_config(),
+            "epsilon_sample_time": self.epsilon_sample_time.to_config(),
+            "h": self.h,
+            "seed": self.seed,
+            "memory_budget": self.memory_budget,
+        }
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> SDQL:
+        p = dict(params)
+        grid = p.pop("grid")
+        return cls(
+            plant=_dataclass_from_dict(p.pop("plant")),
+            task=_dataclass_from_dict(p.pop("task")),
+            grid=QGrid(tuple(grid["low"]), tuple(grid["high"]), tuple(grid["bins"]), grid["k"],
+                       None if grid["widths"] is None else tuple(grid["widths"])),
+            **p,
+        )
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Everything learned, as arrays (what a checkpoint holds)."""
+        arrays = {
+            "q_table": self.q_table_,
+            "v_sample_time": self.v_sample_time_,
+            "sample_time_visits": self.sample_time_visits_,
+            "rng_state": self.rng_state_,
+            "counters": self.counters_,
+            "wall_time_s": np.array(self.wall_time_s_),
+        }
+        arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
+        return arrays
+
+    def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`state_arrays` returned; shapes must match."""
+        expected = self.q_table_.shape
+        if arrays["q_table"].shape != expected:
+            raise ValueError(
+                f"checkpoint Q table has shape {arrays['q_table'].shape}, the config gives {expected}"
+            )
+        self.q_table_ = np.array(arrays["q_table"], dtype=np.float64)
+        self.v_sample_time_ = np.array(arrays["v_sample_time"], dtype=np.float64)
+        self.sample_time_visits_ = np.array(arrays["sample_time_visits"], dtype=np.int64)
+        self.rng_state_ = np.array(arrays["rng_state"], dtype=np.uint64)
+        self.counters_ = np.array(arrays["counters"], dtype=np.int64)
+        self.wall_time_s_ = float(arrays["wall_time_s"])
+        self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
+
+    def save(self, path: str | Path) -> None:
+        """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""
+        meta = {"format_version": FORMAT_VERSION, "params": self.get_params()}
+        _io.atomic_savez(path, meta=np.array(json.dumps(meta)), **self.state_arrays())
+
+    @classmethod
+    def load(cls, path: str | Path) -> SDQL:
+        """Rebuild a learner saved by :meth:`save`."""
+        arrays, meta = read_checkpoint(path)
+        learner = cls.from_params(meta["params"])
+        learner.set_state_arrays(arrays)
+        return learner
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Arrays and metadata of a saved learner; ``ValueError`` if unreadable or incompatible."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except (OSError, ValueError, KeyError, EOFError) as error:
+        raise ValueError(f"checkpoint {path} is unreadable or truncated ({error})") from None
+    except Exception as error:  # zipfile.BadZipFile and friends
+        raise ValueError(f"checkpoint {path} is unreadable or truncated ({error})") from None
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ValueError(
+            f"checkpoint {path} has format version {version!r}; this sdql reads version {FORMAT_VERSION}"
+        )
+    return arrays, meta
