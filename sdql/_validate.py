@@ -7,12 +7,13 @@ and the value received, so a user can fix a config from the message alone.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable
 from typing import Any
 
 
 def _as_real(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     number = float(value)
     if not math.isfinite(number):
@@ -71,11 +72,9 @@ def one_of(name: str, value: Any, allowed: Iterable[Any]) -> Any:
 
 def positive_int(name: str, value: Any, *, minimum: int = 1) -> int:
     """Return ``value``, or raise unless it is an integer >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return value
+    return int(value)
 
 
 def interval(name: str, value: Any) -> tuple[float, float]:

@@ -274,10 +274,6 @@ def test_invalid_action(env_id, kwargs):
     env.step(np.int64(n - 1))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="SampledDataEnv.step converts with int(action), so 1.5 and '1' are action 1",
-)
 @pytest.mark.parametrize("bad", [1.5, "1"], ids=["float", "str"])
 def test_non_integer_action_is_rejected(bad):
     env = make(PLANAR)
@@ -596,10 +592,6 @@ def test_robot_initial_state(env_id, kwargs):
         assert -2.0 <= env.state[0] <= 5.0 and 4.0 <= env.state[1] <= 4.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="goal_reset keeps the 8th draw even when it is inside the goal box",
-)
 def test_robot_never_starts_in_goal_with_overlapping_ranges():
     task = PlanarGoalTask(goal=(3.0, 6.0), initial_x=(2.0, 4.0), initial_y=(5.0, 7.5))
     env = make(PLANAR, task=task)
@@ -612,7 +604,8 @@ def test_robot_never_starts_in_goal_with_overlapping_ranges():
 def test_planar_command_moves(step):
     env = make(PLANAR, task=PlanarGoalTask(step=step))
     env.reset(seed=0)
-    command = env.state.copy()  # the command starts at the position
+    # The command starts at the lattice point of the step nearest the position.
+    command = np.floor(env.state / step + 0.5) * step
     moves = {0: (0, step), 1: (0, -step), 2: (step, 0), 3: (-step, 0), 4: (0, 0)}
     for action in (0, 2, 2, 1, 3, 4, 1, 0):
         _, _, _, _, info = env.step(action)

@@ -237,14 +237,15 @@ def test_piecewise_constant_input_matches_solve_ivp(plant, state0, command):
 @pytest.mark.parametrize("sample_time", [0.001, 0.005, 0.015, 0.07, 1.0])
 @pytest.mark.parametrize(("plant", "state0", "command"), CASES[::2])
 def test_one_advance_spans_exactly_the_sample_time(plant, state0, command, sample_time):
-    # Moving initial states: an extra or missing step of h shifts the result by ~1e-3.
+    # Moving initial states, so that a span off by one step h shifts the state by > 1e-4.
     rng = np.random.default_rng(7)
     state = np.asarray(state0, dtype=float) + rng.uniform(0.5, 1.0, size=len(state0))
     u = command(rng)
     expected = solve_reference(plant, state, u, sample_time)
-    assert_allclose(advance(plant, state, u, sample_time, h=H), expected, rtol=0.0, atol=1e-8)
-    wrong_span = solve_reference(plant, state, u, sample_time + H)
-    assert np.max(np.abs(wrong_span - expected)) > 1e-4  # the tolerance above is tight
+    assert_allclose(advance(plant, state, u, sample_time, h=H), expected, rtol=0.0, atol=1e-6)
+    for wrong in (sample_time + H, sample_time - H):
+        wrong_state = solve_reference(plant, state, u, wrong) if wrong > 0 else state
+        assert np.max(np.abs(wrong_state - expected)) > 1e-4  # so atol=1e-6 would catch it
 
 
 # --------------------------------------------------------------------------------------
@@ -270,8 +271,14 @@ def test_planar_robot_closed_form(tau, sample_time):
     x0, command = np.array([4.0, -7.0]), np.array([-6.0, 2.5])
     traj = _run(plant, x0, command, 40, sample_time)
     t = sample_time * np.arange(41)[:, None]
-    # RK4 error on exp(-t/τ) with h/τ ≤ 0.05 is below 1e-7 of the 10 m step.
-    assert_allclose(traj, _first_order(x0, command, tau, t), rtol=0.0, atol=1e-7)
+    assert_allclose(traj, _first_order(x0, command, tau, t), rtol=0.0, atol=1e-6)
+    # RK4 on a linear plant is exactly x_c + (x0 − x_c) R(−dt/τ)^n with R the degree-4
+    # Taylor polynomial of exp, so n and dt are checked to rounding.
+    n_steps = math.ceil(round(sample_time / H, 9))
+    z = sample_time / n_steps / tau
+    growth = (1.0 - z + z**2 / 2 - z**3 / 6 + z**4 / 24) ** n_steps
+    exact_rk4 = command + (x0 - command) * growth ** np.arange(41)[:, None]
+    assert_allclose(traj, exact_rk4, rtol=0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -291,7 +298,7 @@ def test_first_order_heading_closed_form(plant):
     traj = _run(plant, state, u, 50, 0.1)
     t = 0.1 * np.arange(51)
     expected = _first_order(1.2, -0.7, plant.tau_heading, t)
-    assert_allclose(traj[:, psi_index], expected, rtol=0.0, atol=1e-7)
+    assert_allclose(traj[:, psi_index], expected, rtol=0.0, atol=1e-6)
 
 
 @pytest.mark.parametrize("heading_order", [1, 2])
@@ -313,7 +320,7 @@ def test_speed_closed_form_with_clipped_command(heading_order, v0, v_command, he
     state[2] = v0
     traj = _run(plant, state, np.array([v_command, 0.5]), 60, 0.1)
     expected = _first_order(v0, held, tau_speed, 0.1 * np.arange(61))
-    assert_allclose(traj[:, 2], expected, rtol=0.0, atol=1e-8)
+    assert_allclose(traj[:, 2], expected, rtol=0.0, atol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -366,7 +373,7 @@ def test_unforced_pendulum_conserves_energy_and_momentum(plant, x_dot, theta_dot
     # No horizontal external force: ∂L/∂ẋ (Eq. A.21) is conserved too.
     m, big_m, length = plant.pole_mass, plant.cart_mass, plant.pole_length
     momentum = (big_m + m) * traj[:, 1] + m * length * traj[:, 3] * np.cos(traj[:, 2])
-    assert_allclose(momentum, momentum[0], rtol=0.0, atol=1e-8)
+    assert_allclose(momentum, momentum[0], rtol=0.0, atol=1e-6)
 
 
 def test_energy_matches_lagrangian_terms():

@@ -7,6 +7,7 @@ training loops, so a policy learned by the compiled loop behaves identically her
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from typing import Any
 
 import gymnasium as gym
@@ -76,17 +77,21 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         """Start an episode; ``options`` may set ``sample_time`` (s) and ``goal`` ([x, y] m)."""
         super().reset(seed=seed)
         options = dict(options or {})
+        unknown = sorted(set(options) - {"sample_time", "goal"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: sample_time, goal")
+        # Everything is checked before anything changes, so a bad option leaves the env as it was.
+        sample_time = self.sample_time
         if "sample_time" in options:
-            self.sample_time = _validate.positive("sample_time", options.pop("sample_time"))
+            sample_time = _validate.positive("sample_time", options["sample_time"])
+        task = self.task
         if "goal" in options:
-            goal = options.pop("goal")
             if not hasattr(self.task, "goal"):
                 raise ValueError(f"goal is not an option of {type(self.task).__name__}")
-            self._configure(dataclasses.replace(self.task, goal=tuple(goal)))  # type: ignore[type-var]
-        if options:
-            raise ValueError(
-                f"unknown reset option(s) {sorted(options)}; allowed: sample_time, goal"
-            )
+            task = dataclasses.replace(self.task, goal=tuple(options["goal"]))  # type: ignore[type-var]
+        self.sample_time = sample_time
+        if task is not self.task:
+            self._configure(task)
         uniforms = self.np_random.random(self.task.n_uniforms)
         self._reset_fn(uniforms, self._tp, self.state, self._ctrl)
         self._prev_state[:] = self.state
@@ -99,6 +104,10 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
     def step(
         self, action: np.integer | int
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if isinstance(action, bool | np.bool_) or not isinstance(action, numbers.Integral | np.integer):
+            raise ValueError(
+                f"action must be an integer in [0, {self.task.n_actions - 1}], got {action!r}"
+            )
         a = int(action)
         if not 0 <= a < self.task.n_actions:
             raise ValueError(f"action must be an integer in [0, {self.task.n_actions - 1}], got {a}")

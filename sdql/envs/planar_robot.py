@@ -25,7 +25,8 @@ class PlanarRobotEnv(SampledDataEnv):
     +100 on reaching the goal box (goal ± 1 m), −10 on leaving the ±10 m arena, 0 otherwise.
 
     ## Starting State
-    Uniform in [−9, 9]² m outside the goal box, with the command at the position.
+    Uniform in [−9, 9]² m outside the goal box; the command starts at the nearest point
+    of the lattice of `task.step` (so a goal on that lattice can be commanded exactly).
 
     ## Episode End
     - Termination: the goal box is reached, or the arena is left.

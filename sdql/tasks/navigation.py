@@ -26,9 +26,6 @@ _PSI_INDEX, _SPEED_INDEX, _HEADING_REF, _SPEED_COMMAND = 13, 14, 15, 16
 _N_ACTIONS = 17
 _ACTIONS = 18
 
-# Initial positions inside the goal box are redrawn; this many (x, y) pairs are
-# supplied, so the chance that all of them land in a 2 m box of an 18 m square is ~1e-14.
-_POSITION_TRIES = 8
 HEADING_REFERENCES = ("heading", "command")
 
 
@@ -45,26 +42,51 @@ def _in_goal(x, y, tp):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
-    """Uniform position outside the goal box, uniform heading, at rest."""
+    """Position uniform over the start rectangle minus the goal box; uniform heading; at rest.
+
+    The rectangle minus the box is split into up to four strips (left, right, below,
+    above the box); one uniform picks a strip in proportion to its area and two more
+    place the point in it, so the distribution is exact with a fixed number of draws.
+    """
     for i in range(state.shape[0]):
         state[i] = 0.0
-    x = 0.0
-    y = 0.0
-    for k in range(_POSITION_TRIES):
-        x = tp[_X0_LO] + (tp[_X0_HI] - tp[_X0_LO]) * uniforms[2 * k]
-        y = tp[_Y0_LO] + (tp[_Y0_HI] - tp[_Y0_LO]) * uniforms[2 * k + 1]
-        if not _in_goal(x, y, tp):
+    x0, x1, y0, y1 = tp[_X0_LO], tp[_X0_HI], tp[_Y0_LO], tp[_Y0_HI]
+    bx0 = min(max(tp[_GX] - tp[_TOL], x0), x1)
+    bx1 = min(max(tp[_GX] + tp[_TOL], x0), x1)
+    by0 = min(max(tp[_GY] - tp[_TOL], y0), y1)
+    by1 = min(max(tp[_GY] + tp[_TOL], y0), y1)
+    strips = np.array([
+        [x0, bx0, y0, y1],  # left of the box
+        [bx1, x1, y0, y1],  # right of the box
+        [bx0, bx1, y0, by0],  # below the box
+        [bx0, bx1, by1, y1],  # above the box
+    ])
+    areas = (strips[:, 1] - strips[:, 0]) * (strips[:, 3] - strips[:, 2])
+    pick = uniforms[0] * areas.sum()
+    chosen = 3
+    for j in range(4):
+        if pick < areas[j]:
+            chosen = j
             break
+        pick -= areas[j]
+    while areas[chosen] <= 0.0:  # float slack at the top end: take the last non-empty strip
+        chosen -= 1
+    s = strips[chosen]
+    x = s[0] + (s[1] - s[0]) * uniforms[1]
+    y = s[2] + (s[3] - s[2]) * uniforms[2]
     state[0] = x
     state[1] = y
     psi_index = int(tp[_PSI_INDEX])
     if psi_index >= 0:
-        psi = tp[_PSI0_LO] + (tp[_PSI0_HI] - tp[_PSI0_LO]) * uniforms[2 * _POSITION_TRIES]
+        psi = tp[_PSI0_LO] + (tp[_PSI0_HI] - tp[_PSI0_LO]) * uniforms[3]
         state[psi_index] = psi
         ctrl[0] = psi
     else:
-        ctrl[0] = x
-        ctrl[1] = y
+        # The planar robot's commands live on the lattice of its move step (§2.4's
+        # "discretization"), so a goal on that lattice can be commanded exactly.
+        step = tp[_ACTIONS]
+        ctrl[0] = math.floor(x / step + 0.5) * step
+        ctrl[1] = math.floor(y / step + 0.5) * step
 
 
 @njit(cache=True)
@@ -137,8 +159,8 @@ class GoalTask:
     reward_goal, reward_boundary, reward_neutral : float
         Constant rewards r_c (+100, −10, 0 in §3.4.2).
     initial_x, initial_y : tuple of float
-        Ranges of the uniform initial position in m; starts inside the goal box are
-        redrawn. The dissertation starts "from randomly initialized points"; the
+        Ranges of the initial position in m, uniform over the rectangle minus the goal
+        box; a degenerate range (low = high) fixes that coordinate. The dissertation starts "from randomly initialized points"; the
         default keeps 1 m clear of the walls.
     max_time : float
         Episode time limit in s. The dissertation gives none for training; 30 s is its
@@ -170,6 +192,15 @@ class GoalTask:
                     f"got {[low, high]}"
                 )
             object.__setattr__(self, name, (low, high))
+        (x0, x1), (y0, y1) = self.initial_x, self.initial_y
+        gx, gy, tol = self.goal[0], self.goal[1], self.goal_tolerance
+        overlap = (max(0.0, min(x1, gx + tol) - max(x0, gx - tol))
+                   * max(0.0, min(y1, gy + tol) - max(y0, gy - tol)))
+        if (x1 - x0) * (y1 - y0) - overlap <= 0.0:
+            raise ValueError(
+                "task.initial_x and task.initial_y must leave starts outside the goal box, "
+                f"got {list(self.initial_x)} x {list(self.initial_y)}"
+            )
         if any(abs(g) > self.arena for g in self.goal):
             raise ValueError(
                 f"task.goal must lie inside the arena ±{self.arena:g} m, got {list(self.goal)}"
@@ -177,7 +208,7 @@ class GoalTask:
 
     @property
     def n_uniforms(self) -> int:
-        return 2 * _POSITION_TRIES + 1
+        return 4
 
     def _head(self, psi_index: int, speed_index: int, heading_ref: int, speed_command: float,
               psi0: tuple[float, float]) -> list[float]:

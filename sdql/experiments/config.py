@@ -1,0 +1,264 @@
+"""Experiment configs: TOML files validated into a resolved config and a learner.
+
+A config has the sections ``[system]`` (plant parameters and ``kind``), ``[task]``,
+``[learning]``, ``[sdql]``, ``[run]`` and ``[evaluation]``. Resolution fills every
+default in, so the ``config.toml`` written to a run folder states every choice.
+Every problem is reported as a :class:`ConfigError` naming the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from sdql import _validate
+from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
+from sdql.learn.schedules import EpsilonSchedule
+from sdql.learn.sdql import SDQL
+from sdql.systems import CartPoleParams, HeadingRobotParams, PlanarRobotParams, SpeedHeadingRobotParams
+from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask
+from sdql.tasks.navigation import heading_task_for
+from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS
+
+
+class ConfigError(ValueError):
+    """A config problem; its message names the key and the allowed values."""
+
+
+#: System kinds and their (plant, task) dataclasses.
+SYSTEMS: dict[str, tuple[type, type]] = {
+    "cartpole": (CartPoleParams, BalanceTask),
+    "planar_robot": (PlanarRobotParams, PlanarGoalTask),
+    "heading_robot": (HeadingRobotParams, HeadingGoalTask),
+    "speed_heading_robot": (SpeedHeadingRobotParams, HeadingGoalTask),
+}
+# Task fields the environment derives from the plant, not set by a user.
+_DERIVED_TASK_FIELDS = {"psi_index", "speed_index", "speed_command"}
+
+_TOP_KEYS = {"name", "description", "system", "task", "learning", "sdql", "run", "evaluation"}
+_LEARNING_DEFAULTS: dict[str, Any] = {
+    "episodes": 1000, "alpha": 0.1, "gamma": 0.9, "epsilon": 0.1, "h": 0.01, "k": 1,
+    "knn_widths": None, "grid": None, "memory_budget_mb": DEFAULT_MEMORY_BUDGET // 1024**2,
+}
+_SDQL_DEFAULTS: dict[str, Any] = {
+    "sample_times": [0.01], "shaping": "none", "shaping_form": "multiplicative",
+    "epsilon": 0.7, "alpha": None,
+}
+_RUN_DEFAULTS: dict[str, Any] = {"seed": 0, "checkpoint_every": 500}
+_EVALUATION_DEFAULTS: dict[str, Any] = {"episodes": 200, "sample_times": [], "keep": 10}
+
+
+def _check_keys(section: str, table: Any, allowed: set[str] | dict[str, Any]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{section}] must be a table, got {table!r}")
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ConfigError(
+            f"unknown key {section}.{unknown[0]}; allowed: {', '.join(sorted(allowed))}"
+        )
+    return table
+
+
+def _fields(cls: type) -> dict[str, Any]:
+    return {f.name: f.default for f in dataclasses.fields(cls) if f.init}
+
+
+def _to_python(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def expand_sample_times(value: Any) -> list[float]:
+    """A list of T, or ``{start, stop, step}`` expanded inclusively and rounded to 1e-9 s."""
+    if isinstance(value, dict):
+        _check_keys("sdql.sample_times", value, {"start", "stop", "step"})
+        try:
+            start = _validate.positive("sdql.sample_times.start", value["start"])
+            stop = _validate.positive("sdql.sample_times.stop", value["stop"])
+            step = _validate.positive("sdql.sample_times.step", value["step"])
+        except KeyError as missing:
+            raise ConfigError(f"sdql.sample_times needs start, stop and step; {missing} is missing") from None
+        if stop < start:
+            raise ConfigError(f"sdql.sample_times.stop must be >= start = {start:g}, got {stop:g}")
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        return [round(start + i * step, 9) for i in range(count)]
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"sdql.sample_times must be a non-empty list of seconds or {{start, stop, step}}, got {value!r}")
+    times = [_validate.positive(f"sdql.sample_times[{i}]", t) for i, t in enumerate(value)]
+    if len(set(times)) != len(times):
+        raise ConfigError(f"sdql.sample_times must not repeat a value, got {value}")
+    return times
+
+
+def resolve(raw: dict[str, Any]) -> dict[str, Any]:
+    """Validate a parsed config and fill in every default; raise :class:`ConfigError`."""
+    try:
+        return _resolve(copy.deepcopy(raw))
+    except ConfigError:
+        raise
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+
+
+def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
+    _check_keys("config", raw, _TOP_KEYS)
+    name = raw.get("name", "experiment")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"name must be a non-empty string, got {name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"description must be a string, got {description!r}")
+
+    system_raw = dict(_check_keys("system", raw.get("system", {}),
+                                  {"kind"} | {k for cls, _ in SYSTEMS.values() for k in _fields(cls)}))
+    kind = system_raw.pop("kind", None)
+    if kind not in SYSTEMS:
+        raise ConfigError(f"system.kind must be one of {', '.join(SYSTEMS)}, got {kind!r}")
+    plant_cls, task_cls = SYSTEMS[kind]
+    plant_fields = _fields(plant_cls)
+    _check_keys("system", system_raw, plant_fields)
+    system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
+
+    task_fields = {k: v for k, v in _fields(task_cls).items() if k not in _DERIVED_TASK_FIELDS}
+    task_raw = _check_keys("task", raw.get("task", {}), task_fields)
+    task = {**{k: _to_python(v) for k, v in task_fields.items()}, **task_raw}
+
+    learning = {**_LEARNING_DEFAULTS, **_check_keys("learning", raw.get("learning", {}), _LEARNING_DEFAULTS)}
+    sdql = {**_SDQL_DEFAULTS, **_check_keys("sdql", raw.get("sdql", {}), _SDQL_DEFAULTS)}
+    sdql["sample_times"] = expand_sample_times(sdql["sample_times"])
+    run = {**_RUN_DEFAULTS, **_check_keys("run", raw.get("run", {}), _RUN_DEFAULTS)}
+    evaluation = {**_EVALUATION_DEFAULTS,
+                  **_check_keys("evaluation", raw.get("evaluation", {}), _EVALUATION_DEFAULTS)}
+
+    _validate.positive_int("learning.episodes", learning["episodes"])
+    _validate.positive_int("learning.memory_budget_mb", learning["memory_budget_mb"])
+    _validate.one_of("sdql.shaping", sdql["shaping"], SHAPINGS)
+    _validate.one_of("sdql.shaping_form", sdql["shaping_form"], SHAPING_FORMS)
+    if not isinstance(run["seed"], int) or isinstance(run["seed"], bool) or run["seed"] < 0:
+        raise ConfigError(f"run.seed must be an integer >= 0, got {run['seed']!r}")
+    _validate.positive_int("run.checkpoint_every", run["checkpoint_every"])
+    _validate.positive_int("evaluation.episodes", evaluation["episodes"])
+    _validate.positive_int("evaluation.keep", evaluation["keep"], minimum=0)
+    if not isinstance(evaluation["sample_times"], list):
+        raise ConfigError(f"evaluation.sample_times must be a list of seconds, got {evaluation['sample_times']!r}")
+    for i, t in enumerate(evaluation["sample_times"]):
+        _validate.positive(f"evaluation.sample_times[{i}]", t)
+    grid = learning["grid"]
+    if grid is None:
+        raise ConfigError("learning.grid is required: a table of low, high and bins per observation dimension")
+    _check_keys("learning.grid", grid, {"low", "high", "bins"})
+    for key in ("low", "high", "bins"):
+        if not isinstance(grid.get(key), list):
+            raise ConfigError(f"learning.grid.{key} must be a list with one entry per observation dimension")
+    resolved = {"name": name, "description": description, "system": system, "task": task,
+                "learning": learning, "sdql": sdql, "run": run, "evaluation": evaluation}
+    build_learner(resolved)  # constructs and so validates every remaining value
+    return resolved
+
+
+def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
+    """The plant and task dataclasses of a resolved config."""
+    system = dict(config["system"])
+    plant_cls, task_cls = SYSTEMS[system.pop("kind")]
+    try:
+        plant = plant_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in system.items()})
+    except ValueError as error:
+        raise ConfigError(f"system.{error}") from None
+    task = task_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["task"].items()})
+    if isinstance(task, HeadingGoalTask):
+        task = heading_task_for(task, plant)
+    return plant, task
+
+
+def build_learner(config: dict[str, Any]) -> SDQL:
+    """An untrained :class:`~sdql.learn.SDQL` from a resolved config."""
+    plant, task = build_plant_task(config)
+    learning, sdql = config["learning"], config["sdql"]
+    grid_cfg = learning["grid"]
+    widths = learning["knn_widths"]
+    grid = QGrid(tuple(grid_cfg["low"]), tuple(grid_cfg["high"]), tuple(grid_cfg["bins"]),
+                 learning["k"], None if widths is None else tuple(widths))
+    return SDQL(
+        plant, task, grid,
+        sample_times=sdql["sample_times"], shaping=sdql["shaping"],
+        shaping_form=sdql["shaping_form"], alpha=learning["alpha"], gamma=learning["gamma"],
+        alpha_sample_time=sdql["alpha"],
+        epsilon=EpsilonSchedule.parse(learning["epsilon"], "learning.epsilon"),
+        epsilon_sample_time=EpsilonSchedule.parse(sdql["epsilon"], "sdql.epsilon"),
+        h=learning["h"], seed=config["run"]["seed"],
+        memory_budget=learning["memory_budget_mb"] * 1024**2,
+    )
+
+
+# ------------------------------------------------------------------ loading
+def builtin_names() -> list[str]:
+    """Names of the experiment configs shipped with sdql."""
+    folder = resources.files("sdql.experiments") / "configs"
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_text(name: str) -> str:
+    """The TOML text of a shipped config."""
+    if name not in builtin_names():
+        raise ConfigError(f"unknown experiment {name!r}; run `sdql list` for the names: {', '.join(builtin_names())}")
+    return (resources.files("sdql.experiments") / "configs" / f"{name}.toml").read_text("utf-8")
+
+
+def parse_text(text: str, origin: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{origin} is not valid TOML: {error}") from None
+
+
+def load_raw(name_or_path: str) -> dict[str, Any]:
+    """Parse a shipped config by name, or a TOML file by path."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path or Path(name_or_path).is_file():
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ConfigError(f"config file {path} does not exist or is not a file")
+        try:
+            text = path.read_text("utf-8")
+        except (OSError, UnicodeDecodeError) as error:
+            raise ConfigError(f"config file {path} cannot be read ({error.__class__.__name__})") from None
+        return parse_text(text, str(path))
+    return parse_text(builtin_text(name_or_path), name_or_path)
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``section.key=value`` with the value read as TOML (bare words are strings)."""
+    if "=" not in item:
+        raise ConfigError(f"--set takes key=value, got {item!r}")
+    key, text = item.split("=", 1)
+    path = key.strip().split(".")
+    if not all(path):
+        raise ConfigError(f"--set key must be section.key, got {key!r}")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text
+    return path, value
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``--set`` overrides to a parsed (unresolved) config."""
+    out = copy.deepcopy(raw)
+    for item in overrides:
+        path, value = parse_override(item)
+        node = out
+        for part in path[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {'.'.join(path)}: {part} is not a table")
+            node = child
+        node[path[-1]] = value
+    return out
+
+
+def load(name_or_path: str, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Load, override and resolve a config."""
+    return resolve(apply_overrides(load_raw(name_or_path), overrides or []))
