@@ -45,7 +45,7 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any) -> None:
 def atomic_savez(path: str | os.PathLike[str], **arrays: np.ndarray) -> None:
     """Save arrays as an uncompressed ``.npz`` at ``path`` atomically."""
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
+    np.savez(buffer, **arrays)  # type: ignore[arg-type]  # numpy types **kwds loosely
     atomic_write_bytes(path, buffer.getvalue())
 
 

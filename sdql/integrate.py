@@ -126,12 +126,15 @@ def advance(
     u = np.atleast_1d(np.asarray(action, dtype=np.float64))
     expected = len(plant.state_names)
     if x.shape[0] != expected:
-        raise ValueError(f"state must have {expected} entries {plant.state_names}, got {x.shape[0]}")
+        raise ValueError(
+            f"state must have {expected} entries {plant.state_names}, got {x.shape[0]}"
+        )
     if u.shape[0] != len(plant.input_names):
         raise ValueError(
             f"action must have {len(plant.input_names)} entries {plant.input_names}, "
             f"got {u.shape[0]}"
         )
-    advance_inplace(plant.derivative, x, u, plant.as_array(), float(sample_time), float(h),
-                    work_array(expected))
+    advance_inplace(
+        plant.derivative, x, u, plant.as_array(), float(sample_time), float(h), work_array(expected)
+    )
     return x

@@ -104,18 +104,27 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
     def step(
         self, action: np.integer | int
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if isinstance(action, bool | np.bool_) or not isinstance(action, numbers.Integral | np.integer):
+        if isinstance(action, bool | np.bool_) or not isinstance(
+            action, numbers.Integral | np.integer
+        ):
             raise ValueError(
                 f"action must be an integer in [0, {self.task.n_actions - 1}], got {action!r}"
             )
         a = int(action)
         if not 0 <= a < self.task.n_actions:
-            raise ValueError(f"action must be an integer in [0, {self.task.n_actions - 1}], got {a}")
+            raise ValueError(
+                f"action must be an integer in [0, {self.task.n_actions - 1}], got {a}"
+            )
         self._command_fn(a, self.state, self._ctrl, self._tp, self._u)
         self._prev_state[:] = self.state
         rk4_steps = advance_inplace(
-            self.plant.derivative, self.state, self._u, self._params,
-            self.sample_time, self.h, self._work,
+            self.plant.derivative,
+            self.state,
+            self._u,
+            self._params,
+            self.sample_time,
+            self.h,
+            self._work,
         )
         self.time += self.sample_time
         reward, status = self._evaluate_fn(self.state, self._tp)

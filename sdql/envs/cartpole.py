@@ -62,4 +62,4 @@ class CartPoleEnv(SampledDataEnv):
     @property
     def forces(self) -> tuple[float, ...]:
         """The force in N applied by each action."""
-        return self.task.forces  # type: ignore[attr-defined, no-any-return]
+        return self.task.forces  # type: ignore[attr-defined]

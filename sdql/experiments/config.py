@@ -20,7 +20,12 @@ from sdql import _validate
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
-from sdql.systems import CartPoleParams, HeadingRobotParams, PlanarRobotParams, SpeedHeadingRobotParams
+from sdql.systems import (
+    CartPoleParams,
+    HeadingRobotParams,
+    PlanarRobotParams,
+    SpeedHeadingRobotParams,
+)
 from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask
 from sdql.tasks.navigation import heading_task_for
 from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS
@@ -42,12 +47,22 @@ _DERIVED_TASK_FIELDS = {"psi_index", "speed_index", "speed_command"}
 
 _TOP_KEYS = {"name", "description", "system", "task", "learning", "sdql", "run", "evaluation"}
 _LEARNING_DEFAULTS: dict[str, Any] = {
-    "episodes": 1000, "alpha": 0.1, "gamma": 0.9, "epsilon": 0.1, "h": 0.01, "k": 1,
-    "knn_widths": None, "grid": None, "memory_budget_mb": DEFAULT_MEMORY_BUDGET // 1024**2,
+    "episodes": 1000,
+    "alpha": 0.1,
+    "gamma": 0.9,
+    "epsilon": 0.1,
+    "h": 0.01,
+    "k": 1,
+    "knn_widths": None,
+    "grid": None,
+    "memory_budget_mb": DEFAULT_MEMORY_BUDGET // 1024**2,
 }
 _SDQL_DEFAULTS: dict[str, Any] = {
-    "sample_times": [0.01], "shaping": "none", "shaping_form": "multiplicative",
-    "epsilon": 0.7, "alpha": None,
+    "sample_times": [0.01],
+    "shaping": "none",
+    "shaping_form": "multiplicative",
+    "epsilon": 0.7,
+    "alpha": None,
 }
 _RUN_DEFAULTS: dict[str, Any] = {"seed": 0, "checkpoint_every": 500}
 _EVALUATION_DEFAULTS: dict[str, Any] = {"episodes": 200, "sample_times": [], "keep": 10}
@@ -81,13 +96,17 @@ def expand_sample_times(value: Any) -> list[float]:
             stop = _validate.positive("sdql.sample_times.stop", value["stop"])
             step = _validate.positive("sdql.sample_times.step", value["step"])
         except KeyError as missing:
-            raise ConfigError(f"sdql.sample_times needs start, stop and step; {missing} is missing") from None
+            raise ConfigError(
+                f"sdql.sample_times needs start, stop and step; {missing} is missing"
+            ) from None
         if stop < start:
             raise ConfigError(f"sdql.sample_times.stop must be >= start = {start:g}, got {stop:g}")
         count = math.floor((stop - start) / step + 1e-9) + 1
         return [round(start + i * step, 9) for i in range(count)]
     if not isinstance(value, list) or not value:
-        raise ConfigError(f"sdql.sample_times must be a non-empty list of seconds or {{start, stop, step}}, got {value!r}")
+        raise ConfigError(
+            f"sdql.sample_times must be a non-empty list of seconds or {{start, stop, step}}, got {value!r}"
+        )
     times = [_validate.positive(f"sdql.sample_times[{i}]", t) for i, t in enumerate(value)]
     if len(set(times)) != len(times):
         raise ConfigError(f"sdql.sample_times must not repeat a value, got {value}")
@@ -113,8 +132,13 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(description, str):
         raise ConfigError(f"description must be a string, got {description!r}")
 
-    system_raw = dict(_check_keys("system", raw.get("system", {}),
-                                  {"kind"} | {k for cls, _ in SYSTEMS.values() for k in _fields(cls)}))
+    system_raw = dict(
+        _check_keys(
+            "system",
+            raw.get("system", {}),
+            {"kind"} | {k for cls, _ in SYSTEMS.values() for k in _fields(cls)},
+        )
+    )
     kind = system_raw.pop("kind", None)
     if kind not in SYSTEMS:
         raise ConfigError(f"system.kind must be one of {', '.join(SYSTEMS)}, got {kind!r}")
@@ -127,12 +151,17 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     task_raw = _check_keys("task", raw.get("task", {}), task_fields)
     task = {**{k: _to_python(v) for k, v in task_fields.items()}, **task_raw}
 
-    learning = {**_LEARNING_DEFAULTS, **_check_keys("learning", raw.get("learning", {}), _LEARNING_DEFAULTS)}
+    learning = {
+        **_LEARNING_DEFAULTS,
+        **_check_keys("learning", raw.get("learning", {}), _LEARNING_DEFAULTS),
+    }
     sdql = {**_SDQL_DEFAULTS, **_check_keys("sdql", raw.get("sdql", {}), _SDQL_DEFAULTS)}
     sdql["sample_times"] = expand_sample_times(sdql["sample_times"])
     run = {**_RUN_DEFAULTS, **_check_keys("run", raw.get("run", {}), _RUN_DEFAULTS)}
-    evaluation = {**_EVALUATION_DEFAULTS,
-                  **_check_keys("evaluation", raw.get("evaluation", {}), _EVALUATION_DEFAULTS)}
+    evaluation = {
+        **_EVALUATION_DEFAULTS,
+        **_check_keys("evaluation", raw.get("evaluation", {}), _EVALUATION_DEFAULTS),
+    }
 
     _validate.positive_int("learning.episodes", learning["episodes"])
     _validate.positive_int("learning.memory_budget_mb", learning["memory_budget_mb"])
@@ -144,18 +173,32 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     _validate.positive_int("evaluation.episodes", evaluation["episodes"])
     _validate.positive_int("evaluation.keep", evaluation["keep"], minimum=0)
     if not isinstance(evaluation["sample_times"], list):
-        raise ConfigError(f"evaluation.sample_times must be a list of seconds, got {evaluation['sample_times']!r}")
+        raise ConfigError(
+            f"evaluation.sample_times must be a list of seconds, got {evaluation['sample_times']!r}"
+        )
     for i, t in enumerate(evaluation["sample_times"]):
         _validate.positive(f"evaluation.sample_times[{i}]", t)
     grid = learning["grid"]
     if grid is None:
-        raise ConfigError("learning.grid is required: a table of low, high and bins per observation dimension")
+        raise ConfigError(
+            "learning.grid is required: a table of low, high and bins per observation dimension"
+        )
     _check_keys("learning.grid", grid, {"low", "high", "bins"})
     for key in ("low", "high", "bins"):
         if not isinstance(grid.get(key), list):
-            raise ConfigError(f"learning.grid.{key} must be a list with one entry per observation dimension")
-    resolved = {"name": name, "description": description, "system": system, "task": task,
-                "learning": learning, "sdql": sdql, "run": run, "evaluation": evaluation}
+            raise ConfigError(
+                f"learning.grid.{key} must be a list with one entry per observation dimension"
+            )
+    resolved = {
+        "name": name,
+        "description": description,
+        "system": system,
+        "task": task,
+        "learning": learning,
+        "sdql": sdql,
+        "run": run,
+        "evaluation": evaluation,
+    }
     build_learner(resolved)  # constructs and so validates every remaining value
     return resolved
 
@@ -168,7 +211,9 @@ def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
         plant = plant_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in system.items()})
     except ValueError as error:
         raise ConfigError(f"system.{error}") from None
-    task = task_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in config["task"].items()})
+    task = task_cls(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in config["task"].items()}
+    )
     if isinstance(task, HeadingGoalTask):
         task = heading_task_for(task, plant)
     return plant, task
@@ -180,16 +225,27 @@ def build_learner(config: dict[str, Any]) -> SDQL:
     learning, sdql = config["learning"], config["sdql"]
     grid_cfg = learning["grid"]
     widths = learning["knn_widths"]
-    grid = QGrid(tuple(grid_cfg["low"]), tuple(grid_cfg["high"]), tuple(grid_cfg["bins"]),
-                 learning["k"], None if widths is None else tuple(widths))
+    grid = QGrid(
+        tuple(grid_cfg["low"]),
+        tuple(grid_cfg["high"]),
+        tuple(grid_cfg["bins"]),
+        learning["k"],
+        None if widths is None else tuple(widths),
+    )
     return SDQL(
-        plant, task, grid,
-        sample_times=sdql["sample_times"], shaping=sdql["shaping"],
-        shaping_form=sdql["shaping_form"], alpha=learning["alpha"], gamma=learning["gamma"],
+        plant,
+        task,
+        grid,
+        sample_times=sdql["sample_times"],
+        shaping=sdql["shaping"],
+        shaping_form=sdql["shaping_form"],
+        alpha=learning["alpha"],
+        gamma=learning["gamma"],
         alpha_sample_time=sdql["alpha"],
         epsilon=EpsilonSchedule.parse(learning["epsilon"], "learning.epsilon"),
         epsilon_sample_time=EpsilonSchedule.parse(sdql["epsilon"], "sdql.epsilon"),
-        h=learning["h"], seed=config["run"]["seed"],
+        h=learning["h"],
+        seed=config["run"]["seed"],
         memory_budget=learning["memory_budget_mb"] * 1024**2,
     )
 
@@ -204,7 +260,9 @@ def builtin_names() -> list[str]:
 def builtin_text(name: str) -> str:
     """The TOML text of a shipped config."""
     if name not in builtin_names():
-        raise ConfigError(f"unknown experiment {name!r}; run `sdql list` for the names: {', '.join(builtin_names())}")
+        raise ConfigError(
+            f"unknown experiment {name!r}; run `sdql list` for the names: {', '.join(builtin_names())}"
+        )
     return (resources.files("sdql.experiments") / "configs" / f"{name}.toml").read_text("utf-8")
 
 
@@ -224,7 +282,9 @@ def load_raw(name_or_path: str) -> dict[str, Any]:
         try:
             text = path.read_text("utf-8")
         except (OSError, UnicodeDecodeError) as error:
-            raise ConfigError(f"config file {path} cannot be read ({error.__class__.__name__})") from None
+            raise ConfigError(
+                f"config file {path} cannot be read ({error.__class__.__name__})"
+            ) from None
         return parse_text(text, str(path))
     return parse_text(builtin_text(name_or_path), name_or_path)
 

@@ -31,8 +31,11 @@ def _value(v: Any) -> str:
 
 def dumps(document: dict[str, Any]) -> str:
     """Top-level scalars first, then one ``[section]`` per table; ``None`` values are left out."""
-    lines = [f"{k} = {_value(v)}" for k, v in document.items()
-             if not isinstance(v, dict) and v is not None]
+    lines = [
+        f"{k} = {_value(v)}"
+        for k, v in document.items()
+        if not isinstance(v, dict) and v is not None
+    ]
     for section, table in document.items():
         if isinstance(table, dict):
             lines.append("")

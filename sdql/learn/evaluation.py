@@ -72,8 +72,11 @@ class Evaluation:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no trajectories)."""
         low, high = self.interval
-        counts = {name: int((self.outcomes == code).sum()) for code, name in OUTCOME_NAMES.items()
-                  if code != 0}
+        counts = {
+            name: int((self.outcomes == code).sum())
+            for code, name in OUTCOME_NAMES.items()
+            if code != 0
+        }
         return {
             "sample_time": self.sample_time,
             "episodes": self.n,

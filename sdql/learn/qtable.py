@@ -62,7 +62,7 @@ def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, neare
         if not math.isfinite(p):
             p = 0.0
         pos[c] = p
-        n = int(math.ceil(p - 0.5))  # halves round down: ties go to the lower index
+        n = math.ceil(p - 0.5)  # halves round down: ties go to the lower index
         n = min(max(n, 0), bins[c] - 1)
         nearest[c] = n
         flat += n * strides[c]
@@ -165,7 +165,9 @@ class QGrid:
             raise ValueError(f"learning.k must be <= the {self.n_cells} grid points, got {self.k}")
         if self.widths is not None:
             if len(self.widths) != n:
-                raise ValueError(f"learning.knn_widths must have {n} entries, got {len(self.widths)}")
+                raise ValueError(
+                    f"learning.knn_widths must have {n} entries, got {len(self.widths)}"
+                )
             for c, w in enumerate(self.widths):
                 _validate.positive(f"learning.knn_widths[{c}]", w)
 
@@ -191,12 +193,15 @@ class QGrid:
 
     def points(self) -> np.ndarray:
         """Every grid point, shape ``(n_cells, ndim)``, in flat-index order."""
-        axes = [np.linspace(lo, hi, b) for lo, hi, b in zip(self.low, self.high, self.bins, strict=True)]
+        axes = [
+            np.linspace(lo, hi, b) for lo, hi, b in zip(self.low, self.high, self.bins, strict=True)
+        ]
         mesh = np.meshgrid(*axes, indexing="ij")
         return np.stack([m.ravel() for m in mesh], axis=1)
 
-    def check_budget(self, n_sample_times: int, n_actions: int,
-                     budget: int = DEFAULT_MEMORY_BUDGET) -> None:
+    def check_budget(
+        self, n_sample_times: int, n_actions: int, budget: int = DEFAULT_MEMORY_BUDGET
+    ) -> None:
         """Raise ``ValueError`` if the Q table would exceed ``budget`` bytes."""
         size = self.n_cells * n_sample_times * n_actions * 8
         if size > budget:
@@ -211,6 +216,16 @@ class QGrid:
         low, spacing, sigma, bins, strides = self.arrays()
         idx = np.zeros(self.k, dtype=np.int64)
         scratch = [np.zeros(self.ndim, dtype=dt) for dt in (np.float64, np.int64, np.int64)]
-        neighbours(np.asarray(obs, dtype=np.float64), low, spacing, sigma, bins, strides,
-                   self.k, idx, np.zeros(self.k), *scratch)
+        neighbours(
+            np.asarray(obs, dtype=np.float64),
+            low,
+            spacing,
+            sigma,
+            bins,
+            strides,
+            self.k,
+            idx,
+            np.zeros(self.k),
+            *scratch,
+        )
         return idx

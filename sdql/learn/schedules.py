@@ -58,7 +58,9 @@ class EpsilonSchedule:
                 return cls(**value)
             except ValueError as error:
                 raise ValueError(str(error).replace("epsilon.", f"{name}.")) from None
-        raise ValueError(f"{name} must be a number in [0, 1] or a table of schedule, start, end, episodes, got {value!r}")
+        raise ValueError(
+            f"{name} must be a number in [0, 1] or a table of schedule, start, end, episodes, got {value!r}"
+        )
 
     def as_array(self) -> np.ndarray:
         """``[kind, start, end, episodes]`` for the compiled loop."""
@@ -73,5 +75,9 @@ class EpsilonSchedule:
     def to_config(self) -> float | dict[str, Any]:
         if self.schedule == "constant":
             return self.start
-        return {"schedule": self.schedule, "start": self.start, "end": self.end,
-                "episodes": self.episodes}
+        return {
+            "schedule": self.schedule,
+            "start": self.start,
+            "end": self.end,
+            "episodes": self.episodes,
+        }

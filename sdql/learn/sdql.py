@@ -24,17 +24,29 @@ from sdql.learn import rng as _rng
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
-from sdql.systems import CartPoleParams, HeadingRobotParams, PlanarRobotParams, SpeedHeadingRobotParams
+from sdql.systems import (
+    CartPoleParams,
+    HeadingRobotParams,
+    PlanarRobotParams,
+    SpeedHeadingRobotParams,
+)
 from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask, is_success
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
 #: Version of the checkpoint layout; a different one is refused on load.
 FORMAT_VERSION = 1
 
-_DATACLASSES = {
+_DATACLASSES: dict[str, Any] = {
     cls.__name__: cls
-    for cls in (CartPoleParams, PlanarRobotParams, HeadingRobotParams, SpeedHeadingRobotParams,
-                BalanceTask, PlanarGoalTask, HeadingGoalTask)
+    for cls in (
+        CartPoleParams,
+        PlanarRobotParams,
+        HeadingRobotParams,
+        SpeedHeadingRobotParams,
+        BalanceTask,
+        PlanarGoalTask,
+        HeadingGoalTask,
+    )
 }
 
 #: Called after each chunk of episodes; returning False stops :meth:`SDQL.learn`.
@@ -43,8 +55,10 @@ Callback = Callable[["SDQL"], bool | None]
 
 def _dataclass_to_dict(obj: Any) -> dict[str, Any]:
     fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}
-    return {"type": type(obj).__name__, "fields": {k: list(v) if isinstance(v, tuple) else v
-                                                   for k, v in fields.items()}}
+    return {
+        "type": type(obj).__name__,
+        "fields": {k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()},
+    }
 
 
 def _dataclass_from_dict(data: dict[str, Any]) -> Any:
@@ -161,9 +175,11 @@ class SDQL:
         hp = np.zeros(kernels.HP_SIZE)
         hp[kernels.HP_ALPHA] = self.alpha
         hp[kernels.HP_GAMMA] = self.gamma
-        hp[kernels.HP_ALPHA_T] = self.alpha if self.alpha_sample_time is None else self.alpha_sample_time
-        hp[kernels.HP_EPS:kernels.HP_EPS + 4] = self.epsilon.as_array()
-        hp[kernels.HP_EPS_T:kernels.HP_EPS_T + 4] = self.epsilon_sample_time.as_array()
+        hp[kernels.HP_ALPHA_T] = (
+            self.alpha if self.alpha_sample_time is None else self.alpha_sample_time
+        )
+        hp[kernels.HP_EPS : kernels.HP_EPS + 4] = self.epsilon.as_array()
+        hp[kernels.HP_EPS_T : kernels.HP_EPS_T + 4] = self.epsilon_sample_time.as_array()
         hp[kernels.HP_H] = self.h
         hp[kernels.HP_MAX_TIME] = self.task.max_time
         hp[kernels.HP_SHAPING] = shaping_code(self.shaping)
@@ -173,12 +189,30 @@ class SDQL:
     def _problem_args(self) -> tuple[Any, ...]:
         reset, observe, command, evaluate = self.task.kernels
         low, spacing, sigma, bins, strides = self.grid.arrays()
-        return (self.plant.derivative, self.plant.as_array(), reset, observe, command, evaluate,
-                self.task.as_array(), low, spacing, sigma, bins, strides, self.grid.k)
+        return (
+            self.plant.derivative,
+            self.plant.as_array(),
+            reset,
+            observe,
+            command,
+            evaluate,
+            self.task.as_array(),
+            low,
+            spacing,
+            sigma,
+            bins,
+            strides,
+            self.grid.k,
+        )
 
     def _sizes(self) -> tuple[int, int, int, int, int]:
-        return (len(self.plant.state_names), len(self.plant.input_names), self.task.n_ctrl,
-                self.task.n_obs, self.task.n_uniforms)
+        return (
+            len(self.plant.state_names),
+            len(self.plant.input_names),
+            self.task.n_ctrl,
+            self.task.n_obs,
+            self.task.n_uniforms,
+        )
 
     # --------------------------------------------------------------- learning
     @property
@@ -208,10 +242,21 @@ class SDQL:
             upto = min(done + chunk, stop)
             began = time.perf_counter()
             kernels.train_episodes(
-                *args, self.q_table_, self.v_sample_time_, self.sample_time_visits_,
-                sample_times, hp, self.rng_state_, self.counters_,
-                curves["sample_time_index"], curves["average_reward"], curves["steps"],
-                curves["outcome"], *self._sizes(), done, upto,
+                *args,
+                self.q_table_,
+                self.v_sample_time_,
+                self.sample_time_visits_,
+                sample_times,
+                hp,
+                self.rng_state_,
+                self.counters_,
+                curves["sample_time_index"],
+                curves["average_reward"],
+                curves["steps"],
+                curves["outcome"],
+                *self._sizes(),
+                done,
+                upto,
             )
             self.wall_time_s_ += time.perf_counter() - began
             done = upto
@@ -241,7 +286,9 @@ class SDQL:
         matches = np.flatnonzero(np.isclose(self.sample_times, sample_time, rtol=0, atol=1e-12))
         if matches.size == 0:
             listed = ", ".join(f"{t:g}" for t in self.sample_times)
-            raise ValueError(f"sample_time must be one of the candidates {listed}, got {sample_time!r}")
+            raise ValueError(
+                f"sample_time must be one of the candidates {listed}, got {sample_time!r}"
+            )
         return int(matches[0])
 
     # ------------------------------------------------------------- evaluating
@@ -269,15 +316,25 @@ class SDQL:
             Number of rollouts whose trajectories are kept.
         """
         _validate.positive_int("episodes", episodes)
-        run_t = self.best_sample_time_ if sample_time is None else _validate.positive(
-            "sample_time", sample_time)
+        run_t = (
+            self.best_sample_time_
+            if sample_time is None
+            else _validate.positive("sample_time", sample_time)
+        )
         if policy_sample_time is None:
             candidates = np.isclose(self.sample_times, run_t, rtol=0, atol=1e-12)
-            i_t = int(np.flatnonzero(candidates)[0]) if candidates.any() else self.sample_time_index(None)
+            i_t = (
+                int(np.flatnonzero(candidates)[0])
+                if candidates.any()
+                else self.sample_time_index(None)
+            )
         else:
             i_t = self.sample_time_index(policy_sample_time)
-        sequence = (np.random.SeedSequence(self.seed).spawn(2)[1] if seed is None
-                    else np.random.SeedSequence(seed))
+        sequence = (
+            np.random.SeedSequence(self.seed).spawn(2)[1]
+            if seed is None
+            else np.random.SeedSequence(seed)
+        )
         rng = _rng.new_state(sequence)
         n_states = len(self.plant.state_names)
         cap = int(np.ceil(self.task.max_time / run_t - 1e-9)) + 1
@@ -291,15 +348,30 @@ class SDQL:
         args = self._problem_args()
         factor = shaping_factor(shaping_code(self.shaping), run_t)
         kernels.greedy_rollouts(
-            *args, self.q_table_[i_t], run_t, factor, form_code(self.shaping_form), self.h,
-            self.task.max_time, rng, *self._sizes(), outcomes, steps, returns,
-            traj_states, traj_actions, traj_len,
+            *args,
+            self.q_table_[i_t],
+            run_t,
+            factor,
+            form_code(self.shaping_form),
+            self.h,
+            self.task.max_time,
+            rng,
+            *self._sizes(),
+            outcomes,
+            steps,
+            returns,
+            traj_states,
+            traj_actions,
+            traj_len,
         )
         successes = np.array([is_success(self.task, int(o)) for o in outcomes], dtype=bool)
-        trajectories = [(traj_states[i, : traj_len[i] + 1].copy(), traj_actions[i, : traj_len[i]].copy())
-                        for i in range(keep)]
-        return Evaluation(run_t, outcomes, successes, steps, returns, trajectories,
-                          tuple(self.plant.state_names))
+        trajectories = [
+            (traj_states[i, : traj_len[i] + 1].copy(), traj_actions[i, : traj_len[i]].copy())
+            for i in range(keep)
+        ]
+        return Evaluation(
+            run_t, outcomes, successes, steps, returns, trajectories, tuple(self.plant.state_names)
+        )
 
     def predict(self, observation: np.ndarray, sample_time: float | None = None) -> int:
         """Greedy action for one observation under the Q slice of ``sample_time``."""
@@ -313,9 +385,13 @@ class SDQL:
         return {
             "plant": _dataclass_to_dict(self.plant),
             "task": _dataclass_to_dict(self.task),
-            "grid": {"low": list(self.grid.low), "high": list(self.grid.high),
-                     "bins": list(self.grid.bins), "k": self.grid.k,
-                     "widths": None if self.grid.widths is None else list(self.grid.widths)},
+            "grid": {
+                "low": list(self.grid.low),
+                "high": list(self.grid.high),
+                "bins": list(self.grid.bins),
+                "k": self.grid.k,
+                "widths": None if self.grid.widths is None else list(self.grid.widths),
+            },
             "sample_times": list(self.sample_times),
             "shaping": self.shaping,
             "shaping_form": self.shaping_form,
@@ -336,8 +412,13 @@ class SDQL:
         return cls(
             plant=_dataclass_from_dict(p.pop("plant")),
             task=_dataclass_from_dict(p.pop("task")),
-            grid=QGrid(tuple(grid["low"]), tuple(grid["high"]), tuple(grid["bins"]), grid["k"],
-                       None if grid["widths"] is None else tuple(grid["widths"])),
+            grid=QGrid(
+                tuple(grid["low"]),
+                tuple(grid["high"]),
+                tuple(grid["bins"]),
+                grid["k"],
+                None if grid["widths"] is None else tuple(grid["widths"]),
+            ),
             **p,
         )
 

@@ -9,7 +9,7 @@ the Gymnasium environments and the supervisor's simulations all call the same co
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -21,8 +21,15 @@ Derivative = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 class Plant(Protocol):
     """A continuous-time plant ``ds/dt = f(s, u; params)``."""
 
-    state_names: ClassVar[tuple[str, ...]] | tuple[str, ...]
-    input_names: ClassVar[tuple[str, ...]]
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state entries, in order."""
+        ...
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the input entries, in order."""
+        ...
 
     @property
     def derivative(self) -> Any:

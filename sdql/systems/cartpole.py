@@ -24,7 +24,8 @@ def cartpole_derivative(state, u, params, out):  # pragma: no cover - compiled
     sin_t = math.sin(theta)
     cos_t = math.cos(theta)
     x_ddot = (
-        u[0] + pole_mass * pole_length * theta_dot * theta_dot * sin_t
+        u[0]
+        + pole_mass * pole_length * theta_dot * theta_dot * sin_t
         - pole_mass * gravity * sin_t * cos_t
     ) / (cart_mass + pole_mass * sin_t * sin_t)
     out[0] = state[1]

@@ -101,8 +101,13 @@ class BalanceTask:
         object.__setattr__(
             self, "forces", tuple(_validate.finite("task.forces", f) for f in self.forces)
         )
-        for name in ("goal_theta_deg", "goal_theta_dot_deg", "fail_theta_deg",
-                     "fail_theta_dot_deg", "max_time"):
+        for name in (
+            "goal_theta_deg",
+            "goal_theta_dot_deg",
+            "fail_theta_deg",
+            "fail_theta_dot_deg",
+            "max_time",
+        ):
             object.__setattr__(self, name, _validate.positive(f"task.{name}", getattr(self, name)))
         for name in ("reward_goal", "reward_fail"):
             object.__setattr__(self, name, _validate.finite(f"task.{name}", getattr(self, name)))
@@ -140,12 +145,16 @@ class BalanceTask:
     def as_array(self) -> np.ndarray:
         rad = math.radians
         head = [
-            rad(self.goal_theta_deg), rad(self.goal_theta_dot_deg),
-            rad(self.fail_theta_deg), rad(self.fail_theta_dot_deg),
-            self.reward_goal, self.reward_fail,
-            rad(self.initial_theta_deg[0]), rad(self.initial_theta_deg[1]),
-            rad(self.initial_theta_dot_deg[0]), rad(self.initial_theta_dot_deg[1]),
+            rad(self.goal_theta_deg),
+            rad(self.goal_theta_dot_deg),
+            rad(self.fail_theta_deg),
+            rad(self.fail_theta_dot_deg),
+            self.reward_goal,
+            self.reward_fail,
+            rad(self.initial_theta_deg[0]),
+            rad(self.initial_theta_deg[1]),
+            rad(self.initial_theta_dot_deg[0]),
+            rad(self.initial_theta_dot_deg[1]),
             float(len(self.forces)),
         ]
         return np.array(head + list(self.forces), dtype=np.float64)
-

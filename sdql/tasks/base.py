@@ -40,8 +40,15 @@ OUTCOME_NAMES = {RUNNING: "running", GOAL: "goal", BOUNDARY: "boundary", TIMEOUT
 class Task(Protocol):
     """What a task dataclass provides."""
 
-    max_time: float
-    success_on_timeout: bool
+    @property
+    def max_time(self) -> float:
+        """Episode time limit in s."""
+        ...
+
+    @property
+    def success_on_timeout(self) -> bool:
+        """Whether reaching the time limit counts as a success."""
+        ...
 
     @property
     def n_actions(self) -> int: ...

@@ -55,12 +55,14 @@ def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
     bx1 = min(max(tp[_GX] + tp[_TOL], x0), x1)
     by0 = min(max(tp[_GY] - tp[_TOL], y0), y1)
     by1 = min(max(tp[_GY] + tp[_TOL], y0), y1)
-    strips = np.array([
-        [x0, bx0, y0, y1],  # left of the box
-        [bx1, x1, y0, y1],  # right of the box
-        [bx0, bx1, y0, by0],  # below the box
-        [bx0, bx1, by1, y1],  # above the box
-    ])
+    strips = np.array(
+        [
+            [x0, bx0, y0, y1],  # left of the box
+            [bx1, x1, y0, y1],  # right of the box
+            [bx0, bx1, y0, by0],  # below the box
+            [bx0, bx1, by1, y1],  # above the box
+        ]
+    )
     areas = (strips[:, 1] - strips[:, 0]) * (strips[:, 3] - strips[:, 2])
     pick = uniforms[0] * areas.sum()
     chosen = 3
@@ -194,8 +196,9 @@ class GoalTask:
             object.__setattr__(self, name, (low, high))
         (x0, x1), (y0, y1) = self.initial_x, self.initial_y
         gx, gy, tol = self.goal[0], self.goal[1], self.goal_tolerance
-        overlap = (max(0.0, min(x1, gx + tol) - max(x0, gx - tol))
-                   * max(0.0, min(y1, gy + tol) - max(y0, gy - tol)))
+        overlap = max(0.0, min(x1, gx + tol) - max(x0, gx - tol)) * max(
+            0.0, min(y1, gy + tol) - max(y0, gy - tol)
+        )
         if (x1 - x0) * (y1 - y0) - overlap <= 0.0:
             raise ValueError(
                 "task.initial_x and task.initial_y must leave starts outside the goal box, "
@@ -210,13 +213,31 @@ class GoalTask:
     def n_uniforms(self) -> int:
         return 4
 
-    def _head(self, psi_index: int, speed_index: int, heading_ref: int, speed_command: float,
-              psi0: tuple[float, float]) -> list[float]:
+    def _head(
+        self,
+        psi_index: int,
+        speed_index: int,
+        heading_ref: int,
+        speed_command: float,
+        psi0: tuple[float, float],
+    ) -> list[float]:
         return [
-            self.goal[0], self.goal[1], self.goal_tolerance, self.arena,
-            self.reward_goal, self.reward_boundary, self.reward_neutral,
-            self.initial_x[0], self.initial_x[1], self.initial_y[0], self.initial_y[1],
-            psi0[0], psi0[1], float(psi_index), float(speed_index), float(heading_ref),
+            self.goal[0],
+            self.goal[1],
+            self.goal_tolerance,
+            self.arena,
+            self.reward_goal,
+            self.reward_boundary,
+            self.reward_neutral,
+            self.initial_x[0],
+            self.initial_x[1],
+            self.initial_y[0],
+            self.initial_y[1],
+            psi0[0],
+            psi0[1],
+            float(psi_index),
+            float(speed_index),
+            float(heading_ref),
             speed_command,
         ]
 
@@ -340,7 +361,10 @@ class HeadingGoalTask(GoalTask):
         return goal_reset, goal_observe, heading_command, goal_evaluate
 
     def as_array(self) -> np.ndarray:
-        psi0 = (math.radians(self.initial_heading_deg[0]), math.radians(self.initial_heading_deg[1]))
+        psi0 = (
+            math.radians(self.initial_heading_deg[0]),
+            math.radians(self.initial_heading_deg[1]),
+        )
         head = self._head(
             self.psi_index,
             self.speed_index,

@@ -1,0 +1,3 @@
+from sdql.cli import main
+
+raise SystemExit(main())

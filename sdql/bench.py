@@ -1,0 +1,107 @@
+"""``sdql bench``: throughput of the compiled SDQL loop on the pendulum.
+
+Every figure is measured in the same process and reported beside its baseline, as a
+ratio; nothing is asserted, because shared machines are noisy. Compilation is done
+by a warm-up call and kept out of the timings.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.systems import CartPoleParams
+
+#: The workload: the dissertation's pendulum SDQL (Table 3.3's config).
+CONFIG = "pendulum-quadratic"
+
+
+def _rk4_only(steps: int) -> float:
+    """RK4 steps per second of the same plant and integrator, with no learning."""
+    plant = CartPoleParams()
+    state = np.array([0.0, 0.0, 0.1, 0.0])
+    u = np.array([0.0])
+    params = plant.as_array()
+    work = work_array(4)
+    advance_inplace(plant.derivative, state, u, params, 10 * DEFAULT_STEP, DEFAULT_STEP, work)
+    began = time.perf_counter()
+    advance_inplace(plant.derivative, state, u, params, steps * DEFAULT_STEP, DEFAULT_STEP, work)
+    return steps / (time.perf_counter() - began)
+
+
+def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Measure and return the benchmark figures (see the module docstring)."""
+    import gymnasium as gym
+
+    from sdql.experiments import config as cfg
+    from sdql.learn.gym_loop import GymSDQL
+
+    episodes = 1_000 if quick else 10_000
+    python_episodes = 100 if quick else 300
+    config = cfg.load(CONFIG)
+
+    warm = cfg.build_learner(config)
+    warm.learn(5)  # compiles the loop for this plant and task
+    learner = cfg.build_learner(config)
+    began = time.perf_counter()
+    learner.learn(episodes)
+    train_s = time.perf_counter() - began
+
+    rk4_only = _rk4_only(2_000_000 if quick else 10_000_000)
+
+    def python_learner() -> GymSDQL:
+        env = gym.make("sdql/CartPole-v0", params=learner.plant, task=learner.task)
+        return GymSDQL(
+            env,
+            learner.grid,
+            sample_times=learner.sample_times,
+            shaping=learner.shaping,
+            shaping_form=learner.shaping_form,
+            alpha=learner.alpha,
+            gamma=learner.gamma,
+            epsilon=learner.epsilon,
+            epsilon_sample_time=learner.epsilon_sample_time,
+            seed=learner.seed,
+        )
+
+    python_learner().learn(2)  # compiles the shared update functions for Python calls
+    python = python_learner()
+    began = time.perf_counter()
+    python.learn(python_episodes)
+    python_s = time.perf_counter() - began
+    python_decisions = int(python.counters_[0])
+    # The first episodes of both runs are alike (same seed and start of the T choice),
+    # so the compiled loop's rate on its first `python_episodes` is the fair comparison.
+    same = cfg.build_learner(config)
+    began = time.perf_counter()
+    same.learn(python_episodes)
+    same_s = time.perf_counter() - began
+
+    compiled_rate = same.decisions_ / same_s
+    python_rate = python_decisions / python_s
+    return {
+        "config": CONFIG,
+        "episodes": episodes,
+        "episodes_per_s": episodes / train_s,
+        "decisions_per_s": learner.decisions_ / train_s,
+        "train_rk4_steps_per_s": learner.rk4_steps_ / train_s,
+        "rk4_only_steps_per_s": rk4_only,
+        "train_to_rk4_only": (learner.rk4_steps_ / train_s) / rk4_only,
+        "rk4_steps_per_decision": learner.rk4_steps_ / learner.decisions_,
+        "train_wall_time_s": train_s,
+        "python_loop_episodes": python_episodes,
+        "python_loop_decisions_per_s": python_rate,
+        "compiled_decisions_per_s_same_episodes": compiled_rate,
+        "python_loop_speedup": compiled_rate / python_rate,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    rows = [(k, v) for k, v in result.items() if v is not None]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(
+        f"{k:<{width}}  {v:,.3f}" if isinstance(v, float) else f"{k:<{width}}  {v}" for k, v in rows
+    )

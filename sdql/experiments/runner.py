@@ -1,0 +1,228 @@
+"""Turn a resolved config into a run folder, with checkpoints that make runs resumable.
+
+A run folder holds ``config.toml`` (fully resolved), ``checkpoint.npz`` (everything
+learned, the generator state and the episode count), ``curves.csv`` and
+``summary.json``. Every file is written atomically, a checkpoint every
+``run.checkpoint_every`` episodes and at the end, so a run killed at any moment and
+resumed with ``resume=True`` ends bit-identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql import _io
+from sdql._version import __version__
+from sdql.experiments import toml_out
+from sdql.experiments.config import ConfigError, build_learner, parse_text, resolve
+from sdql.learn.sdql import FORMAT_VERSION, SDQL, read_checkpoint
+from sdql.tasks.base import OUTCOME_NAMES
+
+CONFIG_FILE = "config.toml"
+CHECKPOINT_FILE = "checkpoint.npz"
+CURVES_FILE = "curves.csv"
+SUMMARY_FILE = "summary.json"
+
+
+def default_out(config: dict[str, Any]) -> Path:
+    """``runs/<name>-seed<seed>``."""
+    return Path("runs") / f"{config['name']}-seed{config['run']['seed']}"
+
+
+def _comparable(config: dict[str, Any]) -> dict[str, Any]:
+    # A resumed run may ask for more episodes; anything else must match the checkpoint.
+    out = json.loads(json.dumps(config))
+    out["learning"].pop("episodes", None)
+    return out
+
+
+def check_out_dir(out: Path, resume: bool) -> None:
+    """Refuse output paths that would lose or mix work, before anything is written."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder path")
+    if resume:
+        if not (out / CHECKPOINT_FILE).is_file():
+            raise ConfigError(f"--resume: {out} has no {CHECKPOINT_FILE} to resume from")
+    elif out.is_dir() and any(out.iterdir()):
+        raise ConfigError(
+            f"--out {out} already holds a run; pass --resume to continue it or choose another folder"
+        )
+
+
+def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
+    """Validate ``out`` and return the learner, restored from its checkpoint on resume."""
+    check_out_dir(out, resume)
+    learner = build_learner(config)
+    if resume:
+        stored_path = out / CONFIG_FILE
+        try:
+            stored = resolve(parse_text(stored_path.read_text("utf-8"), str(stored_path)))
+        except OSError as error:
+            raise ConfigError(f"--resume: cannot read {stored_path} ({error})") from None
+        if _comparable(stored) != _comparable(config):
+            diff = _first_difference(_comparable(stored), _comparable(config))
+            raise ConfigError(
+                f"--resume: the config differs from the checkpoint's at {diff}; "
+                "resume with the same config (only learning.episodes may change)"
+            )
+        arrays, _meta = read_checkpoint(out / CHECKPOINT_FILE)
+        try:
+            learner.set_state_arrays(arrays)
+        except (KeyError, ValueError) as error:
+            raise ConfigError(
+                f"--resume: checkpoint {out / CHECKPOINT_FILE} does not fit ({error})"
+            ) from None
+        if learner.episodes_ > config["learning"]["episodes"]:
+            raise ConfigError(
+                f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
+                f"got {config['learning']['episodes']}"
+            )
+    return learner
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return _first_difference(a.get(key), b.get(key), f"{path}.{key}" if path else key)
+    return f"{path} ({a!r} in the checkpoint, {b!r} now)"
+
+
+def save_checkpoint(learner: SDQL, out: Path) -> None:
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "sdql_version": __version__,
+        "params": learner.get_params(),
+    }
+    _io.atomic_savez(
+        out / CHECKPOINT_FILE, meta=np.array(json.dumps(meta)), **learner.state_arrays()
+    )
+
+
+def curves_csv(learner: SDQL) -> str:
+    c = learner.curves_
+    times = np.asarray(learner.sample_times)[c["sample_time_index"]]
+    buffer = io.StringIO()
+    buffer.write("episode,sample_time,average_reward,steps,outcome\n")
+    for i in range(learner.episodes_):
+        buffer.write(
+            f"{i},{times[i]!r},{c['average_reward'][i]!r},{c['steps'][i]},"
+            f"{OUTCOME_NAMES[int(c['outcome'][i])]}\n"
+        )
+    return buffer.getvalue()
+
+
+class _Progress:
+    """A progress bar on a terminal (episodes/s, current best T); silent otherwise."""
+
+    def __init__(self, total: int, initial: int, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr
+            )
+
+    def update(self, learner: SDQL) -> None:
+        if self.bar is not None:
+            self.bar.update(learner.episodes_ - self.bar.n)
+            self.bar.set_postfix(best_T=f"{learner.best_sample_time_:g}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def train(
+    config: dict[str, Any],
+    out: Path,
+    resume: bool = False,
+    progress: bool | None = None,
+    evaluate: bool = True,
+) -> dict[str, Any]:
+    """Train a resolved config into ``out`` and return its summary."""
+    learner = prepare(config, out, resume)
+    out.mkdir(parents=True, exist_ok=True)
+    _io.atomic_write_text(out / CONFIG_FILE, toml_out.dumps(config))
+    total = config["learning"]["episodes"]
+    every = config["run"]["checkpoint_every"]
+    bar = _Progress(total, learner.episodes_, sys.stderr.isatty() if progress is None else progress)
+    try:
+        while learner.episodes_ < total:
+            # Checkpoints fall on multiples of checkpoint_every, whatever the resume point.
+            upto = min((learner.episodes_ // every + 1) * every, total)
+            learner.learn(upto - learner.episodes_, callback=bar.update, chunk=min(every, 200))
+            save_checkpoint(learner, out)
+    finally:
+        bar.close()
+    if not (out / CHECKPOINT_FILE).exists():  # zero episodes left to run
+        save_checkpoint(learner, out)
+    _io.atomic_write_text(out / CURVES_FILE, curves_csv(learner))
+    summary = summarize(learner, config)
+    if evaluate:
+        summary["evaluation"] = evaluate_learner(learner, config)
+    _io.atomic_write_json(out / SUMMARY_FILE, summary)
+    return summary
+
+
+def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "format_version": FORMAT_VERSION,
+        "sdql_version": __version__,
+        "name": config["name"],
+        "seed": config["run"]["seed"],
+        "best_sample_time": learner.best_sample_time_,
+        "sample_time_values": {
+            f"{t:g}": float(v)
+            for t, v in zip(learner.sample_times, learner.v_sample_time_, strict=True)
+        },
+        "sample_time_visits": {
+            f"{t:g}": int(v)
+            for t, v in zip(learner.sample_times, learner.sample_time_visits_, strict=True)
+        },
+        "episodes": learner.episodes_,
+        "decisions": learner.decisions_,
+        "rk4_steps": learner.rk4_steps_,
+        "wall_time_s": learner.wall_time_s_,
+    }
+
+
+def evaluate_learner(
+    learner: SDQL,
+    config: dict[str, Any],
+    episodes: int | None = None,
+    sample_times: list[float] | None = None,
+) -> dict[str, Any]:
+    """Monte Carlo evaluation at the best T and at each configured extra T."""
+    n = episodes or config["evaluation"]["episodes"]
+    extra = config["evaluation"]["sample_times"] if sample_times is None else sample_times
+    best = learner.evaluate(n).to_dict()
+    result: dict[str, Any] = {"best": best}
+    if extra:
+        result["by_sample_time"] = {
+            f"{t:g}": learner.evaluate(n, sample_time=t).to_dict() for t in extra
+        }
+    return result
+
+
+def load_run(run_dir: Path) -> tuple[SDQL, dict[str, Any]]:
+    """The learner and resolved config of a run folder."""
+    if not run_dir.is_dir():
+        raise ConfigError(f"run folder {run_dir} does not exist")
+    config_path = run_dir / CONFIG_FILE
+    if not config_path.is_file():
+        raise ConfigError(f"{run_dir} is not a run folder: {CONFIG_FILE} is missing")
+    config = resolve(parse_text(config_path.read_text("utf-8"), str(config_path)))
+    learner = build_learner(config)
+    if not (run_dir / CHECKPOINT_FILE).is_file():
+        raise ConfigError(f"{run_dir} has no {CHECKPOINT_FILE}")
+    arrays, _ = read_checkpoint(run_dir / CHECKPOINT_FILE)
+    learner.set_state_arrays(arrays)
+    return learner, config
