@@ -1,7 +1,8 @@
 """Fixed-step RK4 and the sampled-data hold (Eq. 2.10–2.15).
 
 A sampled-data controller holds its input for one sample time T. :func:`advance`
-integrates the plant over exactly T with equal RK4 steps no longer than h:
+integrates the plant over exactly T with equal RK4 steps no longer than h
+(to a relative 1e-9, the slack that keeps float round-off from adding a step):
 ``n = ceil(T/h)`` steps of ``T/n``. A T shorter than h is one step of T, and a T that
 is not a multiple of h is split into equal steps that sum to T, so the simulated time
 never drifts from the sample clock.
@@ -122,8 +123,12 @@ def advance(
     """
     _validate.positive("sample_time", sample_time)
     _validate.positive("h", h)
-    x = np.array(state, dtype=np.float64, copy=True).reshape(-1)
-    u = np.atleast_1d(np.asarray(action, dtype=np.float64))
+    x = np.array(state, dtype=np.float64, copy=True)
+    u = np.atleast_1d(np.array(action, dtype=np.float64))
+    if x.ndim != 1 or u.ndim != 1:
+        raise ValueError(
+            f"state and action must be one-dimensional, got shapes {x.shape} and {u.shape}"
+        )
     expected = len(plant.state_names)
     if x.shape[0] != expected:
         raise ValueError(

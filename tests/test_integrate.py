@@ -97,9 +97,9 @@ def test_advance_inplace_takes_the_planned_steps(sample_time, n_expected):
 
 @pytest.mark.parametrize("bad", [0, 0.0, -0.01, math.nan, math.inf, -math.inf, None, "0.1", True])
 def test_step_plan_rejects_bad_sample_time_and_h(bad):
-    with pytest.raises(ValueError, match="^sample_time "):
+    with pytest.raises(ValueError, match=r"^sample_time "):
         step_plan(bad, H)
-    with pytest.raises(ValueError, match="^h "):
+    with pytest.raises(ValueError, match=r"^h "):
         step_plan(0.1, bad)
 
 
@@ -183,13 +183,13 @@ def test_advance_accepts_scalar_action_for_single_input_plants():
 @pytest.mark.parametrize("delta", [-1, 1])
 def test_advance_rejects_wrong_state_size(plant, delta):
     n_x, n_u = len(plant.state_names), len(plant.input_names)
-    with pytest.raises(ValueError, match="^state must have"):
+    with pytest.raises(ValueError, match=r"^state must have"):
         advance(plant, np.zeros(n_x + delta), np.zeros(n_u), 0.1)
 
 
 @pytest.mark.parametrize("plant", PLANTS)
 def test_advance_rejects_empty_state(plant):
-    with pytest.raises(ValueError, match="^state must have"):
+    with pytest.raises(ValueError, match=r"^state must have"):
         advance(plant, [], np.zeros(len(plant.input_names)), 0.1)
 
 
@@ -199,14 +199,14 @@ def test_advance_rejects_wrong_action_size(plant, delta):
     n_x, n_u = len(plant.state_names), len(plant.input_names)
     if n_u + delta < 0:
         pytest.skip("no negative sizes")
-    with pytest.raises(ValueError, match="^action must have"):
+    with pytest.raises(ValueError, match=r"^action must have"):
         advance(plant, np.zeros(n_x), np.zeros(n_u + delta), 0.1)
 
 
 @pytest.mark.parametrize("bad", [0, 0.0, -0.1, math.nan, math.inf, -math.inf, None, "0.1", True])
 def test_advance_rejects_bad_sample_time_and_h(bad):
     plant = PlanarRobotParams()
-    with pytest.raises(ValueError, match="^sample_time "):
+    with pytest.raises(ValueError, match=r"^sample_time "):
         advance(plant, [0.0, 0.0], [1.0, 1.0], bad)
-    with pytest.raises(ValueError, match="^h "):
+    with pytest.raises(ValueError, match=r"^h "):
         advance(plant, [0.0, 0.0], [1.0, 1.0], 0.1, h=bad)

@@ -313,9 +313,7 @@ def test_first_order_heading_closed_form(plant):
 )
 @pytest.mark.parametrize("tau_speed", [0.4, 1.0])
 def test_speed_closed_form_with_clipped_command(heading_order, v0, v_command, held, tau_speed):
-    plant = SpeedHeadingRobotParams(
-        max_speed=2.0, tau_speed=tau_speed, heading_order=heading_order
-    )
+    plant = SpeedHeadingRobotParams(max_speed=2.0, tau_speed=tau_speed, heading_order=heading_order)
     state = np.zeros(len(plant.state_names))
     state[2] = v0
     traj = _run(plant, state, np.array([v_command, 0.5]), 60, 0.1)
@@ -417,13 +415,14 @@ for _cls in (HeadingRobotParams, SpeedHeadingRobotParams):
     ids=[f"{c.__name__}-{e}-{n}" for c, e, n in POSITIVE_PARAMETERS],
 )
 def test_non_positive_parameter_is_rejected(cls, extra, name, value):
-    with pytest.raises(ValueError, match=f"^{name} "):
+    with pytest.raises(ValueError, match=rf"^{name} "):
         cls(**extra, **{name: value})
 
 
+@pytest.mark.parametrize("value", [3, 3.0, np.int64(3), np.float32(3.0)], ids=repr)
 @pytest.mark.parametrize(("cls", "extra", "name"), POSITIVE_PARAMETERS)
-def test_valid_parameter_is_kept_as_float(cls, extra, name):
-    plant = cls(**extra, **{name: 3})
+def test_valid_parameter_is_kept_as_float(cls, extra, name, value):
+    plant = cls(**extra, **{name: value})
     assert getattr(plant, name) == 3.0
     assert type(getattr(plant, name)) is float
 
@@ -432,7 +431,7 @@ def test_valid_parameter_is_kept_as_float(cls, extra, name):
 @pytest.mark.parametrize("heading_order", [1, 2])
 @pytest.mark.parametrize("zeta", [-1e-9, -0.5, math.nan, math.inf, "0.8", None])
 def test_bad_damping_ratio_is_rejected(cls, heading_order, zeta):
-    with pytest.raises(ValueError, match="^zeta_heading "):
+    with pytest.raises(ValueError, match=r"^zeta_heading "):
         cls(heading_order=heading_order, zeta_heading=zeta)
 
 
@@ -447,7 +446,7 @@ def test_zero_damping_is_allowed(cls):
 @pytest.mark.parametrize("cls", [HeadingRobotParams, SpeedHeadingRobotParams])
 @pytest.mark.parametrize("order", [3, 0, -1, 1.5, "1", "2", True, False, None])
 def test_bad_heading_order_is_rejected(cls, order):
-    with pytest.raises(ValueError, match="^heading_order "):
+    with pytest.raises(ValueError, match=r"^heading_order "):
         cls(heading_order=order)
 
 

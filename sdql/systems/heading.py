@@ -6,6 +6,7 @@ here once and the two robot modules only add how the robot translates.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from sdql import _validate
@@ -33,7 +34,9 @@ def validate_heading(
     All three dynamic parameters are checked whatever the order, so a config that
     switches ``heading_order`` later never carries a silently invalid value.
     """
-    order = _validate.one_of("heading_order", heading_order, HEADING_ORDERS)
+    if not isinstance(heading_order, int | np.integer) or isinstance(heading_order, bool):
+        raise ValueError(f"heading_order must be one of 1, 2, got {heading_order!r}")
+    order = _validate.one_of("heading_order", int(heading_order), HEADING_ORDERS)
     return (
         int(order),
         _validate.positive("tau_heading", tau_heading),
