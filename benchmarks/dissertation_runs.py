@@ -48,7 +48,7 @@ def pendulum_balance(learner) -> dict:
     ev = probe.evaluate(1, keep=1)
     states = ev.trajectories[0][0]
     theta = np.degrees(states[:, 2])
-    last_s = int(round(1.0 / ev.sample_time))
+    last_s = round(1.0 / ev.sample_time)
     return {"sample_time": ev.sample_time, "survived_10s": bool(ev.success_rate == 1.0),
             "final_theta_deg": float(theta[-1]),
             "max_abs_theta_last_1s_deg": float(np.abs(theta[-last_s:]).max())}

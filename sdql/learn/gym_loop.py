@@ -133,8 +133,8 @@ class GymSDQL:
         stream, later resets pass ``seed=None`` and continue the environment's stream.
     inner_dt : float or None
         The wrapped environment's own step in s, for environments that are not a
-        :class:`~sdql.envs.SampledDataEnv`; ``None`` reads ``env.unwrapped.dt`` or
-        ``env.unwrapped.tau``.
+        :class:`~sdql.envs.SampledDataEnv` (checked, then ignored, for one); ``None``
+        reads ``env.unwrapped.dt`` or ``env.unwrapped.tau``.
     memory_budget : int
         Largest Q table allowed, in bytes.
 
@@ -192,10 +192,14 @@ class GymSDQL:
         env = self.env
         action_space = getattr(env, "action_space", None)
         if not isinstance(action_space, gym.spaces.Discrete):
-            raise ValueError(f"env.action_space must be gymnasium.spaces.Discrete, got {action_space!r}")
+            raise ValueError(
+                f"env.action_space must be gymnasium.spaces.Discrete, got {action_space!r}"
+            )
         obs_space = getattr(env, "observation_space", None)
         if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-            raise ValueError(f"env.observation_space must be a 1-D gymnasium.spaces.Box, got {obs_space!r}")
+            raise ValueError(
+                f"env.observation_space must be a 1-D gymnasium.spaces.Box, got {obs_space!r}"
+            )
         self._sampled_data = isinstance(env.unwrapped, SampledDataEnv)
         self._n_actions = int(action_space.n)
         self._action_start = int(action_space.start)
@@ -209,11 +213,23 @@ class GymSDQL:
             self._n_uniforms = 0
         # The sample times, shaping, step sizes, grid dimensions and memory budget get
         # SDQL's own checks (and messages), applied to this learner's settings.
-        SDQL._validate(cast(SDQL, _ValidationView(
-            self.sample_times, self.shaping, self.shaping_form, self.alpha, self.gamma,
-            self.alpha_sample_time, DEFAULT_STEP, self.grid,
-            _TaskView(n_obs, self._n_actions, obs_names), self.memory_budget,
-        )))
+        SDQL._validate(
+            cast(
+                SDQL,
+                _ValidationView(
+                    self.sample_times,
+                    self.shaping,
+                    self.shaping_form,
+                    self.alpha,
+                    self.gamma,
+                    self.alpha_sample_time,
+                    DEFAULT_STEP,
+                    self.grid,
+                    _TaskView(n_obs, self._n_actions, obs_names),
+                    self.memory_budget,
+                ),
+            )
+        )
         if self.inner_dt is not None:
             _validate.positive("inner_dt", self.inner_dt)
         if self._sampled_data:
@@ -291,16 +307,19 @@ class GymSDQL:
         Returns ``(steps, total shaped reward, outcome, success, environment steps)``.
         """
         grid = self.grid
-        low, spacing, sigma, bins, strides = self._grid_arrays
+        lookup = grid.arrays()  # low, spacing, sigma, bins, strides
         k = grid.k
         n_actions = self._n_actions
         ndim = grid.ndim
         idx = np.zeros(k, dtype=np.int64)
         idx_next = np.zeros(k, dtype=np.int64)
-        dist = np.zeros(k)
-        pos = np.zeros(ndim)
-        nearest = np.zeros(ndim, dtype=np.int64)
-        odo = np.zeros(ndim, dtype=np.int64)
+        # dist, pos, nearest, odo: the lookup's scratch arrays.
+        scratch = (
+            np.zeros(k),
+            np.zeros(ndim),
+            np.zeros(ndim, dtype=np.int64),
+            np.zeros(ndim, dtype=np.int64),
+        )
         q_now = np.zeros(n_actions)
         q_next = np.zeros(n_actions)
         factor = shaping_factor(shaping_code(self.shaping), sample_time)
@@ -317,8 +336,7 @@ class GymSDQL:
         if self._n_uniforms:
             _rng.fill_uniform(rng, np.empty(self._n_uniforms))
         obs, info = self._runner.reset(seed=seed, options=options)
-        neighbours(self._as_obs(obs), low, spacing, sigma, bins, strides, k, idx, dist, pos,
-                   nearest, odo)
+        neighbours(self._as_obs(obs), *lookup, k, idx, *scratch)
 
         steps = 0
         env_steps = 0
@@ -337,13 +355,12 @@ class GymSDQL:
             env_steps += int(info.get("inner_steps", 1))
             reward = shaped_reward(float(r_c), factor, form)
             total += reward
-            neighbours(self._as_obs(obs), low, spacing, sigma, bins, strides, k, idx_next, dist,
-                       pos, nearest, odo)
+            neighbours(self._as_obs(obs), *lookup, k, idx_next, *scratch)
             if learn:
                 target = reward
                 if not terminated:  # a truncation (timeout) bootstraps, a termination not
                     estimate(q_slice, idx_next, k, n_actions, q_next)
-                    target += gamma * np.max(q_next)
+                    target += gamma * q_next.max()
                 kernels.td_update(q_slice, idx, k, action, alpha * (target - q_now[action]))
             idx, idx_next = idx_next, idx
         if trajectory is not None:
@@ -367,22 +384,15 @@ class GymSDQL:
             return np.array(base.state, dtype=np.float64)
         return np.array(obs, dtype=np.float64)
 
-    @property
-    def _grid_arrays(self) -> tuple[np.ndarray, ...]:
-        cached = getattr(self, "_grid_cache", None)
-        if cached is None or cached[0] is not self.grid:
-            cached = (self.grid, self.grid.arrays())
-            self._grid_cache = cached
-        return cast(tuple[np.ndarray, ...], cached[1])
-
     # --------------------------------------------------------------- learning
     @property
     def episodes_(self) -> int:
         """Episodes learned so far."""
         return int(self.curves_["steps"].shape[0])
 
-    def learn(self, episodes: int, callback: GymCallback | None = None,
-              chunk: int = 250) -> GymSDQL:
+    def learn(
+        self, episodes: int, callback: GymCallback | None = None, chunk: int = 250
+    ) -> GymSDQL:
         """Run ``episodes`` more episodes of Alg. 3.1, calling ``callback(self)`` every ``chunk``.
 
         Per episode, as :func:`kernels.train_episodes`: T by ε-greedy on V_T (only with
@@ -407,13 +417,22 @@ class GymSDQL:
             for episode in range(start, stop):
                 eps_a = self.epsilon(episode)
                 eps_t = self.epsilon_sample_time(episode)
-                i_t = (int(kernels.epsilon_greedy(self.v_sample_time_, n_t, eps_t, rng))
-                       if n_t > 1 else 0)
+                i_t = (
+                    int(kernels.epsilon_greedy(self.v_sample_time_, n_t, eps_t, rng))
+                    if n_t > 1
+                    else 0
+                )
                 sample_time = self.sample_times[i_t]
                 options = self._reset_options(sample_time, f"sdql.sample_times[{i_t}]")
                 seed, self._env_seed = self._env_seed, None
                 steps, total, outcome, _, env_steps = self._episode(
-                    self.q_table_[i_t], sample_time, options, seed, eps_a, True, rng,
+                    self.q_table_[i_t],
+                    sample_time,
+                    options,
+                    seed,
+                    eps_a,
+                    True,
+                    rng,
                 )
                 average = total / steps
                 self.v_sample_time_[i_t] += alpha_t * (average - self.v_sample_time_[i_t])
@@ -489,17 +508,26 @@ class GymSDQL:
         """
         _validate.positive_int("episodes", episodes)
         _validate.positive_int("keep", keep, minimum=0)
-        run_t = (self.best_sample_time_ if sample_time is None
-                 else _validate.positive("sample_time", sample_time))
+        run_t = (
+            self.best_sample_time_
+            if sample_time is None
+            else _validate.positive("sample_time", sample_time)
+        )
         if policy_sample_time is None:
             candidates = np.isclose(self.sample_times, run_t, rtol=0, atol=1e-12)
-            i_t = (int(np.flatnonzero(candidates)[0]) if candidates.any()
-                   else self.sample_time_index(None))
+            i_t = (
+                int(np.flatnonzero(candidates)[0])
+                if candidates.any()
+                else self.sample_time_index(None)
+            )
         else:
             i_t = self.sample_time_index(policy_sample_time)
         options = self._reset_options(run_t, "sample_time")
-        sequence = (np.random.SeedSequence(self.seed).spawn(2)[_EVAL_STREAM] if seed is None
-                    else np.random.SeedSequence(seed))
+        sequence = (
+            np.random.SeedSequence(self.seed).spawn(2)[_EVAL_STREAM]
+            if seed is None
+            else np.random.SeedSequence(seed)
+        )
         rng = _rng.new_state(sequence)
         env_seed: int | None = _seed_int(sequence)
         keep = min(keep, episodes)
@@ -515,7 +543,15 @@ class GymSDQL:
                 states: list[np.ndarray] | None = [] if i < keep else None
                 acts: list[int] | None = [] if i < keep else None
                 n, total, outcome, success, _ = self._episode(
-                    self.q_table_[i_t], run_t, options, env_seed, 0.0, False, rng, states, acts,
+                    self.q_table_[i_t],
+                    run_t,
+                    options,
+                    env_seed,
+                    0.0,
+                    False,
+                    rng,
+                    states,
+                    acts,
                 )
                 env_seed = None
                 outcomes[i], successes[i], steps[i], returns[i] = outcome, success, n, total
@@ -535,4 +571,3 @@ class GymSDQL:
         q_slice = self.q_table_[self.sample_time_index(sample_time)]
         idx = self.grid.lookup(self._as_obs(observation))
         return self._action_start + int(np.argmax(q_slice[idx].mean(axis=0)))
-

@@ -88,7 +88,7 @@ def td_update(q_slice, idx, k, action, step):  # pragma: no cover - compiled
         q_slice[idx[j], action] += step
 
 
-@njit(cache=True)
+@njit  # no cache: numba cannot cache functions that take functions
 def run_episode(
     derivative,
     params,
@@ -188,7 +188,7 @@ def run_episode(
     return steps, total, status, rk4_steps
 
 
-@njit(cache=True)
+@njit  # no cache: numba cannot cache functions that take functions
 def train_episodes(
     derivative,
     params,
@@ -285,7 +285,7 @@ def train_episodes(
         counters[1] += rk4
 
 
-@njit(cache=True)
+@njit  # no cache: numba cannot cache functions that take functions
 def greedy_rollouts(
     derivative,
     params,

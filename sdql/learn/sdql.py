@@ -170,6 +170,7 @@ class SDQL:
             "outcome": np.zeros(0, dtype=np.int64),
         }
         self.wall_time_s_ = 0.0
+        self._episodes_done = 0
 
     def hyper_array(self) -> np.ndarray:
         hp = np.zeros(kernels.HP_SIZE)
@@ -217,8 +218,8 @@ class SDQL:
     # --------------------------------------------------------------- learning
     @property
     def episodes_(self) -> int:
-        """Episodes learned so far."""
-        return int(self.curves_["steps"].shape[0])
+        """Episodes learned so far (also inside a :meth:`learn` callback)."""
+        return self._episodes_done
 
     def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> SDQL:
         """Run ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
@@ -260,10 +261,12 @@ class SDQL:
             )
             self.wall_time_s_ += time.perf_counter() - began
             done = upto
+            self._episodes_done = done
             if callback is not None and callback(self) is False:
-                for name in curves:
-                    curves[name] = curves[name][:done]
                 break
+        # The curves were grown to the requested length; keep the episodes actually run.
+        for name in curves:
+            curves[name] = curves[name][:done]
         return self
 
     @property
@@ -449,6 +452,7 @@ class SDQL:
         self.counters_ = np.array(arrays["counters"], dtype=np.int64)
         self.wall_time_s_ = float(arrays["wall_time_s"])
         self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
+        self._episodes_done = int(self.curves_["steps"].shape[0])
 
     def save(self, path: str | Path) -> None:
         """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""
