@@ -6,4 +6,4 @@ from sdql.learn.qtable import QGrid
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
 
-__all__ = ["SDQL", "EpsilonSchedule", "GymSDQL", "Evaluation", "QGrid", "wilson_interval"]
+__all__ = ["SDQL", "EpsilonSchedule", "Evaluation", "GymSDQL", "QGrid", "wilson_interval"]
