@@ -105,7 +105,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from sdql.experiments import runner
 
     learner, config = runner.load_run(args.run_dir)
-    episodes = args.episodes or config["evaluation"]["episodes"]
+    episodes = config["evaluation"]["episodes"] if args.episodes is None else args.episodes
     _validate.positive_int("--episodes", episodes)
     if args.sample_time is not None:
         _validate.positive("--sample-time", args.sample_time)

@@ -60,6 +60,10 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
     check_out_dir(out, resume)
     learner = build_learner(config)
     if resume:
+        # A kill inside an atomic write can leave its temporary file; the target is intact.
+        for stale in out.glob(".*.tmp"):
+            stale.unlink(missing_ok=True)
+    if resume:
         stored_path = out / CONFIG_FILE
         try:
             stored = resolve(parse_text(stored_path.read_text("utf-8"), str(stored_path)))
@@ -112,7 +116,7 @@ def curves_csv(learner: SDQL) -> str:
     buffer.write("episode,sample_time,average_reward,steps,outcome\n")
     for i in range(learner.episodes_):
         buffer.write(
-            f"{i},{times[i]!r},{c['average_reward'][i]!r},{c['steps'][i]},"
+            f"{i},{float(times[i])!r},{float(c['average_reward'][i])!r},{c['steps'][i]},"
             f"{OUTCOME_NAMES[int(c['outcome'][i])]}\n"
         )
     return buffer.getvalue()

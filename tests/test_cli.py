@@ -1,0 +1,624 @@
+"""The ``sdql`` command: help, listing, training, evaluation, bad input, kill and resume.
+
+Most tests call :func:`sdql.cli.main` in-process (it returns the exit status); the
+kill-and-resume tests run real ``python -m sdql train`` processes and SIGKILL them.
+Every user mistake must exit 2 with one ``sdql: error:`` line naming the key, and
+write nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdql import __version__
+from sdql.cli import main
+from sdql.experiments import config as cfg
+from sdql.tasks import OUTCOME_NAMES
+
+pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaExperimentalFeatureWarning")
+
+NAMES = [
+    "planar-robot-coarse",
+    "planar-robot-fine",
+    "pendulum-constant",
+    "pendulum-quadratic",
+    "robot-sdql",
+    "robot-qlearning-0.05",
+    "reward-shaping-study",
+]
+COARSE = "planar-robot-coarse"
+RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}
+
+
+def shipped_text(name: str) -> str:
+    return (resources.files("sdql.experiments") / "configs" / f"{name}.toml").read_text("utf-8")
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones included) with its bytes."""
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
+
+
+def run_main(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def checkpoint_arrays(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {name: data[name] for name in data.files}
+
+
+# ------------------------------------------------------------ information
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: sdql")
+    for command in ("train", "evaluate", "list", "config", "bench"):
+        assert command in out
+
+
+def test_train_help(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    for option in ("--episodes", "--seed", "--out", "--set", "--resume", "--no-eval"):
+        assert option in out
+
+
+def test_no_command_prints_help(capsys):
+    assert main([]) == 0
+    assert capsys.readouterr().out.startswith("usage: sdql")
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"sdql {__version__}"
+
+
+def test_version_as_a_module():
+    result = subprocess.run(
+        [sys.executable, "-m", "sdql", "--version"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 0
+    assert result.stdout.strip() == f"sdql {__version__}"
+
+
+def test_list_names_every_shipped_config(capsys):
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert sorted(line.split()[0] for line in lines) == sorted(NAMES)
+    for line in lines:
+        name = line.split()[0]
+        description = tomllib.loads(shipped_text(name))["description"]
+        assert line.endswith(description)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_config_show_prints_the_file(capsys, name):
+    assert main(["config", "show", name]) == 0
+    out = capsys.readouterr().out
+    assert tomllib.loads(out) == tomllib.loads(shipped_text(name))
+    cfg.resolve(tomllib.loads(out))  # and it is a valid config
+
+
+def test_config_show_unknown_name(capsys):
+    assert main(["config", "show", "no-such-config"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sdql: error:")
+    assert "no-such-config" in err
+
+
+# ---------------------------------------------------------------- training
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> tuple[Path, str]:
+    """``sdql train planar-robot-coarse --episodes 300`` into a fresh folder."""
+    out = tmp_path_factory.mktemp("run") / "coarse"
+    code, stdout, stderr = run_main(["train", COARSE, "--episodes", "300", "--out", str(out)])
+    assert code == 0, stderr
+    return out, stdout
+
+
+def test_train_writes_the_run_folder(trained_run):
+    out, stdout = trained_run
+    assert {p.name for p in out.iterdir()} == RUN_FILES  # and no temporary file
+    assert stdout.splitlines()[0].startswith(f"{COARSE}: 300 episodes, best T = 0.05 s")
+    assert stdout.splitlines()[1] == f"run folder: {out}"
+    # config.toml is the resolved config: it resolves to itself.
+    written = cfg.resolve(tomllib.loads((out / "config.toml").read_text("utf-8")))
+    assert written == cfg.load(COARSE, ["learning.episodes=300"])
+    assert written["learning"]["episodes"] == 300
+
+
+def test_train_writes_curves(trained_run):
+    out, _ = trained_run
+    lines = (out / "curves.csv").read_text("utf-8").splitlines()
+    assert lines[0] == "episode,sample_time,average_reward,steps,outcome"
+    assert len(lines) == 301
+    rows = list(csv.reader(lines[1:]))
+    assert [int(r[0]) for r in rows] == list(range(300))
+    assert all(len(r) == 5 for r in rows)
+    assert all(int(r[3]) >= 1 for r in rows)
+    assert {r[4] for r in rows} <= set(OUTCOME_NAMES.values()) - {"running"}
+
+
+def test_curves_are_numbers(trained_run):
+    out, _ = trained_run
+    rows = list(csv.DictReader(io.StringIO((out / "curves.csv").read_text("utf-8"))))
+    arrays = checkpoint_arrays(out / "checkpoint.npz")
+    assert [float(r["sample_time"]) for r in rows] == [0.05] * 300
+    assert [float(r["average_reward"]) for r in rows] == arrays["curve_average_reward"].tolist()
+
+
+def test_train_writes_summary(trained_run):
+    out, _ = trained_run
+    summary = json.loads((out / "summary.json").read_text("utf-8"))
+    for key in (
+        "best_sample_time",
+        "sample_time_values",
+        "episodes",
+        "decisions",
+        "rk4_steps",
+        "wall_time_s",
+        "evaluation",
+    ):
+        assert key in summary, key
+    arrays = checkpoint_arrays(out / "checkpoint.npz")
+    assert summary["episodes"] == 300
+    assert summary["best_sample_time"] == 0.05
+    assert list(summary["sample_time_values"]) == ["0.05"]
+    assert summary["sample_time_values"]["0.05"] == float(arrays["v_sample_time"][0])
+    assert summary["decisions"] == int(arrays["curve_steps"].sum())
+    assert summary["rk4_steps"] == 5 * summary["decisions"]  # T = 0.05 s in RK4 steps of 0.01 s
+    assert summary["wall_time_s"] > 0
+    best = summary["evaluation"]["best"]
+    assert best["episodes"] == 200 and best["sample_time"] == 0.05
+    assert 0.0 <= best["success_ci95"][0] <= best["success_rate"] <= best["success_ci95"][1]
+    assert sum(best["outcomes"].values()) == 200
+
+
+def test_checkpoint_holds_the_learner(trained_run):
+    out, _ = trained_run
+    arrays = checkpoint_arrays(out / "checkpoint.npz")
+    meta = json.loads(str(arrays["meta"]))
+    assert meta["format_version"] == 1 and meta["sdql_version"] == __version__
+    assert arrays["q_table"].shape == (1, 25, 5)
+    assert arrays["rng_state"].dtype == np.uint64 and arrays["rng_state"].shape == (4,)
+    for name in ("sample_time_index", "average_reward", "steps", "outcome"):
+        assert arrays[f"curve_{name}"].shape == (300,)
+
+
+def test_evaluate_json(trained_run, capsys):
+    out, _ = trained_run
+    assert main(["evaluate", str(out), "--json", "--episodes", "50"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert 0.0 <= result["success_rate"] <= 1.0
+    assert result["episodes"] == 50 and result["sample_time"] == 0.05
+    assert sum(result["outcomes"].values()) == 50
+    # Evaluation does not depend on the call: the same seed, the same rollouts.
+    assert main(["evaluate", str(out), "--json", "--episodes", "50"]) == 0
+    assert json.loads(capsys.readouterr().out) == result
+
+
+def test_evaluate_at_another_sample_time(trained_run, capsys):
+    out, _ = trained_run
+    before = snapshot(out)
+    assert main(["evaluate", str(out), "--sample-time", "0.08", "--episodes", "40"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("T = 0.08 s: success ")
+    assert "over 40 rollouts" in text
+    assert main(["evaluate", str(out), "--sample-time", "0.08", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["sample_time"] == 0.08 and result["episodes"] == 200
+    assert snapshot(out) == before  # evaluating writes nothing
+
+
+# --------------------------------------------------------------- bad input
+def edited(old: str, new: str) -> str:
+    text = shipped_text(COARSE)
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+BAD_FILES = {
+    "malformed": ('name = "x"\n[system\nkind = 1\n', "not valid TOML"),
+    "unknown-section": (shipped_text(COARSE) + "\n[bogus]\nvalue = 1\n", "bogus"),
+    "unknown-learning-key": (edited("alpha = 0.1", "alpha = 0.1\nbogus = 3"), "learning.bogus"),
+    "alpha-string": (edited("alpha = 0.1", 'alpha = "x"'), "learning.alpha"),
+    "alpha-zero": (edited("alpha = 0.1", "alpha = 0"), "learning.alpha"),
+    "alpha-above-one": (edited("alpha = 0.1", "alpha = 1.5"), "learning.alpha"),
+    "gamma-one": (edited("gamma = 0.99", "gamma = 1"), "learning.gamma"),
+    "epsilon-two": (edited("epsilon = 0.1", "epsilon = 2"), "learning.epsilon"),
+    "no-sample-times": (edited("sample_times = [0.05]", "sample_times = []"), "sdql.sample_times"),
+    "negative-sample-time": (
+        edited("sample_times = [0.05]", "sample_times = [0.05, -0.1]"),
+        "sdql.sample_times[1]",
+    ),
+    "one-bin": (edited("bins = [5, 5]", "bins = [1, 5]"), "learning.grid.bins[0]"),
+    "over-memory-budget": (edited("bins = [5, 5]", "bins = [30000, 30000]"), "learning.grid"),
+    "zero-episodes": (edited("episodes = 3000", "episodes = 0"), "learning.episodes"),
+}
+
+BAD_ARGS = {
+    "unknown-experiment": (["train", "no-such-experiment"], "no-such-experiment"),
+    "episodes-zero": (["train", COARSE, "--episodes", "0"], "learning.episodes"),
+    "set-alpha-zero": (["train", COARSE, "--set", "learning.alpha=0"], "learning.alpha"),
+    "set-alpha-nan": (["train", COARSE, "--set", "learning.alpha=nan"], "learning.alpha"),
+    "set-alpha-string": (["train", COARSE, "--set", "learning.alpha=x"], "learning.alpha"),
+    "set-gamma-one": (["train", COARSE, "--set", "learning.gamma=1.0"], "learning.gamma"),
+    "set-no-equals": (["train", COARSE, "--set", "learning.alpha"], "--set"),
+    "set-unknown-section": (["train", COARSE, "--set", "bogus.key=1"], "bogus"),
+    "set-sample-times-empty": (
+        ["train", COARSE, "--set", "sdql.sample_times=[]"],
+        "sdql.sample_times",
+    ),
+    "set-budget": (
+        ["train", COARSE, "--set", "learning.memory_budget_mb=0"],
+        "learning.memory_budget_mb",
+    ),
+    "set-tiny-budget": (
+        [
+            "train",
+            COARSE,
+            "--set",
+            "learning.grid.bins=[400, 400]",
+            "--set",
+            "learning.memory_budget_mb=1",
+        ],
+        "learning.grid",
+    ),
+    "set-bad-shaping": (["train", COARSE, "--set", "sdql.shaping=sextic"], "sdql.shaping"),
+    "missing-file": (["train", "no/such/file.toml"], "no/such/file.toml"),
+}
+
+
+def assert_one_error_line(code: int, out: str, err: str, key: str) -> None:
+    assert code == 2, (out, err)
+    assert out == ""
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("sdql: error:"), err
+    assert key in lines[0], err
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_config_file(tmp_path, case):
+    text, key = BAD_FILES[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text(text, "utf-8")
+    out = tmp_path / "out"
+    code, stdout, stderr = run_main(["train", str(path), "--out", str(out)])
+    assert_one_error_line(code, stdout, stderr, key)
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+@pytest.mark.parametrize("case", sorted(BAD_ARGS))
+def test_bad_arguments(tmp_path, case, monkeypatch):
+    argv, key = BAD_ARGS[case]
+    monkeypatch.chdir(tmp_path)  # the default run folder would land here
+    out = tmp_path / "out"
+    code, stdout, stderr = run_main([*argv, "--out", str(out)])
+    assert_one_error_line(code, stdout, stderr, key)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_is_a_file(tmp_path):
+    target = tmp_path / "results.txt"
+    target.write_bytes(b"keep me\n")
+    code, stdout, stderr = run_main(["train", COARSE, "--out", str(target)])
+    assert_one_error_line(code, stdout, stderr, "--out")
+    assert target.read_bytes() == b"keep me\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["results.txt"]
+
+
+@pytest.fixture
+def run_copy(trained_run, tmp_path) -> tuple[Path, dict[str, bytes]]:
+    """A copy of the trained run folder and its bytes."""
+    copy = tmp_path / "run"
+    shutil.copytree(trained_run[0], copy)
+    return copy, snapshot(copy)
+
+
+def test_existing_run_without_resume(run_copy):
+    folder, before = run_copy
+    code, stdout, stderr = run_main(["train", COARSE, "--episodes", "300", "--out", str(folder)])
+    assert_one_error_line(code, stdout, stderr, "--resume")
+    assert snapshot(folder) == before
+
+
+def test_resume_with_a_different_config(run_copy):
+    folder, before = run_copy
+    code, stdout, stderr = run_main(
+        [
+            "train",
+            COARSE,
+            "--episodes",
+            "400",
+            "--out",
+            str(folder),
+            "--resume",
+            "--set",
+            "learning.alpha=0.2",
+        ]
+    )
+    assert_one_error_line(code, stdout, stderr, "learning.alpha")
+    assert snapshot(folder) == before
+
+
+def test_resume_with_fewer_episodes_than_done(run_copy):
+    folder, before = run_copy
+    code, stdout, stderr = run_main(
+        ["train", COARSE, "--episodes", "200", "--out", str(folder), "--resume"]
+    )
+    assert_one_error_line(code, stdout, stderr, "learning.episodes")
+    assert snapshot(folder) == before
+
+
+def test_resume_from_a_truncated_checkpoint(run_copy):
+    folder, _ = run_copy
+    checkpoint = folder / "checkpoint.npz"
+    data = checkpoint.read_bytes()
+    checkpoint.write_bytes(data[: len(data) // 3])
+    before = snapshot(folder)
+    code, stdout, stderr = run_main(
+        ["train", COARSE, "--episodes", "400", "--out", str(folder), "--resume"]
+    )
+    assert_one_error_line(code, stdout, stderr, "checkpoint")
+    assert "truncated" in stderr
+    assert snapshot(folder) == before
+
+
+def test_resume_without_a_checkpoint(tmp_path):
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    code, stdout, stderr = run_main(["train", COARSE, "--out", str(folder), "--resume"])
+    assert_one_error_line(code, stdout, stderr, "checkpoint.npz")
+    assert list(folder.iterdir()) == []
+
+
+def test_resume_of_a_finished_run_adds_episodes(run_copy):
+    folder, before = run_copy
+    code, _, stderr = run_main(
+        ["train", COARSE, "--episodes", "350", "--out", str(folder), "--resume", "--no-eval"]
+    )
+    assert code == 0, stderr
+    assert {p.name for p in folder.iterdir()} == RUN_FILES
+    arrays = checkpoint_arrays(folder / "checkpoint.npz")
+    assert arrays["curve_steps"].shape == (350,)
+    with np.load(io.BytesIO(before["checkpoint.npz"])) as old:
+        assert np.array_equal(arrays["curve_steps"][:300], old["curve_steps"])
+        assert not np.array_equal(arrays["q_table"], old["q_table"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "key"),
+    [
+        (["evaluate", "{missing}"], "does not exist"),
+        (["evaluate", "{run}", "--sample-time", "-0.1"], "--sample-time"),
+        (["evaluate", "{run}", "--episodes", "-3"], "--episodes"),
+    ],
+)
+def test_bad_evaluate(trained_run, tmp_path, argv, key):
+    run = trained_run[0]
+    before = snapshot(run)
+    argv = [a.format(missing=tmp_path / "missing", run=run) for a in argv]
+    code, stdout, stderr = run_main(argv)
+    assert_one_error_line(code, stdout, stderr, key)
+    assert snapshot(run) == before
+
+
+def test_evaluate_rejects_zero_episodes(trained_run):
+    code, stdout, stderr = run_main(["evaluate", str(trained_run[0]), "--episodes", "0"])
+    assert_one_error_line(code, stdout, stderr, "--episodes")
+
+
+def test_argparse_errors_use_the_same_format(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", COARSE, "--episodes", "many"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1].startswith("sdql: error:") and "--episodes" in err
+
+
+# ------------------------------------------------------ kill and resume
+KILL_EPISODES = 20000  # about 0.4 s of training after a 6-9 s compile
+KILL_EVERY = 2000  # a kill right after the first checkpoint lands between writes
+WRITE_EVERY = 100  # checkpoints back to back, so a kill can land inside a write
+
+
+def train_cmd(out: Path, episodes: int, every: int, *extra: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "sdql",
+        "train",
+        COARSE,
+        "--episodes",
+        str(episodes),
+        "--out",
+        str(out),
+        "--no-eval",
+        "--set",
+        f"run.checkpoint_every={every}",
+        *extra,
+    ]
+
+
+def temporary_files(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES)
+
+
+@pytest.fixture(scope="module")
+def killed_runs(tmp_path_factory) -> dict[str, object]:
+    """Two runs SIGKILLed and resumed, and an uninterrupted reference run.
+
+    ``after``: killed as soon as its first checkpoint appears (between writes).
+    ``inside``: checkpointing every 100 episodes, killed while a checkpoint's
+    temporary file exists (inside an atomic write).
+    """
+    base = tmp_path_factory.mktemp("kill")
+    after, inside, reference = base / "after", base / "inside", base / "reference"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs = {
+        "after": subprocess.Popen(
+            train_cmd(after, KILL_EPISODES, KILL_EVERY),
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        ),
+        "inside": subprocess.Popen(
+            train_cmd(inside, 10 * KILL_EPISODES, WRITE_EVERY),
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        ),
+    }
+    killed_at: dict[str, list[str]] = {}
+    deadline = time.monotonic() + 120
+    try:
+        while len(killed_at) < 2:
+            assert time.monotonic() < deadline, "no checkpoint within 120 s"
+            for name, folder in (("after", after), ("inside", inside)):
+                if name in killed_at:
+                    continue
+                proc = procs[name]
+                assert proc.poll() is None, f"{name} ended before the kill: {proc.stderr.read()}"
+                if not (folder / "checkpoint.npz").exists():
+                    continue
+                if name == "inside" and not temporary_files(folder):
+                    continue
+                proc.send_signal(signal.SIGKILL)
+                proc.wait()
+                killed_at[name] = sorted(p.name for p in folder.iterdir())
+            time.sleep(0.0005)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stderr.close()
+    episodes_at_kill = {
+        name: int(checkpoint_arrays(folder / "checkpoint.npz")["curve_steps"].shape[0])
+        for name, folder in (("after", after), ("inside", inside))
+    }
+    resumes = {
+        "after": subprocess.Popen(
+            train_cmd(after, KILL_EPISODES, KILL_EVERY, "--resume"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        ),
+        "inside": subprocess.Popen(
+            train_cmd(inside, KILL_EPISODES, WRITE_EVERY, "--resume"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        ),
+    }
+    # The uninterrupted run, in this process while the resumed ones run.
+    code, _, stderr = run_main(
+        [
+            "train",
+            COARSE,
+            "--episodes",
+            str(KILL_EPISODES),
+            "--out",
+            str(reference),
+            "--no-eval",
+            "--set",
+            f"run.checkpoint_every={KILL_EVERY}",
+        ]
+    )
+    assert code == 0, stderr
+    results = {name: proc.communicate(timeout=120) for name, proc in resumes.items()}
+    for name, proc in resumes.items():
+        assert proc.returncode == 0, results[name]
+    return {
+        "after": after,
+        "inside": inside,
+        "reference": reference,
+        "killed_at": killed_at,
+        "episodes_at_kill": episodes_at_kill,
+    }
+
+
+def assert_same_checkpoint(folder: Path, reference: Path) -> None:
+    got = checkpoint_arrays(folder / "checkpoint.npz")
+    want = checkpoint_arrays(reference / "checkpoint.npz")
+    assert got.keys() == want.keys()
+    for key in (
+        "q_table",
+        "v_sample_time",
+        "rng_state",
+        "curve_sample_time_index",
+        "curve_average_reward",
+        "curve_steps",
+        "curve_outcome",
+    ):
+        assert key in got, key
+    for key in got:
+        if key in ("wall_time_s", "meta"):
+            continue
+        assert got[key].dtype == want[key].dtype, key
+        assert np.array_equal(got[key], want[key]), key
+    got_meta, want_meta = json.loads(str(got["meta"])), json.loads(str(want["meta"]))
+    assert got_meta == want_meta
+
+
+def test_killed_run_was_interrupted(killed_runs):
+    assert killed_runs["episodes_at_kill"]["after"] == KILL_EVERY
+    assert 0 < killed_runs["episodes_at_kill"]["inside"] < KILL_EPISODES
+    assert killed_runs["killed_at"]["after"] == ["checkpoint.npz", "config.toml"]
+    assert temporary_files(killed_runs["inside"]) or any(
+        name.endswith(".tmp") for name in killed_runs["killed_at"]["inside"]
+    )
+
+
+def test_killed_and_resumed_run_is_bit_identical(killed_runs):
+    folder, reference = killed_runs["after"], killed_runs["reference"]
+    assert_same_checkpoint(folder, reference)
+    for name in ("config.toml", "curves.csv"):
+        assert (folder / name).read_bytes() == (reference / name).read_bytes(), name
+    summary = json.loads((folder / "summary.json").read_text("utf-8"))
+    assert summary["episodes"] == KILL_EPISODES
+    assert {p.name for p in folder.iterdir()} == RUN_FILES  # no temporary file left
+
+
+def test_run_killed_inside_a_checkpoint_write_resumes_bit_identical(killed_runs):
+    assert_same_checkpoint(killed_runs["inside"], killed_runs["reference"])
+    inside, reference = killed_runs["inside"], killed_runs["reference"]
+    assert (inside / "curves.csv").read_bytes() == (reference / "curves.csv").read_bytes()
+
+
+def test_run_killed_inside_a_checkpoint_write_leaves_no_temporary_file(killed_runs):
+    assert temporary_files(killed_runs["inside"]) == []
