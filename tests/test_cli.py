@@ -12,7 +12,6 @@ import contextlib
 import csv
 import io
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -453,7 +452,6 @@ def test_argparse_errors_use_the_same_format(capsys):
 # ------------------------------------------------------ kill and resume
 KILL_EPISODES = 20000  # about 0.4 s of training after a 6-9 s compile
 KILL_EVERY = 2000  # a kill right after the first checkpoint lands between writes
-WRITE_EVERY = 100  # checkpoints back to back, so a kill can land inside a write
 
 
 def train_cmd(out: Path, episodes: int, every: int, *extra: str) -> list[str]:
@@ -478,74 +476,43 @@ def temporary_files(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES)
 
 
-@pytest.fixture(scope="module")
-def killed_runs(tmp_path_factory) -> dict[str, object]:
-    """Two runs SIGKILLed and resumed, and an uninterrupted reference run.
-
-    ``after``: killed as soon as its first checkpoint appears (between writes).
-    ``inside``: checkpointing every 100 episodes, killed while a checkpoint's
-    temporary file exists (inside an atomic write).
-    """
-    base = tmp_path_factory.mktemp("kill")
-    after, inside, reference = base / "after", base / "inside", base / "reference"
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    procs = {
-        "after": subprocess.Popen(
-            train_cmd(after, KILL_EPISODES, KILL_EVERY),
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-        ),
-        "inside": subprocess.Popen(
-            train_cmd(inside, 10 * KILL_EPISODES, WRITE_EVERY),
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-        ),
-    }
-    killed_at: dict[str, list[str]] = {}
-    deadline = time.monotonic() + 120
+def kill_when(proc: subprocess.Popen, ready, what: str, timeout: float = 120.0) -> None:
+    """SIGKILL ``proc`` as soon as ``ready()`` is true; fail if it ends first."""
+    deadline = time.monotonic() + timeout
     try:
-        while len(killed_at) < 2:
-            assert time.monotonic() < deadline, "no checkpoint within 120 s"
-            for name, folder in (("after", after), ("inside", inside)):
-                if name in killed_at:
-                    continue
-                proc = procs[name]
-                assert proc.poll() is None, f"{name} ended before the kill: {proc.stderr.read()}"
-                if not (folder / "checkpoint.npz").exists():
-                    continue
-                if name == "inside" and not temporary_files(folder):
-                    continue
-                proc.send_signal(signal.SIGKILL)
-                proc.wait()
-                killed_at[name] = sorted(p.name for p in folder.iterdir())
+        while not ready():
+            assert proc.poll() is None, f"the process ended before {what}"
+            assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
             time.sleep(0.0005)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
     finally:
-        for proc in procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-            proc.stderr.close()
-    episodes_at_kill = {
-        name: int(checkpoint_arrays(folder / "checkpoint.npz")["curve_steps"].shape[0])
-        for name, folder in (("after", after), ("inside", inside))
-    }
-    resumes = {
-        "after": subprocess.Popen(
-            train_cmd(after, KILL_EPISODES, KILL_EVERY, "--resume"),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        ),
-        "inside": subprocess.Popen(
-            train_cmd(inside, KILL_EPISODES, WRITE_EVERY, "--resume"),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        ),
-    }
-    # The uninterrupted run, in this process while the resumed ones run.
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture(scope="module")
+def killed_run(tmp_path_factory) -> dict[str, object]:
+    """A real training run SIGKILLed once its first checkpoint appears, then resumed,
+    and the same run uninterrupted."""
+    base = tmp_path_factory.mktemp("kill")
+    folder, reference = base / "killed", base / "reference"
+    proc = subprocess.Popen(
+        train_cmd(folder, KILL_EPISODES, KILL_EVERY),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    kill_when(proc, (folder / "checkpoint.npz").exists, "first checkpoint")
+    killed_at = sorted(p.name for p in folder.iterdir())
+    episodes_at_kill = int(checkpoint_arrays(folder / "checkpoint.npz")["curve_steps"].shape[0])
+    resume = subprocess.Popen(
+        train_cmd(folder, KILL_EPISODES, KILL_EVERY, "--resume"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # The uninterrupted run, in this process while the resumed one runs.
     code, _, stderr = run_main(
         [
             "train",
@@ -560,12 +527,10 @@ def killed_runs(tmp_path_factory) -> dict[str, object]:
         ]
     )
     assert code == 0, stderr
-    results = {name: proc.communicate(timeout=120) for name, proc in resumes.items()}
-    for name, proc in resumes.items():
-        assert proc.returncode == 0, results[name]
+    output = resume.communicate(timeout=120)
+    assert resume.returncode == 0, output
     return {
-        "after": after,
-        "inside": inside,
+        "folder": folder,
         "reference": reference,
         "killed_at": killed_at,
         "episodes_at_kill": episodes_at_kill,
@@ -591,21 +556,16 @@ def assert_same_checkpoint(folder: Path, reference: Path) -> None:
             continue
         assert got[key].dtype == want[key].dtype, key
         assert np.array_equal(got[key], want[key]), key
-    got_meta, want_meta = json.loads(str(got["meta"])), json.loads(str(want["meta"]))
-    assert got_meta == want_meta
+    assert json.loads(str(got["meta"])) == json.loads(str(want["meta"]))
 
 
-def test_killed_run_was_interrupted(killed_runs):
-    assert killed_runs["episodes_at_kill"]["after"] == KILL_EVERY
-    assert 0 < killed_runs["episodes_at_kill"]["inside"] < KILL_EPISODES
-    assert killed_runs["killed_at"]["after"] == ["checkpoint.npz", "config.toml"]
-    assert temporary_files(killed_runs["inside"]) or any(
-        name.endswith(".tmp") for name in killed_runs["killed_at"]["inside"]
-    )
+def test_killed_run_was_interrupted(killed_run):
+    assert killed_run["episodes_at_kill"] == KILL_EVERY < KILL_EPISODES
+    assert killed_run["killed_at"] == ["checkpoint.npz", "config.toml"]
 
 
-def test_killed_and_resumed_run_is_bit_identical(killed_runs):
-    folder, reference = killed_runs["after"], killed_runs["reference"]
+def test_killed_and_resumed_run_is_bit_identical(killed_run):
+    folder, reference = killed_run["folder"], killed_run["reference"]
     assert_same_checkpoint(folder, reference)
     for name in ("config.toml", "curves.csv"):
         assert (folder / name).read_bytes() == (reference / name).read_bytes(), name
@@ -614,11 +574,68 @@ def test_killed_and_resumed_run_is_bit_identical(killed_runs):
     assert {p.name for p in folder.iterdir()} == RUN_FILES  # no temporary file left
 
 
-def test_run_killed_inside_a_checkpoint_write_resumes_bit_identical(killed_runs):
-    assert_same_checkpoint(killed_runs["inside"], killed_runs["reference"])
-    inside, reference = killed_runs["inside"], killed_runs["reference"]
-    assert (inside / "curves.csv").read_bytes() == (reference / "curves.csv").read_bytes()
+# A process that rewrites a run's checkpoint with sdql's own atomic write, forever.
+_REWRITER = """
+import sys
+from pathlib import Path
+from sdql import _io
+path = Path(sys.argv[1])
+data = path.read_bytes()
+while True:
+    _io.atomic_write_bytes(path, data)
+"""
 
 
-def test_run_killed_inside_a_checkpoint_write_leaves_no_temporary_file(killed_runs):
-    assert temporary_files(killed_runs["inside"]) == []
+@pytest.fixture
+def killed_inside_a_write(trained_run, tmp_path) -> dict[str, Path]:
+    """A copy of the 300-episode run whose checkpoint write was SIGKILLed midway, resumed
+    to 400 episodes, and an uninterrupted 400-episode run."""
+    folder, reference = tmp_path / "run", tmp_path / "reference"
+    shutil.copytree(trained_run[0], folder)
+    before = (folder / "checkpoint.npz").read_bytes()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _REWRITER, str(folder / "checkpoint.npz")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    kill_when(proc, lambda: bool(temporary_files(folder)), "temporary file", timeout=60)
+    assert temporary_files(folder)  # killed inside a write
+    assert (folder / "checkpoint.npz").read_bytes() == before  # which left the old file whole
+    code, _, stderr = run_main(
+        ["train", COARSE, "--episodes", "400", "--out", str(folder), "--resume", "--no-eval"]
+    )
+    assert code == 0, stderr
+    code, _, stderr = run_main(
+        ["train", COARSE, "--episodes", "400", "--out", str(reference), "--no-eval"]
+    )
+    assert code == 0, stderr
+    return {"folder": folder, "reference": reference}
+
+
+def test_run_killed_inside_a_checkpoint_write_resumes_bit_identical(killed_inside_a_write):
+    assert_same_checkpoint(killed_inside_a_write["folder"], killed_inside_a_write["reference"])
+
+
+def test_run_killed_inside_a_checkpoint_write_leaves_no_temporary_file(killed_inside_a_write):
+    assert temporary_files(killed_inside_a_write["folder"]) == []
+
+
+def test_refused_resume_leaves_a_stale_temporary_file_alone(run_copy):
+    folder, _ = run_copy
+    (folder / ".checkpoint.npz.tmp").write_bytes(b"half a checkpoint")
+    before = snapshot(folder)
+    code, stdout, stderr = run_main(
+        [
+            "train",
+            COARSE,
+            "--episodes",
+            "400",
+            "--out",
+            str(folder),
+            "--resume",
+            "--set",
+            "learning.alpha=0.2",
+        ]
+    )
+    assert_one_error_line(code, stdout, stderr, "learning.alpha")
+    assert snapshot(folder) == before

@@ -60,10 +60,6 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
     check_out_dir(out, resume)
     learner = build_learner(config)
     if resume:
-        # A kill inside an atomic write can leave its temporary file; the target is intact.
-        for stale in out.glob(".*.tmp"):
-            stale.unlink(missing_ok=True)
-    if resume:
         stored_path = out / CONFIG_FILE
         try:
             stored = resolve(parse_text(stored_path.read_text("utf-8"), str(stored_path)))
@@ -87,6 +83,10 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
                 f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
                 f"got {config['learning']['episodes']}"
             )
+        # Only once the resume is accepted: a kill inside an atomic write can leave its
+        # temporary file (the target itself is intact), and a refused resume changes nothing.
+        for stale in out.glob(".*.tmp"):
+            stale.unlink(missing_ok=True)
     return learner
 
 
