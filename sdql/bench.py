@@ -1,5 +1,10 @@
 """``sdql bench``: throughput of the compiled SDQL loop on the pendulum.
 
+Two interpreter baselines: ``python_loop_*`` is :class:`~sdql.learn.GymSDQL`, the
+same algorithm as a Python loop over the Gymnasium environment (which itself steps
+the compiled plant), on the same episodes; ``plain_python_*`` is
+:mod:`sdql.reference_loop`, the algorithm as plain Python with a Python RK4.
+
 Every figure is measured in the same process and reported beside its baseline, as a
 ratio; nothing is asserted, because shared machines are noisy. Compilation is done
 by a warm-up call and kept out of the timings.
@@ -82,6 +87,9 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         same.learn(python_episodes)
         same_s = min(same_s, time.perf_counter() - began)
     compiled_rate = same.decisions_ / same_s
+    from sdql.reference_loop import pendulum_sdql
+
+    plain = pendulum_sdql(learner, python_episodes, seed=config["run"]["seed"])
     python_rate = python_decisions / python_s
     return {
         "config": CONFIG,
@@ -97,6 +105,9 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "python_loop_decisions_per_s": python_rate,
         "compiled_decisions_per_s_same_episodes": compiled_rate,
         "python_loop_speedup": compiled_rate / python_rate,
+        "plain_python_decisions_per_s": plain["decisions_per_s"],
+        "plain_python_rk4_steps_per_s": plain["rk4_steps_per_s"],
+        "plain_python_speedup": compiled_rate / plain["decisions_per_s"],
     }
 
 
