@@ -37,7 +37,7 @@ def substeps(sample_time, h):  # pragma: no cover - compiled
     return max(n, 1)
 
 
-@njit(cache=True)
+@njit  # no cache: numba's cache cannot key a function passed as an argument
 def rk4_step(derivative, state, u, params, dt, work):  # pragma: no cover - compiled
     """One classical RK4 step of length ``dt`` in place (Eq. 2.11–2.15)."""
     k1 = work[0]
@@ -62,7 +62,7 @@ def rk4_step(derivative, state, u, params, dt, work):  # pragma: no cover - comp
         state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit  # no cache: numba's cache cannot key a function passed as an argument
 def advance_inplace(derivative, state, u, params, sample_time, h, work):  # pragma: no cover
     """Hold ``u`` for ``sample_time`` seconds, integrating ``state`` in place.
 

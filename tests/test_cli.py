@@ -27,6 +27,7 @@ import pytest
 from sdql import __version__
 from sdql.cli import main
 from sdql.experiments import config as cfg
+from sdql.learn.sdql import FORMAT_VERSION
 from sdql.tasks import OUTCOME_NAMES
 
 pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaExperimentalFeatureWarning")
@@ -208,7 +209,7 @@ def test_checkpoint_holds_the_learner(trained_run):
     out, _ = trained_run
     arrays = checkpoint_arrays(out / "checkpoint.npz")
     meta = json.loads(str(arrays["meta"]))
-    assert meta["format_version"] == 1 and meta["sdql_version"] == __version__
+    assert meta["format_version"] == FORMAT_VERSION and meta["sdql_version"] == __version__
     assert arrays["q_table"].shape == (1, 25, 5)
     assert arrays["rng_state"].dtype == np.uint64 and arrays["rng_state"].shape == (4,)
     for name in ("sample_time_index", "average_reward", "steps", "outcome"):

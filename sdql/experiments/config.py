@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _validate
+from sdql.learn.dynamics import DynamicsLearning
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
@@ -45,7 +46,25 @@ SYSTEMS: dict[str, tuple[type, type]] = {
 # Task fields the environment derives from the plant, not set by a user.
 _DERIVED_TASK_FIELDS = {"psi_index", "speed_index", "speed_command"}
 
-_TOP_KEYS = {"name", "description", "system", "task", "learning", "sdql", "run", "evaluation"}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "system",
+    "task",
+    "learning",
+    "sdql",
+    "run",
+    "evaluation",
+    "dynamics",
+}
+_DYNAMICS_DEFAULTS: dict[str, Any] = {
+    "states": None,
+    "epsilon": 0.1,
+    "alpha": 0.1,
+    "noise": 0.0,
+    "record": 20_000,
+    "policy": "",
+}
 _LEARNING_DEFAULTS: dict[str, Any] = {
     "episodes": 1000,
     "alpha": 0.1,
@@ -199,6 +218,16 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
         "run": run,
         "evaluation": evaluation,
     }
+    if "dynamics" in raw:
+        dynamics = {
+            **_DYNAMICS_DEFAULTS,
+            **_check_keys("dynamics", raw["dynamics"], _DYNAMICS_DEFAULTS),
+        }
+        if not isinstance(dynamics["policy"], str):
+            raise ConfigError(
+                f'dynamics.policy must be a run folder path or "", got {dynamics["policy"]!r}'
+            )
+        resolved["dynamics"] = dynamics
     build_learner(resolved)  # constructs and so validates every remaining value
     return resolved
 
@@ -232,7 +261,12 @@ def build_learner(config: dict[str, Any]) -> SDQL:
         learning["k"],
         None if widths is None else tuple(widths),
     )
-    return SDQL(
+    dynamics = None
+    policy = ""
+    if "dynamics" in config:
+        dynamics = DynamicsLearning.from_config(config["dynamics"])
+        policy = config["dynamics"]["policy"]
+    learner = SDQL(
         plant,
         task,
         grid,
@@ -247,7 +281,47 @@ def build_learner(config: dict[str, Any]) -> SDQL:
         h=learning["h"],
         seed=config["run"]["seed"],
         memory_budget=learning["memory_budget_mb"] * 1024**2,
+        dynamics=dynamics,
+        learn_policy=not policy,
     )
+    if policy:
+        learner = _with_frozen_policy(learner, Path(policy))
+    return learner
+
+
+def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
+    """FODL/SODL after SDQL (Alg. 4.1, 4.3): the greedy policy of a run at its best T.
+
+    The learner keeps its own plant (so ``--set system.*`` changes the true dynamics)
+    and takes the run's Q slice of its best sample time.
+    """
+    from sdql.experiments.runner import load_run
+
+    trained, _ = load_run(run_dir)
+    if trained.grid != learner.grid or trained.task.n_actions != learner.task.n_actions:
+        raise ConfigError(
+            f"dynamics.policy {run_dir} was trained on another grid or action set than learning.grid"
+        )
+    best = trained.sample_time_index(None)
+    frozen = SDQL(
+        learner.plant,
+        learner.task,
+        learner.grid,
+        sample_times=(trained.sample_times[best],),
+        shaping=trained.shaping,
+        shaping_form=trained.shaping_form,
+        alpha=learner.alpha,
+        gamma=learner.gamma,
+        epsilon=0.0,
+        epsilon_sample_time=0.0,
+        h=learner.h,
+        seed=learner.seed,
+        memory_budget=learner.memory_budget,
+        dynamics=learner.dynamics,
+        learn_policy=False,
+    )
+    frozen.q_table_[0] = trained.q_table_[best]
+    return frozen
 
 
 # ------------------------------------------------------------------ loading

@@ -20,6 +20,14 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from sdql.integrate import advance_inplace
 from sdql.learn import rng as _rng
+from sdql.learn.choice import epsilon_greedy
+from sdql.learn.dynamics_kernels import (
+    SCRATCH_COLUMNS,
+    dynamics_begin,
+    dynamics_end,
+    dynamics_observe,
+    dynamics_predict,
+)
 from sdql.learn.qtable import estimate, neighbours
 from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, TIMEOUT
 from sdql.tasks.shaping import shaped_reward, shaping_factor
@@ -38,7 +46,9 @@ HP_ALPHA, HP_GAMMA, HP_ALPHA_T = 0, 1, 2
 HP_EPS = 3  # kind, start, end, span for actions
 HP_EPS_T = 7  # kind, start, end, span for the sample time
 HP_H, HP_MAX_TIME, HP_SHAPING, HP_FORM = 11, 12, 13, 14
-HP_SIZE = 15
+HP_DYN_EPS = 15  # kind, start, end, span for the dynamics parameters
+HP_DYN_ALPHA, HP_NOISE, HP_LEARN_Q = 19, 20, 21
+HP_SIZE = 22
 
 
 @njit(cache=True)
@@ -51,34 +61,6 @@ def epsilon_at(kind, start, end, span, episode):  # pragma: no cover - compiled
         frac = min(episode / span, 1.0)
         return start + (end - start) * frac
     return end + (start - end) * math.exp(-episode / span)
-
-
-@njit(cache=True)
-def greedy(values, n, rng):  # pragma: no cover - compiled
-    """Index of the largest of ``values[:n]``, ties broken uniformly at random."""
-    best = values[0]
-    ties = 1
-    choice = 0
-    for i in range(1, n):
-        v = values[i]
-        if v > best:
-            best = v
-            ties = 1
-            choice = i
-        elif v == best:
-            ties += 1
-            # Reservoir sampling keeps each tied index with probability 1/ties.
-            if _rng.integer(rng, ties) == 0:
-                choice = i
-    return choice
-
-
-@njit(cache=True)
-def epsilon_greedy(values, n, epsilon, rng):  # pragma: no cover - compiled
-    """Alg. 2.2: a uniformly random index with probability ε, else :func:`greedy`."""
-    if epsilon > 0.0 and _rng.uniform(rng) < epsilon:
-        return _rng.integer(rng, n)
-    return greedy(values, n, rng)
 
 
 @njit(cache=True)
@@ -121,6 +103,11 @@ def run_episode(
     n_uniforms,
     traj_states,
     traj_actions,
+    dyn,
+    dyn_epsilon,
+    dyn_alpha,
+    noise,
+    learn_dyn,
 ):  # pragma: no cover - compiled
     """Run one episode at ``sample_time``; update ``q_slice`` in place when ``learn``.
 
@@ -128,6 +115,10 @@ def run_episode(
     reward r = r_c f(T) (or r_c + f(T)), Q-learning update (Eq. 2.3) with no bootstrap
     from a terminal state (goal or boundary; a timeout bootstraps). The first
     ``traj_actions.shape[0]`` steps are recorded (state before each step, last one after).
+
+    The dynamics channels in ``dyn`` (see :mod:`sdql.learn.dynamics_kernels`) predict
+    every hold and, when ``learn_dyn``, update their values (Alg. 4.2 and 4.4 when the
+    policy learns too, Alg. 4.1 and 4.3 when it is frozen).
 
     Returns ``(steps, total shaped reward, final status, RK4 steps)``.
     """
@@ -154,6 +145,11 @@ def run_episode(
     prev_state[:] = state
     observe(state, prev_state, ctrl, sample_time, tp, obs)
     neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo)
+    n_channels = dyn[0].shape[0]
+    dyn_scratch = np.zeros((n_channels, SCRATCH_COLUMNS))
+    dyn_choice = np.zeros(n_channels, dtype=np.int64)
+    if n_channels > 0:
+        dynamics_begin(dyn, state, noise, rng, dyn_scratch)
 
     steps = 0
     rk4_steps = 0
@@ -166,8 +162,23 @@ def run_episode(
             traj_states[steps, :] = state
             traj_actions[steps] = action
         command(action, state, ctrl, tp, u)
+        if n_channels > 0:
+            dynamics_predict(dyn, state, u, sample_time, dyn_epsilon, rng, dyn_scratch, dyn_choice)
         prev_state[:] = state
         rk4_steps += advance_inplace(derivative, state, u, params, sample_time, h, work)
+        if n_channels > 0:
+            dynamics_observe(
+                dyn,
+                state,
+                u,
+                sample_time,
+                dyn_alpha,
+                noise,
+                learn_dyn,
+                rng,
+                dyn_scratch,
+                dyn_choice,
+            )
         steps += 1
         r_c, status = evaluate(state, tp)
         if status == RUNNING and steps * sample_time >= max_time - _TIME_SLACK:
@@ -185,6 +196,8 @@ def run_episode(
         idx, idx_next = idx_next, idx
     if steps < traj_states.shape[0]:
         traj_states[steps, :] = state
+    if n_channels > 0 and learn_dyn:
+        dynamics_end(dyn)
     return steps, total, status, rk4_steps
 
 
@@ -221,9 +234,15 @@ def train_episodes(
     n_uniforms,
     start,
     stop,
+    dyn,
+    dyn_history,
 ):  # pragma: no cover - compiled
     """Alg. 3.1 for episodes ``start`` to ``stop``: choose T by ε-greedy on V_T, run the
     episode, then V_T(T) ← V_T(T) + α_T (R − V_T(T)) with R the average reward (Eq. 3.1).
+
+    With ``hp[HP_LEARN_Q] == 0`` the policy is frozen (Q and V_T unchanged) and only the
+    dynamics channels learn: FODL/SODL after SDQL (Alg. 4.1, 4.3). ``dyn_history[e]``
+    receives V^π after episode e when it has room.
 
     Everything the run needs to continue lives in the arrays, so calling this on
     consecutive ranges gives exactly the same result as one call on their union.
@@ -233,7 +252,12 @@ def train_episodes(
     no_actions = np.zeros(0, dtype=np.int64)
     shaping = int(hp[HP_SHAPING])
     form = int(hp[HP_FORM])
+    learn_q = hp[HP_LEARN_Q] != 0.0
+    values = dyn[3]
     for episode in range(start, stop):
+        eps_d = epsilon_at(
+            int(hp[HP_DYN_EPS]), hp[HP_DYN_EPS + 1], hp[HP_DYN_EPS + 2], hp[HP_DYN_EPS + 3], episode
+        )
         eps_a = epsilon_at(int(hp[HP_EPS]), hp[HP_EPS + 1], hp[HP_EPS + 2], hp[HP_EPS + 3], episode)
         eps_t = epsilon_at(
             int(hp[HP_EPS_T]), hp[HP_EPS_T + 1], hp[HP_EPS_T + 2], hp[HP_EPS_T + 3], episode
@@ -262,7 +286,7 @@ def train_episodes(
             hp[HP_ALPHA],
             hp[HP_GAMMA],
             eps_a,
-            True,
+            learn_q,
             hp[HP_H],
             hp[HP_MAX_TIME],
             rng,
@@ -273,10 +297,18 @@ def train_episodes(
             n_uniforms,
             no_states,
             no_actions,
+            dyn,
+            eps_d,
+            hp[HP_DYN_ALPHA],
+            hp[HP_NOISE],
+            True,
         )
         average = total / steps
-        v_t[i_t] += hp[HP_ALPHA_T] * (average - v_t[i_t])
+        if learn_q:
+            v_t[i_t] += hp[HP_ALPHA_T] * (average - v_t[i_t])
         visits[i_t] += 1
+        if episode < dyn_history.shape[0]:
+            dyn_history[episode] = values
         curve_t[episode] = i_t
         curve_return[episode] = average
         curve_steps[episode] = steps
@@ -318,6 +350,7 @@ def greedy_rollouts(
     traj_states,
     traj_actions,
     traj_len,
+    no_dyn,
 ):  # pragma: no cover - compiled
     """Greedy (ε = 0) rollouts without learning, one per entry of ``outcomes``.
 
@@ -365,6 +398,11 @@ def greedy_rollouts(
             n_uniforms,
             ts,
             ta,
+            no_dyn,
+            0.0,
+            0.0,
+            0.0,
+            False,
         )
         outcomes[i] = status
         steps_out[i] = steps

@@ -21,6 +21,7 @@ from sdql import _io, _validate
 from sdql.integrate import DEFAULT_STEP
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
+from sdql.learn.dynamics import DynamicsLearning, empty_dyn
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
@@ -34,7 +35,7 @@ from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask, is_success
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
 #: Version of the checkpoint layout; a different one is refused on load.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 _DATACLASSES: dict[str, Any] = {
     cls.__name__: cls
@@ -98,6 +99,11 @@ class SDQL:
         Root seed; training and evaluation draw from independent child streams.
     memory_budget : int
         Largest Q table allowed, in bytes.
+    dynamics : DynamicsLearning or None
+        States whose dynamics FODL/SODL learn in the same episodes (Alg. 4.2, 4.4).
+    learn_policy : bool
+        ``False`` freezes Q and V_T, so only the dynamics learn: FODL/SODL after SDQL
+        (Alg. 4.1, 4.3), with ε for actions usually 0 (the greedy policy).
     """
 
     def __init__(
@@ -116,6 +122,8 @@ class SDQL:
         h: float = DEFAULT_STEP,
         seed: int = 0,
         memory_budget: int = DEFAULT_MEMORY_BUDGET,
+        dynamics: DynamicsLearning | None = None,
+        learn_policy: bool = True,
     ):
         self.plant = plant
         self.task = task
@@ -131,6 +139,8 @@ class SDQL:
         self.h = h
         self.seed = seed
         self.memory_budget = memory_budget
+        self.dynamics = dynamics
+        self.learn_policy = learn_policy
         self._validate()
         self.reset_learning()
 
@@ -171,6 +181,19 @@ class SDQL:
         }
         self.wall_time_s_ = 0.0
         self._episodes_done = 0
+        n_ch = 0 if self.dynamics is None else len(self.dynamics.states)
+        if self.dynamics is None:
+            self._dyn_spec, self._dyn_cand, self._dyn_count = empty_dyn()[:3]
+            record = 0
+        else:
+            self._dyn_spec = self.dynamics.spec(self.plant)
+            self._dyn_cand, self._dyn_count = self.dynamics.candidate_arrays()
+            record = self.dynamics.record
+        max_c = self._dyn_cand.shape[1]
+        self.dynamics_values_ = np.zeros((n_ch, max_c))
+        self.dynamics_history_ = np.zeros((0, n_ch, max_c))
+        self.transitions_ = np.zeros((n_ch, record, 5))
+        self.n_transitions_ = np.zeros(n_ch, dtype=np.int64)
 
     def hyper_array(self) -> np.ndarray:
         hp = np.zeros(kernels.HP_SIZE)
@@ -185,7 +208,25 @@ class SDQL:
         hp[kernels.HP_MAX_TIME] = self.task.max_time
         hp[kernels.HP_SHAPING] = shaping_code(self.shaping)
         hp[kernels.HP_FORM] = form_code(self.shaping_form)
+        if self.dynamics is not None:
+            hp[kernels.HP_DYN_EPS : kernels.HP_DYN_EPS + 4] = self.dynamics.epsilon.as_array()
+            hp[kernels.HP_DYN_ALPHA] = self.dynamics.alpha
+            hp[kernels.HP_NOISE] = self.dynamics.noise
+        hp[kernels.HP_LEARN_Q] = 1.0 if self.learn_policy else 0.0
         return hp
+
+    def _dyn(self) -> tuple[np.ndarray, ...]:
+        n_ch, max_c = self.dynamics_values_.shape
+        return (
+            self._dyn_spec,
+            self._dyn_cand,
+            self._dyn_count,
+            self.dynamics_values_,
+            np.zeros((n_ch, max_c)),
+            np.zeros((n_ch, max_c), dtype=np.int64),
+            self.transitions_,
+            self.n_transitions_,
+        )
 
     def _problem_args(self) -> tuple[Any, ...]:
         reset, observe, command, evaluate = self.task.kernels
@@ -234,6 +275,10 @@ class SDQL:
             grown = np.zeros(stop, dtype=arr.dtype)
             grown[:start] = arr
             self.curves_[name] = grown
+        history = np.zeros((stop, *self.dynamics_values_.shape))
+        history[:start] = self.dynamics_history_[:start]
+        self.dynamics_history_ = history
+        dyn = self._dyn()
         curves = self.curves_
         args = self._problem_args()
         hp = self.hyper_array()
@@ -258,6 +303,8 @@ class SDQL:
                 *self._sizes(),
                 done,
                 upto,
+                dyn,
+                self.dynamics_history_,
             )
             self.wall_time_s_ += time.perf_counter() - began
             done = upto
@@ -267,7 +314,16 @@ class SDQL:
         # The curves were grown to the requested length; keep the episodes actually run.
         for name in curves:
             curves[name] = curves[name][:done]
+        self.dynamics_history_ = self.dynamics_history_[:done]
         return self
+
+    def dynamics_results(self) -> dict[str, Any]:
+        """Per learned state: grid argmax, refined estimate, V table, least-squares fit."""
+        from sdql.learn.dynamics import results
+
+        if self.dynamics is None:
+            return {}
+        return results(self.dynamics, self.dynamics_values_, self.transitions_, self.n_transitions_)
 
     @property
     def best_sample_time_(self) -> float:
@@ -366,6 +422,7 @@ class SDQL:
             traj_states,
             traj_actions,
             traj_len,
+            empty_dyn(),
         )
         successes = np.array([is_success(self.task, int(o)) for o in outcomes], dtype=bool)
         trajectories = [
@@ -406,12 +463,16 @@ class SDQL:
             "h": self.h,
             "seed": self.seed,
             "memory_budget": self.memory_budget,
+            "dynamics": None if self.dynamics is None else self.dynamics.to_config(),
+            "learn_policy": self.learn_policy,
         }
 
     @classmethod
     def from_params(cls, params: dict[str, Any]) -> SDQL:
         p = dict(params)
         grid = p.pop("grid")
+        dynamics = p.pop("dynamics", None)
+        p["dynamics"] = None if dynamics is None else DynamicsLearning.from_config(dynamics)
         return cls(
             plant=_dataclass_from_dict(p.pop("plant")),
             task=_dataclass_from_dict(p.pop("task")),
@@ -436,6 +497,12 @@ class SDQL:
             "wall_time_s": np.array(self.wall_time_s_),
         }
         arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
+        arrays.update(
+            dynamics_values=self.dynamics_values_,
+            dynamics_history=self.dynamics_history_,
+            transitions=self.transitions_,
+            n_transitions=self.n_transitions_,
+        )
         return arrays
 
     def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -453,6 +520,16 @@ class SDQL:
         self.wall_time_s_ = float(arrays["wall_time_s"])
         self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
         self._episodes_done = int(self.curves_["steps"].shape[0])
+        for name in ("dynamics_values", "transitions"):
+            if arrays[name].shape != getattr(self, f"{name}_").shape:
+                raise ValueError(
+                    f"checkpoint {name} has shape {arrays[name].shape}, the config gives "
+                    f"{getattr(self, f'{name}_').shape}"
+                )
+        self.dynamics_values_ = np.array(arrays["dynamics_values"], dtype=np.float64)
+        self.dynamics_history_ = np.array(arrays["dynamics_history"], dtype=np.float64)
+        self.transitions_ = np.array(arrays["transitions"], dtype=np.float64)
+        self.n_transitions_ = np.array(arrays["n_transitions"], dtype=np.int64)
 
     def save(self, path: str | Path) -> None:
         """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""

@@ -1,0 +1,265 @@
+"""Which plant states FODL and SODL learn, on which grids, and their results.
+
+The compiled side is :mod:`sdql.learn.dynamics_kernels`; this module validates the
+choices, packs them into the arrays the loop reads, and reads the learned values back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sdql import _validate
+from sdql.learn.dynamics_kernels import RATE_SOURCES
+from sdql.learn.schedules import EpsilonSchedule
+
+#: τ grid of §4.3.1 in s.
+DEFAULT_TAUS = tuple(round(0.1 * i, 10) for i in range(1, 21))
+#: ω_n grid of §4.3.2 in rad/s.
+DEFAULT_OMEGAS = (2.0, 4.0, 6.0, 8.0, 10.0)
+#: ζ grid of §4.3.2.
+DEFAULT_ZETAS = (0.4, 0.8, 1.2, 1.6, 2.0)
+
+#: Learnable states: plant state name, rate state name (or None) and command input name.
+STATES = {
+    "heading": ("psi", "psi_dot", "heading_command"),
+    "speed": ("speed", None, "speed_command"),
+}
+
+
+def _grid(name: str, values: Any, minimum_zero: bool = False) -> tuple[float, ...]:
+    if isinstance(values, str) or not hasattr(values, "__len__") or len(values) == 0:
+        raise ValueError(f"{name} must be a non-empty list of numbers, got {values!r}")
+    check = _validate.non_negative if minimum_zero else _validate.positive
+    grid = tuple(check(f"{name}[{i}]", v) for i, v in enumerate(values))
+    if len(set(grid)) != len(grid):
+        raise ValueError(f"{name} must not repeat a value, got {list(values)}")
+    return grid
+
+
+@dataclass(frozen=True)
+class DynamicsState:
+    """One state whose dynamics are learned.
+
+    Parameters
+    ----------
+    name : str
+        ``heading`` (ψ, commanded by ψ_c) or ``speed`` (V, commanded by V_c).
+    order : int
+        1 for FODL (a τ per candidate), 2 for SODL (an (ω_n, ζ) pair per candidate).
+    taus : tuple of float
+        FODL grid of τ in s (> 0).
+    omegas, zetas : tuple of float
+        SODL grids of ω_n in rad/s (> 0) and ζ (>= 0); the candidates are every pair.
+    rate_source : str
+        How SODL gets ṡ(0), which the RL state does not hold (see
+        :data:`~sdql.learn.dynamics_kernels.RATE_SOURCES`).
+    """
+
+    name: str
+    order: int
+    taus: tuple[float, ...] = DEFAULT_TAUS
+    omegas: tuple[float, ...] = DEFAULT_OMEGAS
+    zetas: tuple[float, ...] = DEFAULT_ZETAS
+    rate_source: str = "model"
+
+    def __post_init__(self) -> None:
+        _validate.one_of("dynamics.states.name", self.name, tuple(STATES))
+        _validate.one_of(f"dynamics.states.{self.name}.order", self.order, (1, 2))
+        prefix = f"dynamics.states.{self.name}"
+        object.__setattr__(self, "taus", _grid(f"{prefix}.taus", self.taus))
+        object.__setattr__(self, "omegas", _grid(f"{prefix}.omegas", self.omegas))
+        object.__setattr__(self, "zetas", _grid(f"{prefix}.zetas", self.zetas, minimum_zero=True))
+        _validate.one_of(f"{prefix}.rate_source", self.rate_source, RATE_SOURCES)
+
+    @property
+    def candidates(self) -> np.ndarray:
+        """``(n, 2)``: (τ, 0) rows, or (ω_n, ζ) rows with ω_n varying slowest."""
+        if self.order == 1:
+            return np.array([[t, 0.0] for t in self.taus])
+        return np.array([[w, z] for w in self.omegas for z in self.zetas])
+
+    def to_config(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name, "order": self.order}
+        if self.order == 1:
+            out["taus"] = list(self.taus)
+        else:
+            out.update(
+                omegas=list(self.omegas), zetas=list(self.zetas), rate_source=self.rate_source
+            )
+        return out
+
+
+@dataclass(frozen=True)
+class DynamicsLearning:
+    """FODL/SODL settings of a run.
+
+    Parameters
+    ----------
+    states : tuple of DynamicsState
+        The learned states (at most one per name).
+    epsilon : EpsilonSchedule or float
+        ε for choosing a candidate at each sample step.
+    alpha : float
+        Step size of the per-episode local value V (Alg. 4.1), in (0, 1].
+    noise : float
+        Standard deviation σ of Gaussian measurement noise on the learned states, in
+        their units (rad, m/s); the policy's observation is not affected.
+    record : int
+        Transitions kept per state for the least-squares baseline.
+    """
+
+    states: tuple[DynamicsState, ...]
+    epsilon: EpsilonSchedule = field(default_factory=lambda: EpsilonSchedule(0.1, 0.1))
+    alpha: float = 0.1
+    noise: float = 0.0
+    record: int = 20_000
+
+    def __post_init__(self) -> None:
+        if not self.states:
+            raise ValueError("dynamics.states must list at least one state")
+        names = [s.name for s in self.states]
+        if len(set(names)) != len(names):
+            raise ValueError(f"dynamics.states must name each state once, got {names}")
+        object.__setattr__(self, "epsilon", EpsilonSchedule.parse(self.epsilon, "dynamics.epsilon"))
+        _validate.in_range("dynamics.alpha", self.alpha, 0.0, 1.0, low_open=True)
+        _validate.non_negative("dynamics.noise", self.noise)
+        _validate.positive_int("dynamics.record", self.record, minimum=0)
+
+    def spec(self, plant: Any) -> np.ndarray:
+        """``(n, 5)`` int64 rows (order, state, rate, command index, rate source)."""
+        names = tuple(plant.state_names)
+        inputs = tuple(plant.input_names)
+        rows = []
+        for s in self.states:
+            state_name, rate_name, command_name = STATES[s.name]
+            if state_name not in names or command_name not in inputs:
+                raise ValueError(
+                    f"dynamics.states.{s.name} needs a plant with a {state_name} state and a "
+                    f"{command_name} input; this plant has states {names}"
+                )
+            rate = names.index(rate_name) if rate_name in names else -1
+            if s.order == 2 and s.rate_source == "state" and rate < 0:
+                raise ValueError(
+                    f"dynamics.states.{s.name}.rate_source = 'state' needs a rate state in the plant, "
+                    f"which has {names}; use one of difference, model, zero"
+                )
+            rows.append(
+                [
+                    s.order,
+                    names.index(state_name),
+                    rate,
+                    inputs.index(command_name),
+                    RATE_SOURCES.index(s.rate_source),
+                ]
+            )
+        return np.array(rows, dtype=np.int64)
+
+    def candidate_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(candidates (n, max_c, 2), counts (n,))``."""
+        counts = np.array([len(s.candidates) for s in self.states], dtype=np.int64)
+        out = np.zeros((len(self.states), int(counts.max()), 2))
+        for i, s in enumerate(self.states):
+            out[i, : counts[i]] = s.candidates
+        return out, counts
+
+    def to_config(self) -> dict[str, Any]:
+        return {
+            "states": [s.to_config() for s in self.states],
+            "epsilon": self.epsilon.to_config(),
+            "alpha": self.alpha,
+            "noise": self.noise,
+            "record": self.record,
+        }
+
+    @classmethod
+    def from_config(cls, data: dict[str, Any]) -> DynamicsLearning:
+        states = data.get("states")
+        if not isinstance(states, list):
+            raise ValueError("dynamics.states must be a list of tables {name, order, ...}")
+        parsed = []
+        for i, s in enumerate(states):
+            if not isinstance(s, dict):
+                raise ValueError(f"dynamics.states[{i}] must be a table, got {s!r}")
+            allowed = {"name", "order", "taus", "omegas", "zetas", "rate_source"}
+            unknown = sorted(set(s) - allowed)
+            if unknown:
+                raise ValueError(
+                    f"unknown key dynamics.states[{i}].{unknown[0]}; allowed: {', '.join(sorted(allowed))}"
+                )
+            if "name" not in s or "order" not in s:
+                raise ValueError(f"dynamics.states[{i}] needs a name and an order")
+            fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in s.items()}
+            parsed.append(DynamicsState(**fields))
+        return cls(
+            states=tuple(parsed),
+            epsilon=data.get("epsilon", 0.1),
+            alpha=data.get("alpha", 0.1),
+            noise=data.get("noise", 0.0),
+            record=data.get("record", 20_000),
+        )
+
+
+def empty_dyn(n_states: int = 0) -> tuple[np.ndarray, ...]:
+    """A ``dyn`` tuple with no channels (for runs and rollouts that learn no dynamics)."""
+    return (
+        np.zeros((0, 5), dtype=np.int64),
+        np.zeros((0, 1, 2)),
+        np.zeros(0, dtype=np.int64),
+        np.zeros((0, 1)),
+        np.zeros((0, 1)),
+        np.zeros((0, 1), dtype=np.int64),
+        np.zeros((0, 0, 5)),
+        np.zeros(0, dtype=np.int64),
+    )
+
+
+def results(
+    learning: DynamicsLearning,
+    values: np.ndarray,
+    transitions: np.ndarray,
+    n_transitions: np.ndarray,
+) -> dict[str, Any]:
+    """``summary.json``'s ``dynamics``: grid argmax, refined estimate, V table, LS fit."""
+    from sdql.learn import identify, refine
+
+    out: dict[str, Any] = {}
+    for i, s in enumerate(learning.states):
+        n = len(s.candidates)
+        v = values[i, :n]
+        data = transitions[i, : n_transitions[i]]
+        entry: dict[str, Any]
+        if s.order == 1:
+            best = int(np.argmax(v))
+            entry = {
+                "order": 1,
+                "tau_hat": s.taus[best],
+                "refined": {"tau": float(refine.refine_1d(np.array(s.taus), v))},
+                "values": {"tau": list(s.taus), "V1": v.tolist()},
+            }
+            fit = identify.fit_first_order(data) if len(data) >= 2 else None
+        else:
+            table = v.reshape(len(s.omegas), len(s.zetas))
+            wi, zi = np.unravel_index(int(np.argmax(table)), table.shape)
+            rw, rz = refine.refine_2d(np.array(s.omegas), np.array(s.zetas), table)
+            entry = {
+                "order": 2,
+                "omega_n_hat": s.omegas[wi],
+                "zeta_hat": s.zetas[zi],
+                "refined": {"omega_n": float(rw), "zeta": float(rz)},
+                "values": {"omega_n": list(s.omegas), "zeta": list(s.zetas), "V2": table.tolist()},
+                "rate_source": s.rate_source,
+            }
+            fit = identify.fit_second_order(data) if len(data) >= 3 else None
+        entry["least_squares"] = (
+            None
+            if fit is None
+            else {
+                k: (float(x) if isinstance(x, float | np.floating) else x) for k, x in fit.items()
+            }
+        )
+        entry["transitions"] = int(n_transitions[i])
+        out[s.name] = entry
+    return out

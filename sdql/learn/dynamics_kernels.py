@@ -1,0 +1,157 @@
+"""Compiled FODL and SODL updates (Alg. 4.1–4.4), called from the one episode loop.
+
+A run learns the dynamics of zero or more plant states ("channels"), all packed in the
+tuple ``dyn = (spec, candidates, n_candidates, values, local, visits, transitions,
+n_transitions)``:
+
+``spec[ch] = (order, state index, rate index, command index, rate source)``
+    where the rate source says how SODL gets ṡ(0) (see :data:`RATE_SOURCES`).
+``candidates[ch, c] = (τ, 0)`` for first order, ``(ω_n, ζ)`` for second order.
+``values[ch, c]``
+    The global value V^π (Alg. 4.1/4.3): a running sum over episodes of each episode's
+    local value divided by that episode's visits to the candidate.
+``local``, ``visits``
+    The per-episode local value V and its visit counts.
+``transitions[ch, i] = (s0, ṡ0, s_c, T, s1)``
+    The first transitions as measured, kept for the least-squares baseline.
+
+Each sample step: choose a candidate ε-greedily on V^π, predict the state after T from
+the measured state and the held command (Eq. 4.13 or 4.40–4.43), then reward the
+candidate with r = −|s′ − s*| (Eq. 4.14, with its sign restored) once s′ is measured.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from sdql.learn import rng as _rng
+from sdql.learn.choice import epsilon_greedy
+from sdql.response import first_order_scalar, second_order_scalar
+
+#: How SODL obtains ṡ(0), which the dissertation's RL state does not hold:
+#: ``model``: the rate that the candidate (ω_n, ζ) itself implies from the last two
+#: measurements and the command held between them (exact when the candidate is the
+#: truth, see :func:`implied_rate`); ``difference``: ṡ ≈ (s_t − s_{t−T})/T;
+#: ``state``: the plant's true rate (an oracle, for comparison); ``zero``.
+RATE_SOURCES = ("model", "difference", "state", "zero")
+
+# Columns of the per-episode scratch array.
+_MEAS, _PREV, _PREV_CMD, _S_PRED, _RATE_USED, _HAS_PREV = 0, 1, 2, 3, 4, 5
+SCRATCH_COLUMNS = 6
+
+
+@njit(cache=True)
+def gaussian(rng):  # pragma: no cover - compiled
+    """A standard normal draw (Box–Muller on two uniforms)."""
+    u1 = 1.0 - _rng.uniform(rng)  # in (0, 1], so the log is finite
+    u2 = _rng.uniform(rng)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@njit(cache=True)
+def _measure(state, index, noise, rng):  # pragma: no cover - compiled
+    value = state[index]
+    if noise > 0.0:
+        value += noise * gaussian(rng)
+    return value
+
+
+@njit(cache=True)
+def implied_rate(s_prev, s_now, s_c, sample_time, omega_n, zeta):  # pragma: no cover
+    """ṡ at ``s_now`` implied by a second-order model from two measurements T apart.
+
+    Over the last sample the error e = s − s_c evolved linearly,
+    ``e_now = a·e_prev + b·ė_prev`` and ``ė_now = c·e_prev + d·ė_prev``, with (a, c) and
+    (b, d) the responses to a unit error and to a unit rate. The first equation gives the
+    unknown ė_prev, the second then gives ė_now. With noise-free measurements and the
+    true (ω_n, ζ) this is the exact rate, so the true candidate predicts exactly.
+    """
+    a, c = second_order_scalar(1.0, 0.0, 0.0, sample_time, omega_n, zeta)
+    b, d = second_order_scalar(0.0, 1.0, 0.0, sample_time, omega_n, zeta)
+    e_prev = s_prev - s_c
+    rate_prev = (s_now - s_c - a * e_prev) / b
+    return c * e_prev + d * rate_prev
+
+
+@njit(cache=True)
+def dynamics_begin(dyn, state, noise, rng, scratch):  # pragma: no cover - compiled
+    """Episode start: first measurement of each channel, local values cleared."""
+    spec, _, _, _, local, visits, _, _ = dyn
+    for ch in range(spec.shape[0]):
+        m = _measure(state, spec[ch, 1], noise, rng)
+        scratch[ch, _MEAS] = m
+        scratch[ch, _PREV] = m
+        scratch[ch, _HAS_PREV] = 0.0
+        local[ch, :] = 0.0
+        visits[ch, :] = 0
+
+
+@njit(cache=True)
+def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice):
+    """Before the hold: choose a candidate per channel and predict the state after T."""  # pragma: no cover
+    spec, cand, n_cand, values, _, _, _, _ = dyn
+    for ch in range(spec.shape[0]):
+        n = n_cand[ch]
+        c = epsilon_greedy(values[ch], n, epsilon, rng)
+        choice[ch] = c
+        s0 = scratch[ch, _MEAS]
+        s_c = u[spec[ch, 3]]
+        if spec[ch, 0] == 1:
+            scratch[ch, _S_PRED] = first_order_scalar(s0, s_c, sample_time, cand[ch, c, 0])
+            scratch[ch, _RATE_USED] = math.nan
+        else:
+            omega = cand[ch, c, 0]
+            zeta = cand[ch, c, 1]
+            source = spec[ch, 4]
+            # Episodes start at rest, so before a second measurement the rate is 0.
+            rate = 0.0
+            if source == 2:
+                rate = state[spec[ch, 2]]
+            elif scratch[ch, _HAS_PREV] != 0.0:
+                if source == 0:
+                    rate = implied_rate(
+                        scratch[ch, _PREV], s0, scratch[ch, _PREV_CMD], sample_time, omega, zeta
+                    )
+                elif source == 1:
+                    rate = (s0 - scratch[ch, _PREV]) / sample_time
+            s_pred, _ = second_order_scalar(s0, rate, s_c, sample_time, omega, zeta)
+            scratch[ch, _S_PRED] = s_pred
+            scratch[ch, _RATE_USED] = rate
+
+
+@njit(cache=True)
+def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, rng, scratch, choice):
+    """After the hold: measure s′, reward the chosen candidates, record the transition."""  # pragma: no cover
+    spec, _, _, _, local, visits, transitions, n_trans = dyn
+    for ch in range(spec.shape[0]):
+        m1 = _measure(state, spec[ch, 1], noise, rng)
+        s0 = scratch[ch, _MEAS]
+        if learn:
+            c = choice[ch]
+            reward = -abs(m1 - scratch[ch, _S_PRED])
+            local[ch, c] += alpha * (reward - local[ch, c])
+            visits[ch, c] += 1
+        i = n_trans[ch]
+        if i < transitions.shape[1]:
+            transitions[ch, i, 0] = s0
+            transitions[ch, i, 1] = scratch[ch, _RATE_USED]
+            transitions[ch, i, 2] = u[spec[ch, 3]]
+            transitions[ch, i, 3] = sample_time
+            transitions[ch, i, 4] = m1
+            n_trans[ch] = i + 1
+        scratch[ch, _PREV] = s0
+        scratch[ch, _MEAS] = m1
+        scratch[ch, _PREV_CMD] = u[spec[ch, 3]]
+        scratch[ch, _HAS_PREV] = 1.0
+
+
+@njit(cache=True)
+def dynamics_end(dyn):  # pragma: no cover - compiled
+    """Episode end: V^π(c) += V(c) / visits(c) for every candidate visited (Alg. 4.1)."""
+    spec, _, n_cand, values, local, visits, _, _ = dyn
+    for ch in range(spec.shape[0]):
+        for c in range(n_cand[ch]):
+            if visits[ch, c] > 0:
+                values[ch, c] += local[ch, c] / visits[ch, c]

@@ -1,0 +1,1 @@
+"""Figures of learned values and their histories, in the kinds drawn in the dissertation."""
