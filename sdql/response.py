@@ -13,7 +13,7 @@ as ζ → 1⁺ while the numerator cancels. So :func:`second_order_scalar` evalu
 state-transition matrix e^{At} that all four formulas are cases of, written so that it
 is continuous in ζ and free of cancellation and overflow (see its Notes).
 
-Printed typo: the e^{−z₂t} coefficient of Eq. 4.43 (and of Eq. B.55, B.58 and B.66)
+Printed typo: the e^{−z₂t} coefficient of Eq. 4.43 (and of Eq. B.55–B.58 and B.66)
 reads ``(2ζω_n + z₂) s(0)``; it must be ``(2ζω_n − z₂) s(0) = z₁ s(0)``. As printed,
 s(0) ≠ s₀ whenever s₀ ≠ 0 (``tests/test_response.py`` checks both forms).
 """
@@ -21,7 +21,7 @@ s(0) ≠ s₀ whenever s₀ ≠ 0 (``tests/test_response.py`` checks both forms)
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numba import guvectorize, njit, vectorize
@@ -72,6 +72,8 @@ def _decay_terms(t, omega_n, zeta):  # pragma: no cover - compiled
     z1 = omega_n / (zeta + root)
     z2 = zeta * omega_n + omega_h
     slow = math.exp(-z1 * t)
+    if omega_h == 0.0:  # only for a subnormal ω_n; the ζ = 1 limit again
+        return slow, slow * t
     ec = 0.5 * (slow + math.exp(-z2 * t))
     # (e^{−z₁t} − e^{−z₂t})/(2ω_h) = e^{−z₁t}(1 − e^{−2ω_h t})/(2ω_h); expm1 keeps the
     # bracket accurate when 2ω_h t is tiny, where it tends to t (the ζ = 1 value).
@@ -152,7 +154,7 @@ def _checked(name: str, value: Any, rule: str = "finite") -> np.ndarray:
     return array
 
 
-def _raise_at(name: str, requirement: str, array: np.ndarray, bad: np.ndarray) -> None:
+def _raise_at(name: str, requirement: str, array: np.ndarray, bad: np.ndarray) -> NoReturn:
     index = tuple(int(i) for i in np.argwhere(bad)[0])
     raise ValueError(f"{name} must {requirement}, got {float(array[index])!r} at index {index}")
 

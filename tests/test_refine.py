@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from sdql.learn.refine import refine_1d, refine_2d  # noqa: E402
-from sdql.plots.dynamics import (  # noqa: E402
+from sdql.learn.refine import refine_1d, refine_2d
+from sdql.plots.dynamics import (
     plot_marginal_history,
     plot_marginals,
     plot_value_1d,
@@ -72,9 +72,9 @@ def sodl_surface(peak: tuple[float, float], coupling: float) -> np.ndarray:
     return log_concave(omega, peak[0]) + log_concave(zeta, peak[1]) - coupling * du * dv
 
 
-# Peaks at least a quarter of a spacing from every grid point, so the grid argmax is
-# clearly off; τ from 0.125 s to 1.875 s in steps of 0.05 s.
-TAU_PEAKS = np.round(np.arange(0.125, 1.9, 0.05), 10)
+# Peaks a quarter of a spacing from the nearest grid point, so the grid argmax is clearly
+# off, and with an interior argmax: τ from 0.175 s to 1.875 s in steps of 0.05 s.
+TAU_PEAKS = np.round(np.arange(0.175, 1.9, 0.05), 10)
 
 
 @pytest.fixture(autouse=True)
@@ -227,29 +227,46 @@ def test_refine_2d_exact_for_a_concave_quadratic(grid_x, grid_y):
     assert refined == pytest.approx(peak, abs=1e-10)
 
 
-def test_refine_2d_falls_back_to_separable_refinement():
-    # A ridge along ζ with a saddle-shaped twist: the 3x3 fit is not concave, so each
-    # coordinate comes from refine_1d through the argmax.
-    omega, zeta = np.meshgrid(OMEGA_GRID, ZETA_GRID, indexing="ij")
-    values = (
-        -((omega - 6.5) ** 2) + 0.5 * (zeta - 1.2) ** 2 * (omega - 6.0) - 0.01 * (zeta - 1.1) ** 2
-    )
-    values[2, 2] += 0.5  # make (6, 1.2) the argmax
+def _embedded(patch: list[list[float]]) -> np.ndarray:
+    """A 5x5 SODL table that is ``patch`` around (6, 1.2) and far lower elsewhere."""
+    values = np.full((5, 5), -10.0)
+    values[1:4, 1:4] = patch
+    return values
+
+
+def _separable(values: np.ndarray) -> tuple[float, float]:
     i, j = np.unravel_index(np.argmax(values), values.shape)
-    assert (i, j) == (2, 2)
-    expected = (refine_1d(OMEGA_GRID, values[:, j]), refine_1d(ZETA_GRID, values[i, :]))
-    assert refine_2d(OMEGA_GRID, ZETA_GRID, values) == expected
+    return refine_1d(OMEGA_GRID, values[:, j]), refine_1d(ZETA_GRID, values[i, :])
 
 
-def test_refine_2d_vertex_outside_the_box_falls_back():
-    # A long ridge: the quadratic fit's vertex lies far along the ridge, outside the box.
-    omega, zeta = np.meshgrid(OMEGA_GRID, ZETA_GRID, indexing="ij")
-    u, v = (omega - 6.0) / 2.0, (zeta - 1.2) / 0.4
-    values = -((u - v) ** 2) - 0.001 * (u + v - 8.0) ** 2
-    values[2, 2] += 1.0  # (6, 1.2) is the argmax but the surface's vertex is far away
-    i, j = 2, 2
-    expected = (refine_1d(OMEGA_GRID, values[:, j]), refine_1d(ZETA_GRID, values[i, :]))
-    assert refine_2d(OMEGA_GRID, ZETA_GRID, values) == expected
+def _patch_fit(patch: list[list[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """Hessian and gradient at the centre (in grid spacings) of the 6-coefficient fit."""
+    u, v = (a.ravel() for a in np.meshgrid([-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0], indexing="ij"))
+    design = np.column_stack([np.ones(9), u, v, u * u, u * v, v * v])
+    c = np.linalg.lstsq(design, np.ravel(patch), rcond=None)[0]
+    return np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]]), c[1:3]
+
+
+def test_refine_2d_falls_back_when_the_fit_is_not_concave():
+    # A cross: the edge-neighbours are low, the corners high, so the rows and columns
+    # average alike and the fit has no curvature along u or v.
+    patch = [[0.5, 0.0, 0.5], [0.0, 1.0, 0.0], [0.5, 0.0, 0.5]]
+    hessian, _ = _patch_fit(patch)
+    assert not (hessian[0, 0] < 0 and np.linalg.det(hessian) > 0)
+    values = _embedded(patch)
+    assert refine_2d(OMEGA_GRID, ZETA_GRID, values) == _separable(values)
+
+
+def test_refine_2d_falls_back_when_the_vertex_is_outside_the_box():
+    # A rough patch whose concave fit peaks beyond the neighbourhood (found by search).
+    patch = [[-1.4, 0.5, 0.99], [-0.16, 1.0, 0.87], [-1.28, -0.71, 0.62]]
+    hessian, gradient = _patch_fit(patch)
+    assert hessian[0, 0] < 0 and np.linalg.det(hessian) > 0
+    assert np.abs(np.linalg.solve(hessian, -gradient)).max() > 1.0
+    values = _embedded(patch)
+    refined = refine_2d(OMEGA_GRID, ZETA_GRID, values)
+    assert refined == _separable(values)
+    assert 4.0 <= refined[0] <= 8.0 and 0.8 <= refined[1] <= 1.6
 
 
 def test_refine_2d_edges():

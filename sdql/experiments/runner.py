@@ -150,6 +150,7 @@ def train(
     resume: bool = False,
     progress: bool | None = None,
     evaluate: bool = True,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Train a resolved config into ``out`` and return its summary."""
     learner = prepare(config, out, resume)
@@ -173,7 +174,29 @@ def train(
     if evaluate:
         summary["evaluation"] = evaluate_learner(learner, config)
     _io.atomic_write_json(out / SUMMARY_FILE, summary)
+    if figures:
+        save_figures(learner, out)
     return summary
+
+
+def save_figures(learner: SDQL, out: Path) -> None:
+    """Save the dynamics figures as PNG under ``out/figures`` (each written atomically)."""
+    import io as _bytes
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from sdql.plots.runs import dynamics_figures
+
+    folder = out / "figures"
+    folder.mkdir(exist_ok=True)
+    for stem, fig in dynamics_figures(learner).items():
+        buffer = _bytes.BytesIO()
+        fig.savefig(buffer, format="png", dpi=100)
+        plt.close(fig)
+        _io.atomic_write_bytes(folder / f"{stem}.png", buffer.getvalue())
 
 
 def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
@@ -195,6 +218,7 @@ def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
         "decisions": learner.decisions_,
         "rk4_steps": learner.rk4_steps_,
         "wall_time_s": learner.wall_time_s_,
+        **({"dynamics": learner.dynamics_results()} if learner.dynamics is not None else {}),
     }
 
 

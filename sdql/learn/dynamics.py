@@ -191,7 +191,9 @@ class DynamicsLearning:
                 )
             if "name" not in s or "order" not in s:
                 raise ValueError(f"dynamics.states[{i}] needs a name and an order")
-            fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in s.items()}
+            fields: dict[str, Any] = {
+                k: tuple(v) if isinstance(v, list) else v for k, v in s.items()
+            }
             parsed.append(DynamicsState(**fields))
         return cls(
             states=tuple(parsed),

@@ -33,9 +33,11 @@ __all__ = [
     "plot_value_history",
 ]
 
-_TAU = "τ [s]"
-_OMEGA = "ω_n [rad/s]"
-_ZETA = "ζ"
+_TAU = r"$\tau$ [s]"
+_OMEGA = r"$\omega_n$ [rad/s]"
+_ZETA = r"$\zeta$"
+_V1 = r"$V_1$"
+_V2 = r"$V_2$"
 
 
 def _grid(name: str, value: Any) -> np.ndarray:
@@ -129,13 +131,13 @@ def plot_value_1d(
     v = _array("values", values, tau.shape, ndim=1)
     (best,) = _argmax(v)
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(tau, v, "o-", lw=1.5, ms=4, label="V_1")
+    ax.plot(tau, v, "o-", lw=1.5, ms=4, label=_V1)
     ax.plot(tau[best], v[best], "*", ms=14, color="C3", label=f"argmax τ = {tau[best]:g} s")
     if true_value is not None:
         true_tau = _validate.finite("true_value", true_value)
         ax.axvline(true_tau, ls="--", color="k", lw=1, label=f"true τ = {true_tau:g} s")
     ax.set_xlabel(_TAU)
-    ax.set_ylabel("V_1")
+    ax.set_ylabel(_V1)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     if title is not None:
@@ -186,7 +188,7 @@ def plot_value_2d(
         fig, ax = plt.subplots(figsize=(6, 4.5))
         # Rows of the image are ζ, columns ω_n, so ω_n runs along x as in the tables.
         mesh = ax.pcolormesh(_edges(omega), _edges(zeta), v.T, shading="flat", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label="V_2")
+        fig.colorbar(mesh, ax=ax, label=_V2)
         ax.plot(omega[i], zeta[j], "*", ms=16, color="C3", mec="w", label=best_label)
         if truth is not None:
             ax.plot(
@@ -214,7 +216,7 @@ def plot_value_2d(
                 color="k",
                 label=f"true ({truth[0]:g}, {truth[1]:g})",
             )
-        ax.set_zlabel("V_2")
+        ax.set_zlabel(_V2)
         ax.legend(loc="upper left", fontsize="small")
     ax.set_xlabel(_OMEGA)
     ax.set_ylabel(_ZETA)
@@ -321,7 +323,7 @@ def plot_marginals(
         (best,) = _argmax(average)
         ax.plot(grid[best], average[best], "*", ms=14, color="C3", label=f"argmax {grid[best]:g}")
         ax.set_xlabel(name)
-        ax.set_ylabel("average V_2")
+        ax.set_ylabel(f"average {_V2}")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
     if title is not None:
