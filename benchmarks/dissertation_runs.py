@@ -41,17 +41,28 @@ def _run(name: str, seed: int, out: Path, overrides: list[str]) -> tuple[dict, o
 def pendulum_balance(learner) -> dict:
     """Greedy balance from θ0 = −10°, cart at rest, over 10 s (Figures 3.3 and 3.6)."""
     task = dataclasses.replace(learner.task, initial_theta_deg=(-10.0, -10.0), max_time=10.0)
-    probe = type(learner).from_params({**learner.get_params(), "task": {
-        "type": "BalanceTask",
-        "fields": {f.name: getattr(task, f.name) for f in dataclasses.fields(task) if f.init}}})
+    probe = type(learner).from_params(
+        {
+            **learner.get_params(),
+            "task": {
+                "type": "BalanceTask",
+                "fields": {
+                    f.name: getattr(task, f.name) for f in dataclasses.fields(task) if f.init
+                },
+            },
+        }
+    )
     probe.set_state_arrays(learner.state_arrays())
     ev = probe.evaluate(1, keep=1)
     states = ev.trajectories[0][0]
     theta = np.degrees(states[:, 2])
     last_s = round(1.0 / ev.sample_time)
-    return {"sample_time": ev.sample_time, "survived_10s": bool(ev.success_rate == 1.0),
-            "final_theta_deg": float(theta[-1]),
-            "max_abs_theta_last_1s_deg": float(np.abs(theta[-last_s:]).max())}
+    return {
+        "sample_time": ev.sample_time,
+        "survived_10s": bool(ev.success_rate == 1.0),
+        "final_theta_deg": float(theta[-1]),
+        "max_abs_theta_last_1s_deg": float(np.abs(theta[-last_s:]).max()),
+    }
 
 
 def main() -> None:
@@ -64,9 +75,13 @@ def main() -> None:
         rows = []
         for seed in range(args.seeds):
             summary, learner = _run(name, seed, args.out, [])
-            row = {"seed": seed, "best_T": summary["best_sample_time"],
-                   "V_T": summary["sample_time_values"], "evaluation": summary["evaluation"],
-                   "wall_time_s": summary["wall_time_s"]}
+            row = {
+                "seed": seed,
+                "best_T": summary["best_sample_time"],
+                "V_T": summary["sample_time_values"],
+                "evaluation": summary["evaluation"],
+                "wall_time_s": summary["wall_time_s"],
+            }
             if name.startswith("pendulum"):
                 row["balance_from_-10deg"] = pendulum_balance(learner)
             rows.append(row)
@@ -77,11 +92,22 @@ def main() -> None:
         for seed in range(args.seeds):
             summary, _ = _run("reward-shaping-study", seed, args.out, [f"sdql.shaping={shaping}"])
             by_t = summary["evaluation"]["by_sample_time"]
-            rows.append({"seed": seed, "best_T": summary["best_sample_time"],
-                         "success_by_T": {t: v["success_rate"] for t, v in by_t.items()}})
+            rows.append(
+                {
+                    "seed": seed,
+                    "best_T": summary["best_sample_time"],
+                    "success_by_T": {t: v["success_rate"] for t, v in by_t.items()},
+                }
+            )
         study[shaping] = rows
     results["reward-shaping-study"] = study
-    print(json.dumps(results, indent=1, default=lambda o: None if isinstance(o, float) and math.isnan(o) else o))
+    print(
+        json.dumps(
+            results,
+            indent=1,
+            default=lambda o: None if isinstance(o, float) and math.isnan(o) else o,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -75,6 +75,21 @@ def advance_inplace(derivative, state, u, params, sample_time, h, work):  # prag
     return n
 
 
+@njit  # no cache: numba's cache cannot key a function passed as an argument
+def advance_rounded_inplace(derivative, state, u, params, sample_time, h, work):  # pragma: no cover
+    """A fixed-step simulator's hold: ``round(T/h)`` whole steps of ``h``, none when T < h/2.
+
+    Not sdql's integrator: it reproduces how a simulation with a fixed step h treats a
+    sample time that is not a multiple of h, to test whether that explains the failures
+    of FODL below T ≈ 0.007 s reported in the dissertation (§4.4, Table 4.10).
+    Returns the number of steps taken.
+    """
+    n = math.floor(sample_time / h + 0.5)
+    for _ in range(n):
+        rk4_step(derivative, state, u, params, h, work)
+    return n
+
+
 def work_array(n_states: int) -> np.ndarray:
     """Scratch space for :func:`advance_inplace`: five rows of ``n_states``."""
     return np.empty((5, n_states), dtype=np.float64)

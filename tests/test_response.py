@@ -144,10 +144,11 @@ def test_second_order_extreme_parameters_stay_finite_and_dissipative(
     assert math.isfinite(s)
     assert math.isfinite(sdot)
     # d/dt (ė² + ω_n² e²) = −4ζω_n ė² <= 0: the energy can never grow, for any ζ >= 0.
-    # The slack is the rounding of s_c + e: a few ulps of |s_c| + |e| in e, times ω_n.
+    # The slack is the rounding of s_c + e (a few ulps of |s_c| + |e| in e, times ω_n)
+    # and, for hypothesis's subnormal e0, the spacing of subnormals.
     amplitude0 = math.hypot(sdot0, omega_n * e0)
     amplitude = math.hypot(sdot, omega_n * (s - s_c))
-    rounding = 8.0 * np.finfo(float).eps * omega_n * (abs(s_c) + abs(e0))
+    rounding = 8.0 * np.finfo(float).eps * omega_n * (abs(s_c) + abs(e0)) + 1e-300
     assert amplitude <= amplitude0 * (1.0 + 1e-12) + rounding
 
 

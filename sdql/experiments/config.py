@@ -75,6 +75,7 @@ _LEARNING_DEFAULTS: dict[str, Any] = {
     "knn_widths": None,
     "grid": None,
     "memory_budget_mb": DEFAULT_MEMORY_BUDGET // 1024**2,
+    "hold": "exact",
 }
 _SDQL_DEFAULTS: dict[str, Any] = {
     "sample_times": [0.01],
@@ -283,6 +284,7 @@ def build_learner(config: dict[str, Any]) -> SDQL:
         memory_budget=learning["memory_budget_mb"] * 1024**2,
         dynamics=dynamics,
         learn_policy=not policy,
+        hold=learning["hold"],
     )
     if policy:
         learner = _with_frozen_policy(learner, Path(policy))
@@ -319,6 +321,7 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
         memory_budget=learner.memory_budget,
         dynamics=learner.dynamics,
         learn_policy=False,
+        hold=learner.hold,
     )
     frozen.q_table_[0] = trained.q_table_[best]
     return frozen

@@ -91,7 +91,8 @@ def fit_first_order(transitions: ArrayLike) -> dict[str, Any]:
       :func:`scipy.optimize.least_squares` on the residuals ``y - x exp(-θ T)``. The
       unknown is ``a_ref = exp(-θ T_min)`` (then ``exp(-θ T) = a_ref^{T/T_min}``),
       bounded to ``[0, 1]`` and started from the closed form read at the mean T, and
-      ``τ_hat = -T_min / ln a_ref``.
+      ``τ_hat = -T_min / ln a_ref``. The sums are taken per distinct T first, so the
+      fit has one residual per T however many transitions there are.
 
     Both minimise the same sum of squared one-sample prediction errors of ``s1``.
 
@@ -119,7 +120,7 @@ def fit_first_order(transitions: ArrayLike) -> dict[str, Any]:
     s0, s_c, sample_time, s1 = data[:, 0], data[:, 2], data[:, 3], data[:, 4]
     x = s0 - s_c
     y = s1 - s_c
-    sxx = float(np.dot(x, x))
+    sxx = float(np.sum(x * x))
     result: dict[str, Any] = {"n": int(data.shape[0]), "warning": ""}
     if sxx == 0.0:
         # Every sample started on its command, so nothing moved and τ is not observable.
@@ -127,7 +128,7 @@ def fit_first_order(transitions: ArrayLike) -> dict[str, Any]:
         result["warning"] = "every s0 equals its s_c: the decay is not observable"
         result["seconds"] = time.perf_counter() - start
         return result
-    a_hat = float(np.dot(x, y)) / sxx
+    a_hat = float(np.sum(x * y)) / sxx
     t_max = float(sample_time.max())
     if float(np.ptp(sample_time)) <= _SAME_T_RTOL * t_max:
         result["a_hat"] = a_hat
@@ -147,15 +148,24 @@ def fit_first_order(transitions: ArrayLike) -> dict[str, Any]:
     # [0, 1] on a_ref are the same guard as the closed form's. The bounds stay finite
     # where θ does not (θ → ∞ at a_ref = 0, a sign flip in the data).
     t_min = float(sample_time.min())
-    ratio = sample_time / t_min
+    # The cost splits by sample time: Σ_i (y_i - x_i a_i)² is, up to a constant,
+    # Σ_T Sxx_T (a_T - Sxy_T / Sxx_T)² with Sxx_T = Σ x², Sxy_T = Σ x y over the samples
+    # at T. So the fit runs on one residual per distinct T, the same minimiser at a cost
+    # independent of n (a run records few distinct T and very many transitions).
+    times, which = np.unique(sample_time, return_inverse=True)
+    sxx_t = np.bincount(which, weights=x * x)
+    sxy_t = np.bincount(which, weights=x * y)
+    weight = np.sqrt(sxx_t)
+    target = np.divide(sxy_t, sxx_t, out=np.zeros_like(sxy_t), where=sxx_t > 0.0)
+    ratio = times / t_min
     # Start from the pooled closed form, read as the decay over the mean T.
     a0 = a_hat ** (t_min / float(sample_time.mean())) if 0.0 < a_hat < 1.0 else 0.5
 
     def residual(a: np.ndarray) -> np.ndarray:
-        return y - x * a[0] ** ratio
+        return weight * (a[0] ** ratio - target)
 
     def jacobian(a: np.ndarray) -> np.ndarray:
-        return (-x * ratio * a[0] ** (ratio - 1.0))[:, None]
+        return (weight * ratio * a[0] ** (ratio - 1.0))[:, None]
 
     fit = least_squares(
         residual,
@@ -168,7 +178,7 @@ def fit_first_order(transitions: ArrayLike) -> dict[str, Any]:
         gtol=1e-15,
     )
     a_ref = float(fit.x[0])
-    result["residual_rms"] = _rms(fit.fun)
+    result["residual_rms"] = _rms(y - x * a_ref ** (sample_time / t_min))
     if fit.active_mask[0] != 0 or not _MIN_DECAY < a_ref < 1.0:
         result["tau_hat"] = math.nan
         result["warning"] = (

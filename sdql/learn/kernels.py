@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
-from sdql.integrate import advance_inplace
+from sdql.integrate import advance_inplace, advance_rounded_inplace
 from sdql.learn import rng as _rng
 from sdql.learn.choice import epsilon_greedy
 from sdql.learn.dynamics_kernels import (
@@ -47,8 +47,8 @@ HP_EPS = 3  # kind, start, end, span for actions
 HP_EPS_T = 7  # kind, start, end, span for the sample time
 HP_H, HP_MAX_TIME, HP_SHAPING, HP_FORM = 11, 12, 13, 14
 HP_DYN_EPS = 15  # kind, start, end, span for the dynamics parameters
-HP_DYN_ALPHA, HP_NOISE, HP_LEARN_Q = 19, 20, 21
-HP_SIZE = 22
+HP_DYN_ALPHA, HP_NOISE, HP_LEARN_Q, HP_ROUNDED_HOLD = 19, 20, 21, 22
+HP_SIZE = 23
 
 
 @njit(cache=True)
@@ -108,6 +108,7 @@ def run_episode(
     dyn_alpha,
     noise,
     learn_dyn,
+    rounded_hold,
 ):  # pragma: no cover - compiled
     """Run one episode at ``sample_time``; update ``q_slice`` in place when ``learn``.
 
@@ -165,7 +166,10 @@ def run_episode(
         if n_channels > 0:
             dynamics_predict(dyn, state, u, sample_time, dyn_epsilon, rng, dyn_scratch, dyn_choice)
         prev_state[:] = state
-        rk4_steps += advance_inplace(derivative, state, u, params, sample_time, h, work)
+        if rounded_hold:
+            rk4_steps += advance_rounded_inplace(derivative, state, u, params, sample_time, h, work)
+        else:
+            rk4_steps += advance_inplace(derivative, state, u, params, sample_time, h, work)
         if n_channels > 0:
             dynamics_observe(
                 dyn,
@@ -302,6 +306,7 @@ def train_episodes(
             hp[HP_DYN_ALPHA],
             hp[HP_NOISE],
             True,
+            hp[HP_ROUNDED_HOLD] != 0.0,
         )
         average = total / steps
         if learn_q:
@@ -402,6 +407,7 @@ def greedy_rollouts(
             0.0,
             0.0,
             0.0,
+            False,
             False,
         )
         outcomes[i] = status

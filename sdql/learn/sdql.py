@@ -34,6 +34,9 @@ from sdql.systems import (
 from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask, is_success
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
+#: How the plant is held over a sample time during training (see ``SDQL(hold=...)``).
+HOLDS = ("exact", "rounded")
+
 #: Version of the checkpoint layout; a different one is refused on load.
 FORMAT_VERSION = 2
 
@@ -104,6 +107,10 @@ class SDQL:
     learn_policy : bool
         ``False`` freezes Q and V_T, so only the dynamics learn: FODL/SODL after SDQL
         (Alg. 4.1, 4.3), with ε for actions usually 0 (the greedy policy).
+    hold : str
+        ``exact`` (sdql's integrator: steps of at most h summing to T) or ``rounded``
+        (round(T/h) whole steps of h, a fixed-step simulator's hold, for the §4.4 study);
+        training only, evaluation always holds exactly.
     """
 
     def __init__(
@@ -124,6 +131,7 @@ class SDQL:
         memory_budget: int = DEFAULT_MEMORY_BUDGET,
         dynamics: DynamicsLearning | None = None,
         learn_policy: bool = True,
+        hold: str = "exact",
     ):
         self.plant = plant
         self.task = task
@@ -141,6 +149,7 @@ class SDQL:
         self.memory_budget = memory_budget
         self.dynamics = dynamics
         self.learn_policy = learn_policy
+        self.hold = hold
         self._validate()
         self.reset_learning()
 
@@ -157,6 +166,7 @@ class SDQL:
         if self.alpha_sample_time is not None:
             _validate.in_range("sdql.alpha", self.alpha_sample_time, 0.0, 1.0, low_open=True)
         _validate.positive("learning.h", self.h)
+        _validate.one_of("learning.hold", self.hold, HOLDS)
         if self.grid.ndim != self.task.n_obs:
             raise ValueError(
                 f"learning.grid must have {self.task.n_obs} dimensions "
@@ -213,6 +223,7 @@ class SDQL:
             hp[kernels.HP_DYN_ALPHA] = self.dynamics.alpha
             hp[kernels.HP_NOISE] = self.dynamics.noise
         hp[kernels.HP_LEARN_Q] = 1.0 if self.learn_policy else 0.0
+        hp[kernels.HP_ROUNDED_HOLD] = 1.0 if self.hold == "rounded" else 0.0
         return hp
 
     def _dyn(self) -> tuple[np.ndarray, ...]:
@@ -465,6 +476,7 @@ class SDQL:
             "memory_budget": self.memory_budget,
             "dynamics": None if self.dynamics is None else self.dynamics.to_config(),
             "learn_policy": self.learn_policy,
+            "hold": self.hold,
         }
 
     @classmethod

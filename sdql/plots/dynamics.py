@@ -92,6 +92,15 @@ def _label(value: Any) -> str:
     return f"{value:g}" if isinstance(value, int | float | np.number) else str(value)
 
 
+def _colors(plt: Any, n: int) -> list[Any]:
+    """One colour per line: the default cycle, or a colour map once it would repeat."""
+    if n <= 10:
+        return [f"C{k}" for k in range(n)]
+    # Twenty τ candidates would reuse the ten cycle colours; an ordered map also shows
+    # which end of the grid a line belongs to.
+    return [plt.get_cmap("viridis")(k / (n - 1)) for k in range(n)]
+
+
 def _edges(grid: np.ndarray) -> np.ndarray:
     """Cell edges halfway between grid points, for a heat map of a non-uniform grid."""
     if grid.size == 1:
@@ -191,32 +200,43 @@ def plot_value_2d(
         fig.colorbar(mesh, ax=ax, label=_V2)
         ax.plot(omega[i], zeta[j], "*", ms=16, color="C3", mec="w", label=best_label)
         if truth is not None:
+            # A filled cross, white with a black rim, shows on light and dark cells alike.
             ax.plot(
-                *truth, "x", ms=12, mew=2, color="w", label=f"true ({truth[0]:g}, {truth[1]:g})"
+                *truth, "X", ms=11, mfc="w", mec="k", label=f"true ({truth[0]:g}, {truth[1]:g})"
             )
         ax.set_xticks(omega)
         ax.set_yticks(zeta)
         ax.legend(loc="upper right", fontsize="small")
     else:
         fig = plt.figure(figsize=(7, 5))
-        ax = fig.add_subplot(projection="3d")
+        # Drawing order by call rather than by depth, so the surface cannot hide the marks.
+        ax = fig.add_subplot(projection="3d", computed_zorder=False)
         big_omega, big_zeta = np.meshgrid(omega, zeta, indexing="ij")
-        ax.plot_surface(big_omega, big_zeta, v, cmap="viridis", edgecolor="k", lw=0.3)
-        ax.plot([omega[i]], [zeta[j]], [v[i, j]], "*", ms=14, color="C3", label=best_label)
+        ax.plot_surface(big_omega, big_zeta, v, cmap="viridis", edgecolor="k", lw=0.3, zorder=1)
+        ax.plot(
+            [omega[i]],
+            [zeta[j]],
+            [v[i, j]],
+            "*",
+            ms=14,
+            color="C3",
+            mec="w",
+            zorder=3,
+            label=best_label,
+        )
         if truth is not None:
-            # Drawn on the floor of the plot: the true pair has no value of its own.
-            floor = float(np.nanmin(v))
+            # The true pair has no value of its own: a vertical line through the value range.
+            low, high = float(np.nanmin(v)), float(np.nanmax(v))
             ax.plot(
-                [truth[0]],
-                [truth[1]],
-                [floor],
-                "x",
-                ms=10,
-                mew=2,
-                color="k",
+                [truth[0], truth[0]],
+                [truth[1], truth[1]],
+                [low, high],
+                "k--",
+                lw=1.5,
+                zorder=2,
                 label=f"true ({truth[0]:g}, {truth[1]:g})",
             )
-        ax.set_zlabel(_V2)
+        ax.set_zlabel(_V2, labelpad=12)
         ax.legend(loc="upper left", fontsize="small")
     ax.set_xlabel(_OMEGA)
     ax.set_ylabel(_ZETA)
@@ -258,8 +278,8 @@ def plot_value_history(
     h = _array("history", history, (len(labels),), ndim=2)
     x = _episodes(episodes, h.shape[0])
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for k, label in enumerate(labels):
-        ax.plot(x, h[:, k], lw=1.2, label=f"{parameter} = {_label(label)}")
+    for k, (label, color) in enumerate(zip(labels, _colors(plt, len(labels)), strict=True)):
+        ax.plot(x, h[:, k], lw=1.2, color=color, label=f"{parameter} = {_label(label)}")
     ax.set_xlabel("episode")
     ax.set_ylabel("value")
     ax.grid(True, alpha=0.3)
@@ -315,15 +335,15 @@ def plot_marginals(
     zeta = _grid("zeta_grid", zeta_grid)
     v = _array("values", values, (omega.size, zeta.size), ndim=2)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, grid, average, name in (
-        (axes[0], omega, _nanmean(v, axis=1), _OMEGA),
-        (axes[1], zeta, _nanmean(v, axis=0), _ZETA),
+    for ax, grid, average, name, other in (
+        (axes[0], omega, _nanmean(v, axis=1), _OMEGA, _ZETA),
+        (axes[1], zeta, _nanmean(v, axis=0), _ZETA, r"$\omega_n$"),
     ):
         ax.plot(grid, average, "o-", lw=1.5, ms=4)
         (best,) = _argmax(average)
         ax.plot(grid[best], average[best], "*", ms=14, color="C3", label=f"argmax {grid[best]:g}")
         ax.set_xlabel(name)
-        ax.set_ylabel(f"average {_V2}")
+        ax.set_ylabel(f"{_V2} averaged over {other}")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
     if title is not None:
@@ -364,14 +384,14 @@ def plot_marginal_history(
     h = _array("history", history, (omega.size, zeta.size), ndim=3)
     x = _episodes(episodes, h.shape[0])
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
-    for ax, grid, average, name, symbol in (
-        (axes[0], omega, _nanmean(h, axis=2), _OMEGA, "ω_n"),
-        (axes[1], zeta, _nanmean(h, axis=1), _ZETA, "ζ"),
+    for ax, grid, average, symbol, other in (
+        (axes[0], omega, _nanmean(h, axis=2), r"$\omega_n$", _ZETA),
+        (axes[1], zeta, _nanmean(h, axis=1), _ZETA, r"$\omega_n$"),
     ):
-        for k, value in enumerate(grid):
-            ax.plot(x, average[:, k], lw=1.2, label=f"{symbol} = {value:g}")
+        for k, (value, color) in enumerate(zip(grid, _colors(plt, grid.size), strict=True)):
+            ax.plot(x, average[:, k], lw=1.2, color=color, label=f"{symbol} = {value:g}")
         ax.set_xlabel("episode")
-        ax.set_ylabel(f"average V_2 per {name}")
+        ax.set_ylabel(f"{_V2} averaged over {other}")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="x-small")
     if title is not None:
