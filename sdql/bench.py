@@ -111,8 +111,41 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     }
 
 
+def dynamics_overhead(quick: bool = False) -> dict[str, Any]:
+    """Time per decision of SDQL with FODL/SODL against the same SDQL without them.
+
+    The runs draw different random numbers once the dynamics choose candidates, so their
+    episodes differ; the comparison is per decision (and per RK4 step), after warm-up.
+    """
+    from sdql.experiments import config as cfg
+
+    episodes = 1_000 if quick else 5_000
+    out: dict[str, Any] = {"episodes": episodes}
+    for name in ("robot-fodl-tau0.2", "robot-sodl-6-0.8", "robot-multistate"):
+        with_dyn = cfg.load(name)
+        without = {k: v for k, v in with_dyn.items() if k != "dynamics"}
+        rates = {}
+        for label, config in (("without", without), ("with", with_dyn)):
+            cfg.build_learner(config).learn(3)  # compile outside the timing
+            learner = cfg.build_learner(config)
+            began = time.perf_counter()
+            learner.learn(episodes)
+            seconds = time.perf_counter() - began
+            rates[label] = {
+                "seconds": seconds,
+                "decisions": learner.decisions_,
+                "us_per_decision": 1e6 * seconds / learner.decisions_,
+            }
+        ratio = rates["with"]["us_per_decision"] / rates["without"]["us_per_decision"]
+        out[name] = {
+            **{f"{k}_us_per_decision": v["us_per_decision"] for k, v in rates.items()},
+            "overhead": ratio - 1.0,
+        }
+    return out
+
+
 def format_table(result: dict[str, Any]) -> str:
-    rows = [(k, v) for k, v in result.items() if v is not None]
+    rows = [(k, v) for k, v in result.items() if v is not None and not isinstance(v, dict)]
     width = max(len(k) for k, _ in rows)
     return "\n".join(
         f"{k:<{width}}  {v:,.3f}" if isinstance(v, float) else f"{k:<{width}}  {v}" for k, v in rows

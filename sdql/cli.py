@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
     bench.add_argument("--quick", action="store_true", help="fewer episodes")
     bench.add_argument("--json", action="store_true", help="print JSON")
+    bench.add_argument(
+        "--dynamics", action="store_true", help="also measure what FODL/SODL add to an SDQL run"
+    )
     return parser
 
 
@@ -147,10 +150,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from sdql import bench
 
     result = bench.run(quick=args.quick, progress=not args.json)
+    if args.dynamics:
+        result["dynamics_overhead"] = bench.dynamics_overhead(quick=args.quick)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(bench.format_table(result))
+        for name, row in result.get("dynamics_overhead", {}).items():
+            if isinstance(row, dict):
+                print(f"dynamics overhead {name}: {100 * row['overhead']:+.1f}% per decision")
     return 0
 
 

@@ -40,6 +40,14 @@ NAMES = [
     "robot-sdql",
     "robot-qlearning-0.05",
     "reward-shaping-study",
+    # Chapter 4 (dynamics learning)
+    "robot-fodl-tau0.2",
+    "robot-fodl-tau1",
+    "robot-sodl-6-0.8",
+    "robot-sodl-10-1.2",
+    "robot-multistate",
+    "fodl-sample-times",
+    "sodl-sample-times",
 ]
 COARSE = "planar-robot-coarse"
 RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}

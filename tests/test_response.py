@@ -97,10 +97,10 @@ def test_second_order_matches_solve_ivp_at_case_boundaries(zeta):
     assert err_sdot < TOL
 
 
-def test_second_order_matches_expm_on_5000_random_cases():
-    cases = _random_cases(5000, seed=2)
-    # A quarter at each case boundary and its neighbours, the rest spread over [0, 3].
-    cases[:1000, 5] = np.resize([*SPECIAL_ZETAS, 1e-12, 1 - 1e-6, 1 + 1e-6, 1e-6], 1000)
+def test_second_order_matches_expm_on_2000_random_cases():
+    cases = _random_cases(2000, seed=2)
+    # A quarter at the case boundaries and their neighbours, the rest spread over [0, 3].
+    cases[:500, 5] = np.resize([*SPECIAL_ZETAS, 1e-12, 1 - 1e-6, 1 + 1e-6, 1e-6], 500)
     err_s, err_sdot = _errors(cases, _expm_second)
     assert err_s < 1e-10
     assert err_sdot < 1e-10

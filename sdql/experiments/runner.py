@@ -190,9 +190,12 @@ def save_figures(learner: SDQL, out: Path) -> None:
 
     from sdql.plots.runs import dynamics_figures
 
+    figures = dynamics_figures(learner)
+    if not figures:
+        return
     folder = out / "figures"
     folder.mkdir(exist_ok=True)
-    for stem, fig in dynamics_figures(learner).items():
+    for stem, fig in figures.items():
         buffer = _bytes.BytesIO()
         fig.savefig(buffer, format="png", dpi=100)
         plt.close(fig)

@@ -59,20 +59,45 @@ def _measure(state, index, noise, rng):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def implied_rate(s_prev, s_now, s_c, sample_time, omega_n, zeta):  # pragma: no cover
+def implied_rate(s_prev, s_now, s_c, a, b, c, d):  # pragma: no cover - compiled
     """ṡ at ``s_now`` implied by a second-order model from two measurements T apart.
 
     Over the last sample the error e = s − s_c evolved linearly,
     ``e_now = a·e_prev + b·ė_prev`` and ``ė_now = c·e_prev + d·ė_prev``, with (a, c) and
-    (b, d) the responses to a unit error and to a unit rate. The first equation gives the
-    unknown ė_prev, the second then gives ė_now. With noise-free measurements and the
-    true (ω_n, ζ) this is the exact rate, so the true candidate predicts exactly.
+    (b, d) the responses to a unit error and to a unit rate (:func:`transition_basis`).
+    The first equation gives the unknown ė_prev, the second then gives ė_now. With
+    noise-free measurements and the true (ω_n, ζ) this is the exact rate.
     """
-    a, c = second_order_scalar(1.0, 0.0, 0.0, sample_time, omega_n, zeta)
-    b, d = second_order_scalar(0.0, 1.0, 0.0, sample_time, omega_n, zeta)
     e_prev = s_prev - s_c
     rate_prev = (s_now - s_c - a * e_prev) / b
     return c * e_prev + d * rate_prev
+
+
+@njit(cache=True)
+def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
+    """Per candidate, the response over one sample T as a linear map of the error.
+
+    First order: ``basis[.., 0] = e^{−T/τ}`` (Eq. 4.13). Second order: (a, b, c, d) with
+    ``e(T) = a e0 + b ė0`` and ``ė(T) = c e0 + d ė0`` (Eq. 4.40–4.43 with s_c = 0). T is
+    fixed within an episode, so the closed forms are evaluated once per candidate per
+    episode and every sample step is plain arithmetic.
+    """
+    spec, cand, n_cand, _, _, _, _, _ = dyn
+    for ch in range(spec.shape[0]):
+        for c in range(n_cand[ch]):
+            if spec[ch, 0] == 1:
+                basis[ch, c, 0] = first_order_scalar(1.0, 0.0, sample_time, cand[ch, c, 0])
+            else:
+                a, cc = second_order_scalar(
+                    1.0, 0.0, 0.0, sample_time, cand[ch, c, 0], cand[ch, c, 1]
+                )
+                b, d = second_order_scalar(
+                    0.0, 1.0, 0.0, sample_time, cand[ch, c, 0], cand[ch, c, 1]
+                )
+                basis[ch, c, 0] = a
+                basis[ch, c, 1] = b
+                basis[ch, c, 2] = cc
+                basis[ch, c, 3] = d
 
 
 @njit(cache=True)
@@ -89,9 +114,9 @@ def dynamics_begin(dyn, state, noise, rng, scratch):  # pragma: no cover - compi
 
 
 @njit(cache=True)
-def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice):
+def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice, basis):
     """Before the hold: choose a candidate per channel and predict the state after T."""  # pragma: no cover
-    spec, cand, n_cand, values, _, _, _, _ = dyn
+    spec, _, n_cand, values, _, _, _, _ = dyn
     for ch in range(spec.shape[0]):
         n = n_cand[ch]
         c = epsilon_greedy(values[ch], n, epsilon, rng)
@@ -99,11 +124,11 @@ def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice):
         s0 = scratch[ch, _MEAS]
         s_c = u[spec[ch, 3]]
         if spec[ch, 0] == 1:
-            scratch[ch, _S_PRED] = first_order_scalar(s0, s_c, sample_time, cand[ch, c, 0])
+            scratch[ch, _S_PRED] = s_c + (s0 - s_c) * basis[ch, c, 0]
             scratch[ch, _RATE_USED] = math.nan
         else:
-            omega = cand[ch, c, 0]
-            zeta = cand[ch, c, 1]
+            a = basis[ch, c, 0]
+            b = basis[ch, c, 1]
             source = spec[ch, 4]
             # Episodes start at rest, so before a second measurement the rate is 0.
             rate = 0.0
@@ -112,12 +137,17 @@ def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice):
             elif scratch[ch, _HAS_PREV] != 0.0:
                 if source == 0:
                     rate = implied_rate(
-                        scratch[ch, _PREV], s0, scratch[ch, _PREV_CMD], sample_time, omega, zeta
+                        scratch[ch, _PREV],
+                        s0,
+                        scratch[ch, _PREV_CMD],
+                        a,
+                        b,
+                        basis[ch, c, 2],
+                        basis[ch, c, 3],
                     )
                 elif source == 1:
                     rate = (s0 - scratch[ch, _PREV]) / sample_time
-            s_pred, _ = second_order_scalar(s0, rate, s_c, sample_time, omega, zeta)
-            scratch[ch, _S_PRED] = s_pred
+            scratch[ch, _S_PRED] = s_c + a * (s0 - s_c) + b * rate
             scratch[ch, _RATE_USED] = rate
 
 

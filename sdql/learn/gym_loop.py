@@ -39,7 +39,6 @@ GOAL (terminated, success), BOUNDARY (terminated, no success) or TIMEOUT (trunca
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, cast
@@ -50,13 +49,12 @@ import numpy as np
 from sdql import _validate
 from sdql.envs.base import SampledDataEnv
 from sdql.envs.wrappers import SampleTimeWrapper
-from sdql.integrate import DEFAULT_STEP
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid, estimate, neighbours
 from sdql.learn.schedules import EpsilonSchedule
-from sdql.learn.sdql import SDQL
+from sdql.learn.sdql import SDQL, validate_learning
 from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, TIMEOUT
 from sdql.tasks.shaping import form_code, shaped_reward, shaping_code, shaping_factor
 
@@ -71,31 +69,6 @@ _OUTCOME_CODES = {name: code for code, name in OUTCOME_NAMES.items()}
 # Children of SeedSequence(seed): 0 is the training xoshiro stream and 1 the evaluation
 # stream, exactly as in SDQL; 2 seeds the environment's first training reset.
 _TRAIN_STREAM, _EVAL_STREAM, _ENV_STREAM = 0, 1, 2
-
-
-@dataclasses.dataclass(frozen=True)
-class _TaskView:
-    """What :meth:`SDQL._validate` reads of a task, for a Gymnasium environment."""
-
-    n_obs: int
-    n_actions: int
-    obs_names: tuple[str, ...]
-
-
-@dataclasses.dataclass(frozen=True)
-class _ValidationView:
-    """The attributes :meth:`SDQL._validate` reads, so GymSDQL reuses its checks verbatim."""
-
-    sample_times: tuple[float, ...]
-    shaping: str
-    shaping_form: str
-    alpha: float
-    gamma: float
-    alpha_sample_time: float | None
-    h: float
-    grid: QGrid
-    task: _TaskView
-    memory_budget: int
 
 
 def _seed_int(sequence: np.random.SeedSequence) -> int:
@@ -213,22 +186,17 @@ class GymSDQL:
             self._n_uniforms = 0
         # The sample times, shaping, step sizes, grid dimensions and memory budget get
         # SDQL's own checks (and messages), applied to this learner's settings.
-        SDQL._validate(
-            cast(
-                SDQL,
-                _ValidationView(
-                    self.sample_times,
-                    self.shaping,
-                    self.shaping_form,
-                    self.alpha,
-                    self.gamma,
-                    self.alpha_sample_time,
-                    DEFAULT_STEP,
-                    self.grid,
-                    _TaskView(n_obs, self._n_actions, obs_names),
-                    self.memory_budget,
-                ),
-            )
+        validate_learning(
+            self.sample_times,
+            self.shaping,
+            self.shaping_form,
+            self.alpha,
+            self.gamma,
+            self.alpha_sample_time,
+            self.grid,
+            obs_names,
+            self._n_actions,
+            self.memory_budget,
         )
         if self.inner_dt is not None:
             _validate.positive("inner_dt", self.inner_dt)

@@ -27,6 +27,7 @@ from sdql.learn.dynamics_kernels import (
     dynamics_end,
     dynamics_observe,
     dynamics_predict,
+    transition_basis,
 )
 from sdql.learn.qtable import estimate, neighbours
 from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, TIMEOUT
@@ -149,7 +150,9 @@ def run_episode(
     n_channels = dyn[0].shape[0]
     dyn_scratch = np.zeros((n_channels, SCRATCH_COLUMNS))
     dyn_choice = np.zeros(n_channels, dtype=np.int64)
+    dyn_basis = np.zeros((n_channels, dyn[1].shape[1], 4))
     if n_channels > 0:
+        transition_basis(dyn, sample_time, dyn_basis)
         dynamics_begin(dyn, state, noise, rng, dyn_scratch)
 
     steps = 0
@@ -164,7 +167,9 @@ def run_episode(
             traj_actions[steps] = action
         command(action, state, ctrl, tp, u)
         if n_channels > 0:
-            dynamics_predict(dyn, state, u, sample_time, dyn_epsilon, rng, dyn_scratch, dyn_choice)
+            dynamics_predict(
+                dyn, state, u, sample_time, dyn_epsilon, rng, dyn_scratch, dyn_choice, dyn_basis
+            )
         prev_state[:] = state
         if rounded_hold:
             rk4_steps += advance_rounded_inplace(derivative, state, u, params, sample_time, h, work)

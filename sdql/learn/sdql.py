@@ -71,6 +71,37 @@ def _dataclass_from_dict(data: dict[str, Any]) -> Any:
     return cls(**fields)
 
 
+def validate_learning(
+    sample_times: Sequence[float],
+    shaping: str,
+    shaping_form: str,
+    alpha: float,
+    gamma: float,
+    alpha_sample_time: float | None,
+    grid: QGrid,
+    obs_names: Sequence[str],
+    n_actions: int,
+    memory_budget: int,
+) -> None:
+    """The checks every SDQL learner applies, compiled loop or Gymnasium loop alike."""
+    if not sample_times:
+        raise ValueError("sdql.sample_times must list at least one sample time, got []")
+    for i, t in enumerate(sample_times):
+        _validate.positive(f"sdql.sample_times[{i}]", t)
+    shaping_code(shaping)
+    form_code(shaping_form)
+    _validate.in_range("learning.alpha", alpha, 0.0, 1.0, low_open=True)
+    _validate.in_range("learning.gamma", gamma, 0.0, 1.0, high_open=True)
+    if alpha_sample_time is not None:
+        _validate.in_range("sdql.alpha", alpha_sample_time, 0.0, 1.0, low_open=True)
+    if grid.ndim != len(obs_names):
+        raise ValueError(
+            f"learning.grid must have {len(obs_names)} dimensions "
+            f"({', '.join(obs_names)}), got {grid.ndim}"
+        )
+    grid.check_budget(len(sample_times), n_actions, memory_budget)
+
+
 class SDQL:
     """Learn a sample time and a policy together (Alg. 3.1).
 
@@ -155,24 +186,20 @@ class SDQL:
 
     # ------------------------------------------------------------------ setup
     def _validate(self) -> None:
-        if not self.sample_times:
-            raise ValueError("sdql.sample_times must list at least one sample time, got []")
-        for i, t in enumerate(self.sample_times):
-            _validate.positive(f"sdql.sample_times[{i}]", t)
-        shaping_code(self.shaping)
-        form_code(self.shaping_form)
-        _validate.in_range("learning.alpha", self.alpha, 0.0, 1.0, low_open=True)
-        _validate.in_range("learning.gamma", self.gamma, 0.0, 1.0, high_open=True)
-        if self.alpha_sample_time is not None:
-            _validate.in_range("sdql.alpha", self.alpha_sample_time, 0.0, 1.0, low_open=True)
+        validate_learning(
+            self.sample_times,
+            self.shaping,
+            self.shaping_form,
+            self.alpha,
+            self.gamma,
+            self.alpha_sample_time,
+            self.grid,
+            self.task.obs_names,
+            self.task.n_actions,
+            self.memory_budget,
+        )
         _validate.positive("learning.h", self.h)
         _validate.one_of("learning.hold", self.hold, HOLDS)
-        if self.grid.ndim != self.task.n_obs:
-            raise ValueError(
-                f"learning.grid must have {self.task.n_obs} dimensions "
-                f"({', '.join(self.task.obs_names)}), got {self.grid.ndim}"
-            )
-        self.grid.check_budget(len(self.sample_times), self.task.n_actions, self.memory_budget)
 
     def reset_learning(self) -> None:
         """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
