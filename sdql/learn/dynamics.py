@@ -213,7 +213,7 @@ def empty_dyn(n_states: int = 0) -> tuple[np.ndarray, ...]:
         np.zeros((0, 1)),
         np.zeros((0, 1)),
         np.zeros((0, 1), dtype=np.int64),
-        np.zeros((0, 0, 5)),
+        np.zeros((0, 0, 8)),
         np.zeros(0, dtype=np.int64),
     )
 
@@ -241,7 +241,7 @@ def results(
                 "refined": {"tau": float(refine.refine_1d(np.array(s.taus), v))},
                 "values": {"tau": list(s.taus), "V1": v.tolist()},
             }
-            fit = identify.fit_first_order(data) if len(data) >= 2 else None
+            fit = identify.fit_first_order(data[:, :5]) if len(data) >= 2 else None
         else:
             table = v.reshape(len(s.omegas), len(s.zetas))
             wi, zi = np.unravel_index(int(np.argmax(table)), table.shape)
@@ -254,7 +254,14 @@ def results(
                 "values": {"omega_n": list(s.omegas), "zeta": list(s.zetas), "V2": table.tolist()},
                 "rate_source": s.rate_source,
             }
-            fit = identify.fit_second_order(data) if len(data) >= 3 else None
+            # The fit infers ṡ0 from the previous sample with its own trial (ω_n, ζ), as the
+            # "model" rate source does; with another source it uses the recorded rates.
+            if len(data) < 3:
+                fit = None
+            elif s.rate_source == "model":
+                fit = identify.fit_second_order_implied_rate(data)
+            else:
+                fit = identify.fit_second_order(data[:, :5])
         entry["least_squares"] = (
             None
             if fit is None

@@ -12,8 +12,10 @@ n_transitions)``:
     local value divided by that episode's visits to the candidate.
 ``local``, ``visits``
     The per-episode local value V and its visit counts.
-``transitions[ch, i] = (s0, ṡ0, s_c, T, s1)``
-    The first transitions as measured, kept for the least-squares baseline.
+``transitions[ch, i] = (s0, ṡ0, s_c, T, s1, s_prev, s_c,prev, has_prev)``
+    The first transitions as measured, kept for the least-squares baseline: the state at
+    both ends of the sample, the rate used, the command, and the measurement and command
+    of the sample before (so a fit can infer ṡ0 the way SODL's ``model`` source does).
 
 Each sample step: choose a candidate ε-greedily on V^π, predict the state after T from
 the measured state and the held command (Eq. 4.13 or 4.40–4.43), then reward the
@@ -40,6 +42,8 @@ RATE_SOURCES = ("model", "difference", "state", "zero")
 # Columns of the per-episode scratch array.
 _MEAS, _PREV, _PREV_CMD, _S_PRED, _RATE_USED, _HAS_PREV = 0, 1, 2, 3, 4, 5
 SCRATCH_COLUMNS = 6
+#: Columns of a recorded transition (see the module docstring).
+TRANSITION_COLUMNS = 8
 
 
 @njit(cache=True)
@@ -170,6 +174,9 @@ def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, rng, scrat
             transitions[ch, i, 2] = u[spec[ch, 3]]
             transitions[ch, i, 3] = sample_time
             transitions[ch, i, 4] = m1
+            transitions[ch, i, 5] = scratch[ch, _PREV]
+            transitions[ch, i, 6] = scratch[ch, _PREV_CMD]
+            transitions[ch, i, 7] = scratch[ch, _HAS_PREV]
             n_trans[ch] = i + 1
         scratch[ch, _PREV] = s0
         scratch[ch, _MEAS] = m1

@@ -263,3 +263,73 @@ def fit_second_order(
     result["residual_rms"] = _rms(s1 - model(None, omega_hat, zeta_hat))
     result["seconds"] = time.perf_counter() - start
     return result
+
+
+def fit_second_order_implied_rate(
+    transitions: ArrayLike, omega0: float = 5.0, zeta0: float = 1.0
+) -> dict[str, Any]:
+    """Fit (ω_n, ζ) when ṡ0 is not measured, inferring it as SODL's ``model`` source does.
+
+    Each row is ``(s0, ·, s_c, T, s1, s_prev, s_c_prev, has_prev)``: for a trial
+    (ω_n, ζ), the rate at ``s0`` is the one that model implies from ``s_prev`` (one sample
+    earlier, under the held ``s_c_prev``), or 0 at an episode's first sample (the robot
+    starts at rest); then ``s1`` is predicted from ``(s0, ṡ0)``. The same transitions and
+    the same information as SODL, fitted by :func:`scipy.optimize.curve_fit`.
+
+    Returns
+    -------
+    dict
+        As :func:`fit_second_order`.
+    """
+    try:
+        data = np.asarray(transitions, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"transitions must be an (n, 8) array of real numbers, got {transitions!r}"
+        ) from None
+    if data.ndim != 2 or data.shape[1] != 8:
+        raise ValueError(f"transitions must have shape (n, 8), got shape {data.shape}")
+    _transitions(np.where(np.isfinite(data[:, :5]), data[:, :5], 0.0), min_rows=2, need_rate=False)
+    if not np.isfinite(data[:, [0, 2, 3, 4, 5, 6, 7]]).all():
+        raise ValueError("transitions must be finite in every column but the rate")
+    omega_start = _validate.positive("omega0", omega0)
+    zeta_start = _validate.non_negative("zeta0", zeta0)
+    start = time.perf_counter()
+    s0, _, s_c, sample_time, s1, s_prev, s_c_prev, has_prev = data.T
+    zeros = np.zeros_like(s0)
+    ones = np.ones_like(s0)
+
+    def model(_: Any, omega_n: float, zeta: float) -> np.ndarray:
+        a, c = second_order(ones, zeros, zeros, sample_time, omega_n, zeta)
+        b, d = second_order(zeros, ones, zeros, sample_time, omega_n, zeta)
+        e_prev = s_prev - s_c_prev
+        rate_prev = (s0 - s_c_prev - a * e_prev) / b
+        rate = np.where(has_prev != 0.0, c * e_prev + d * rate_prev, 0.0)
+        return np.asarray(s_c + a * (s0 - s_c) + b * rate)
+
+    result: dict[str, Any] = {"n": int(data.shape[0]), "warning": ""}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OptimizeWarning)
+            params, _ = curve_fit(
+                model,
+                np.arange(data.shape[0]),
+                s1,
+                p0=(omega_start, zeta_start),
+                bounds=([1e-6, 0.0], [np.inf, np.inf]),
+                method="trf",
+                max_nfev=2000,
+            )
+    except (RuntimeError, ValueError) as error:
+        result.update(omega_n_hat=math.nan, zeta_hat=math.nan, residual_rms=math.nan)
+        result["warning"] = f"curve_fit failed: {error}"
+        result["seconds"] = time.perf_counter() - start
+        return result
+    omega_hat, zeta_hat = (float(p) for p in params)
+    result.update(
+        omega_n_hat=omega_hat,
+        zeta_hat=zeta_hat,
+        residual_rms=_rms(model(None, omega_hat, zeta_hat) - s1),
+    )
+    result["seconds"] = time.perf_counter() - start
+    return result

@@ -22,6 +22,7 @@ from sdql.integrate import DEFAULT_STEP
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
 from sdql.learn.dynamics import DynamicsLearning, empty_dyn
+from sdql.learn.dynamics_kernels import TRANSITION_COLUMNS
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
@@ -229,7 +230,7 @@ class SDQL:
         max_c = self._dyn_cand.shape[1]
         self.dynamics_values_ = np.zeros((n_ch, max_c))
         self.dynamics_history_ = np.zeros((0, n_ch, max_c))
-        self.transitions_ = np.zeros((n_ch, record, 5))
+        self.transitions_ = np.zeros((n_ch, record, TRANSITION_COLUMNS))
         self.n_transitions_ = np.zeros(n_ch, dtype=np.int64)
 
     def hyper_array(self) -> np.ndarray:
