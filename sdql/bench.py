@@ -112,10 +112,10 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
 
 
 def dynamics_overhead(quick: bool = False) -> dict[str, Any]:
-    """Time per decision of SDQL with FODL/SODL against the same SDQL without them.
+    """Time of SDQL with FODL/SODL against the same SDQL run without them.
 
-    The runs draw different random numbers once the dynamics choose candidates, so their
-    episodes differ; the comparison is per decision (and per RK4 step), after warm-up.
+    The dynamics draw from their own generator, so both runs play exactly the same
+    episodes (the same Q and V_T at the end) and the time ratio is the overhead.
     """
     from sdql.experiments import config as cfg
 

@@ -215,6 +215,7 @@ def empty_dyn(n_states: int = 0) -> tuple[np.ndarray, ...]:
         np.zeros((0, 1), dtype=np.int64),
         np.zeros((0, 0, 8)),
         np.zeros(0, dtype=np.int64),
+        np.zeros(4, dtype=np.uint64),
     )
 
 

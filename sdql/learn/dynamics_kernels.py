@@ -2,7 +2,7 @@
 
 A run learns the dynamics of zero or more plant states ("channels"), all packed in the
 tuple ``dyn = (spec, candidates, n_candidates, values, local, visits, transitions,
-n_transitions)``:
+n_transitions, rng)``:
 
 ``spec[ch] = (order, state index, rate index, command index, rate source)``
     where the rate source says how SODL gets ṡ(0) (see :data:`RATE_SOURCES`).
@@ -16,6 +16,9 @@ n_transitions)``:
     The first transitions as measured, kept for the least-squares baseline: the state at
     both ends of the sample, the rate used, the command, and the measurement and command
     of the sample before (so a fit can infer ṡ0 the way SODL's ``model`` source does).
+``rng``
+    The dynamics' own generator (candidate choices, measurement noise), apart from the
+    policy's: learning the dynamics never changes what SDQL does or learns.
 
 Each sample step: choose a candidate ε-greedily on V^π, predict the state after T from
 the measured state and the held command (Eq. 4.13 or 4.40–4.43), then reward the
@@ -86,7 +89,7 @@ def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
     fixed within an episode, so the closed forms are evaluated once per candidate per
     episode and every sample step is plain arithmetic.
     """
-    spec, cand, n_cand, _, _, _, _, _ = dyn
+    spec, cand, n_cand, _, _, _, _, _, _ = dyn
     for ch in range(spec.shape[0]):
         for c in range(n_cand[ch]):
             if spec[ch, 0] == 1:
@@ -105,9 +108,9 @@ def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def dynamics_begin(dyn, state, noise, rng, scratch):  # pragma: no cover - compiled
+def dynamics_begin(dyn, state, noise, scratch):  # pragma: no cover - compiled
     """Episode start: first measurement of each channel, local values cleared."""
-    spec, _, _, _, local, visits, _, _ = dyn
+    spec, _, _, _, local, visits, _, _, rng = dyn
     for ch in range(spec.shape[0]):
         m = _measure(state, spec[ch, 1], noise, rng)
         scratch[ch, _MEAS] = m
@@ -118,9 +121,9 @@ def dynamics_begin(dyn, state, noise, rng, scratch):  # pragma: no cover - compi
 
 
 @njit(cache=True)
-def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice, basis):
+def dynamics_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis):
     """Before the hold: choose a candidate per channel and predict the state after T."""  # pragma: no cover
-    spec, _, n_cand, values, _, _, _, _ = dyn
+    spec, _, n_cand, values, _, _, _, _, rng = dyn
     for ch in range(spec.shape[0]):
         n = n_cand[ch]
         c = epsilon_greedy(values[ch], n, epsilon, rng)
@@ -156,9 +159,9 @@ def dynamics_predict(dyn, state, u, sample_time, epsilon, rng, scratch, choice, 
 
 
 @njit(cache=True)
-def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, rng, scratch, choice):
+def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, scratch, choice):
     """After the hold: measure s′, reward the chosen candidates, record the transition."""  # pragma: no cover
-    spec, _, _, _, local, visits, transitions, n_trans = dyn
+    spec, _, _, _, local, visits, transitions, n_trans, rng = dyn
     for ch in range(spec.shape[0]):
         m1 = _measure(state, spec[ch, 1], noise, rng)
         s0 = scratch[ch, _MEAS]
@@ -187,7 +190,7 @@ def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, rng, scrat
 @njit(cache=True)
 def dynamics_end(dyn):  # pragma: no cover - compiled
     """Episode end: V^π(c) += V(c) / visits(c) for every candidate visited (Alg. 4.1)."""
-    spec, _, n_cand, values, local, visits, _, _ = dyn
+    spec, _, n_cand, values, local, visits, _, _, _ = dyn
     for ch in range(spec.shape[0]):
         for c in range(n_cand[ch]):
             if visits[ch, c] > 0:

@@ -153,7 +153,7 @@ def run_episode(
     dyn_basis = np.zeros((n_channels, dyn[1].shape[1], 4))
     if n_channels > 0:
         transition_basis(dyn, sample_time, dyn_basis)
-        dynamics_begin(dyn, state, noise, rng, dyn_scratch)
+        dynamics_begin(dyn, state, noise, dyn_scratch)
 
     steps = 0
     rk4_steps = 0
@@ -168,7 +168,7 @@ def run_episode(
         command(action, state, ctrl, tp, u)
         if n_channels > 0:
             dynamics_predict(
-                dyn, state, u, sample_time, dyn_epsilon, rng, dyn_scratch, dyn_choice, dyn_basis
+                dyn, state, u, sample_time, dyn_epsilon, dyn_scratch, dyn_choice, dyn_basis
             )
         prev_state[:] = state
         if rounded_hold:
@@ -184,7 +184,6 @@ def run_episode(
                 dyn_alpha,
                 noise,
                 learn_dyn,
-                rng,
                 dyn_scratch,
                 dyn_choice,
             )

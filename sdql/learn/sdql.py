@@ -232,6 +232,8 @@ class SDQL:
         self.dynamics_history_ = np.zeros((0, n_ch, max_c))
         self.transitions_ = np.zeros((n_ch, record, TRANSITION_COLUMNS))
         self.n_transitions_ = np.zeros(n_ch, dtype=np.int64)
+        # Child 2 of the root seed: the dynamics draw apart from the policy (children 0, 1).
+        self.dynamics_rng_state_ = _rng.new_state(np.random.SeedSequence(self.seed).spawn(3)[2])
 
     def hyper_array(self) -> np.ndarray:
         hp = np.zeros(kernels.HP_SIZE)
@@ -265,6 +267,7 @@ class SDQL:
             np.zeros((n_ch, max_c), dtype=np.int64),
             self.transitions_,
             self.n_transitions_,
+            self.dynamics_rng_state_,
         )
 
     def _problem_args(self) -> tuple[Any, ...]:
@@ -542,6 +545,7 @@ class SDQL:
             dynamics_history=self.dynamics_history_,
             transitions=self.transitions_,
             n_transitions=self.n_transitions_,
+            dynamics_rng_state=self.dynamics_rng_state_,
         )
         return arrays
 
@@ -570,6 +574,7 @@ class SDQL:
         self.dynamics_history_ = np.array(arrays["dynamics_history"], dtype=np.float64)
         self.transitions_ = np.array(arrays["transitions"], dtype=np.float64)
         self.n_transitions_ = np.array(arrays["n_transitions"], dtype=np.int64)
+        self.dynamics_rng_state_ = np.array(arrays["dynamics_rng_state"], dtype=np.uint64)
 
     def save(self, path: str | Path) -> None:
         """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""
