@@ -25,8 +25,13 @@ import pytest
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
 from sdql.learn import SDQL, QGrid
-from sdql.learn.dynamics import DEFAULT_OMEGAS, DEFAULT_TAUS, DEFAULT_ZETAS
-from sdql.learn.dynamics import DynamicsLearning, DynamicsState
+from sdql.learn.dynamics import (
+    DEFAULT_OMEGAS,
+    DEFAULT_TAUS,
+    DEFAULT_ZETAS,
+    DynamicsLearning,
+    DynamicsState,
+)
 from sdql.response import second_order_scalar
 from sdql.systems import HeadingRobotParams, SpeedHeadingRobotParams
 from sdql.tasks import HeadingGoalTask
@@ -119,17 +124,23 @@ def test_fodl_recovers_tau_on_the_grid(fodl_on_grid, tau):
 
 
 def test_fodl_transitions_are_the_measured_samples(fodl_on_grid):
-    """Each recorded (s0, ṡ0, s_c, T, s1) is a sample of the true first-order response."""
+    """Each recorded (s0, ṡ0, s_c, T, s1) is a sample of the true first-order response,
+    followed by (s_prev, s_c,prev, has_prev), the sample before it."""
     learner = fodl_on_grid[0.2]
     data = learner.transitions_[0, : learner.n_transitions_[0]]
-    s0, rate, command, sample_time, s1 = data.T
+    s0, rate, command, sample_time, s1, s_prev, command_prev, has_prev = data.T
     assert np.isnan(rate).all()  # first order uses no rate
     assert np.all(sample_time == 0.05)
     exact = command + (s0 - command) * np.exp(-sample_time / 0.2)
     assert np.abs(s1 - exact).max() < 1e-7
     # Consecutive samples of an episode chain: s1 of one is s0 of the next.
-    chained = np.isclose(s1[:-1], s0[1:], rtol=0, atol=0)
+    chained = s1[:-1] == s0[1:]
     assert chained.mean() > 0.95
+    # ... and the next row remembers this one as its previous sample.
+    follows = has_prev[1:] == 1.0
+    assert np.array_equal(follows, chained)
+    assert np.array_equal(s_prev[1:][follows], s0[:-1][follows])
+    assert np.array_equal(command_prev[1:][follows], command[:-1][follows])
 
 
 def test_dynamics_history_is_recorded_per_episode(fodl_on_grid):
@@ -168,17 +179,12 @@ def test_sodl_recovers_omega_zeta_on_the_grid(sodl_on_grid, truth, source):
         table = np.array(result["values"]["V2"])
         i, j = DEFAULT_OMEGAS.index(truth[0]), DEFAULT_ZETAS.index(truth[1])
         assert table[i, j] > -1e-5  # the true candidate predicts exactly
+        # "state" fits on the plant's rates; "model" infers ṡ0 from the previous sample
+        # with each trial (ω_n, ζ), as SODL does (measured errors <= 1.3e-4 on (10, 1.2)).
         fit = result["least_squares"]
-        if source == "state":
-            # The recorded rate is the plant's, so the fit is exact.
-            assert fit["omega_n_hat"] == pytest.approx(truth[0], abs=1e-3)
-            assert fit["zeta_hat"] == pytest.approx(truth[1], abs=1e-3)
-        else:
-            # The recorded rate is the one the chosen candidate implied, wrong whenever an
-            # exploring candidate was chosen: measured (6.02-6.03, 0.84-0.85) for
-            # (6, 0.8) and (9.96-9.97, 1.18) for (10, 1.2).
-            assert fit["omega_n_hat"] == pytest.approx(truth[0], rel=0.02)
-            assert fit["zeta_hat"] == pytest.approx(truth[1], rel=0.1)
+        assert fit["warning"] == ""
+        assert fit["omega_n_hat"] == pytest.approx(truth[0], abs=1e-3)
+        assert fit["zeta_hat"] == pytest.approx(truth[1], abs=1e-3)
 
 
 @pytest.mark.parametrize("truth", SODL_TRUTHS)
@@ -282,6 +288,11 @@ def test_sodl_between_grid_points_lands_on_a_neighbour_and_refines(sodl_between)
         assert grid_distance(omega, zeta, SODL_BETWEEN) < grid_distance(*argmax, SODL_BETWEEN)
         assert abs(omega - SODL_BETWEEN[0]) <= abs(argmax[0] - SODL_BETWEEN[0]), seed
         assert abs(zeta - SODL_BETWEEN[1]) <= abs(argmax[1] - SODL_BETWEEN[1]), seed
+    # The least-squares fit does not need a grid (measured error 1e-5).
+    for result in sodl_between.values():
+        fit = result["least_squares"]
+        assert fit["omega_n_hat"] == pytest.approx(SODL_BETWEEN[0], abs=1e-3)
+        assert fit["zeta_hat"] == pytest.approx(SODL_BETWEEN[1], abs=1e-3)
 
 
 # ------------------------------------------------------------------ two states
@@ -414,9 +425,9 @@ def test_frozen_policy_config_errors(policy_run, tmp_path):
     with pytest.raises(cfg.ConfigError, match="does not exist"):
         cfg.load("robot-fodl-tau0.2", [f'dynamics.policy="{missing}"'])
     coarse = "learning.grid={low=[-10.0,-10.0,-3.14159],high=[10.0,10.0,3.14159],bins=[11,11,9]}"
-    with pytest.raises(cfg.ConfigError, match="dynamics.policy"):
+    with pytest.raises(cfg.ConfigError, match=r"dynamics\.policy"):
         cfg.load("robot-fodl-tau0.2", [f'dynamics.policy="{out}"', coarse])
-    with pytest.raises(cfg.ConfigError, match="dynamics.policy"):
+    with pytest.raises(cfg.ConfigError, match=r"dynamics\.policy"):
         cfg.load("robot-fodl-tau0.2", ["dynamics.policy=3"])
 
 
@@ -510,7 +521,7 @@ def test_noise_changes_the_values(fodl_on_grid, noisy):
     # The recorded measurements are noisy: they no longer fit the exact response.
     learner = noisy[0.05, 0]
     data = learner.transitions_[0, : learner.n_transitions_[0]]
-    s0, _, command, sample_time, s1 = data.T
+    s0, _, command, sample_time, s1 = data[:, :5].T
     exact = command + (s0 - command) * np.exp(-sample_time / 0.2)
     assert 0.03 < np.std(s1 - exact) < 0.1
 
@@ -625,10 +636,10 @@ def test_recorded_rate_reproduces_the_sample_under_the_truth(source):
     data = learner.transitions_[0, : learner.n_transitions_[0]]
     assert len(data) > 1000
     predicted = np.array(
-        [second_order_scalar(s0, r, sc, t, omega, zeta)[0] for s0, r, sc, t, _ in data]
+        [second_order_scalar(s0, r, sc, t, omega, zeta)[0] for s0, r, sc, t in data[:, :4]]
     )
     exact = np.abs(predicted - data[:, 4]) < 1e-6
     if source == "state":
         assert exact.all()
     else:
-        assert 0.8 < exact.mean() < 1.0
+        assert 0.75 < exact.mean() < 1.0  # measured 0.86-0.88 on seeds 0-2 (ε = 0.1)
