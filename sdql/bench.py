@@ -124,18 +124,21 @@ def dynamics_overhead(quick: bool = False) -> dict[str, Any]:
     for name in ("robot-fodl-tau0.2", "robot-sodl-6-0.8", "robot-multistate"):
         with_dyn = cfg.load(name)
         without = {k: v for k, v in with_dyn.items() if k != "dynamics"}
-        rates = {}
-        for label, config in (("without", without), ("with", with_dyn)):
+        for config in (without, with_dyn):
             cfg.build_learner(config).learn(3)  # compile outside the timing
-            learner = cfg.build_learner(config)
-            began = time.perf_counter()
-            learner.learn(episodes)
-            seconds = time.perf_counter() - began
-            rates[label] = {
-                "seconds": seconds,
-                "decisions": learner.decisions_,
-                "us_per_decision": 1e6 * seconds / learner.decisions_,
-            }
+        # Alternate the two and keep each one's best of three: the machine is shared.
+        rates: dict[str, dict[str, float]] = {}
+        for _ in range(3):
+            for label, config in (("without", without), ("with", with_dyn)):
+                learner = cfg.build_learner(config)
+                began = time.perf_counter()
+                learner.learn(episodes)
+                seconds = time.perf_counter() - began
+                if label not in rates or seconds < rates[label]["seconds"]:
+                    rates[label] = {
+                        "seconds": seconds,
+                        "us_per_decision": 1e6 * seconds / learner.decisions_,
+                    }
         ratio = rates["with"]["us_per_decision"] / rates["without"]["us_per_decision"]
         out[name] = {
             **{f"{k}_us_per_decision": v["us_per_decision"] for k, v in rates.items()},

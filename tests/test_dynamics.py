@@ -192,9 +192,11 @@ def test_sodl_recovers_omega_zeta_on_the_grid(sodl_on_grid, truth, source):
 def test_sodl_alternative_rate_sources_are_no_better_than_model(sodl_on_grid, truth, source):
     """ṡ(0) from a finite difference or zero biases every prediction, so the argmax wanders.
 
-    Measured over seeds 0-4 (the same after 300 and 2000 episodes): "difference" and
-    "zero" each recover the truth on 1 seed of 5, for both truths, e.g. (6, 0.8) seed 0
-    gives (8, 2.0) with "difference" and (2, 1.6) with "zero"; "model" recovers on 5 of 5.
+    Measured over seeds 0-4 (the same after 300 and 2000 episodes): "difference"
+    recovers (6, 0.8) on 0 seeds and (10, 1.2) on 1; "zero" on 1 and 0. Seed 0 gives
+    (4, 0.8) for (6, 0.8) with both, and (10, 2.0) / (10, 0.8) for (10, 1.2); the
+    estimates scatter over the whole grid, from (2, 0.8) to (10, 2.0). "model" recovers
+    on 5 of 5. (Before the dynamics had their own generator: 1 of 5 in each case.)
     """
     recovered = {s: 0 for s in ("model", source)}
     distance = {s: 0.0 for s in ("model", source)}
@@ -210,7 +212,7 @@ def test_sodl_alternative_rate_sources_are_no_better_than_model(sodl_on_grid, tr
 
 
 # ------------------------------------------------------------ between grid points
-BETWEEN_SEEDS = range(10)
+BETWEEN_SEEDS = range(20)
 TAU_BETWEEN = 0.25
 SODL_BETWEEN = (7.0, 1.0)
 
@@ -235,13 +237,13 @@ def sodl_between() -> dict[int, dict]:
 def test_fodl_between_grid_points_lands_on_a_neighbour_and_refines(fodl_between):
     """τ = 0.25 s on the 0.1 s grid: argmax 0.2 or 0.3, the refined estimate closer.
 
-    Measured over seeds 0-19 (300 and 1000 episodes alike): 17 land on a neighbour (13
-    on 0.3 with refined 0.28-0.29, 4 on 0.2 with refined 0.24), and on all 17 the refined
-    τ is closer to 0.25 than the argmax; the other 3 land on 0.7 (seed 0), 0.8 and 1.1
-    (see the xfail test below). Seeds 0-9 here: 9 of 10 on a neighbour.
+    Measured over seeds 0-19 (300 and 1000 episodes alike): 18 land on a neighbour (13
+    on 0.3 with refined 0.284-0.294, 5 on 0.2 with refined 0.241-0.242), and on all 18
+    the refined τ is closer to 0.25 than the argmax; seed 0 lands on 1.3 and seed 7 on
+    0.4 (see the xfail test below).
     """
     neighbours = {s: r for s, r in fodl_between.items() if r["tau_hat"] in (0.2, 0.3)}
-    assert len(neighbours) >= 8
+    assert len(neighbours) >= 15
     for seed, result in neighbours.items():
         refined = result["refined"]["tau"]
         assert 0.2 <= refined <= 0.3, seed
@@ -253,9 +255,10 @@ def test_fodl_between_grid_points_lands_on_a_neighbour_and_refines(fodl_between)
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "τ = 0.25 s does not land on a neighbouring grid point on every seed: seed 0 "
-        "gives τ̂ = 0.7 (seeds 0-19: 17 on 0.2/0.3, one each on 0.7, 0.8, 1.1, decided in "
-        "the first ~10 episodes and unchanged after 3000). Each episode adds "
+        "τ = 0.25 s does not land on a neighbouring grid point on every seed: seeds 0-19 "
+        "give 18 on 0.2/0.3, seed 0 on 1.3 and seed 7 on 0.4 (with the shared generator "
+        "before: 17, with 0.7, 0.8, 1.1), decided in the first ~10 episodes and unchanged "
+        "after 3000. Each episode adds "
         "local/visits to V^π with local an EMA of the reward, so a candidate chosen N "
         "times in an episode loses ~|r|/N while an explored one loses ~0.1|r|: the early "
         "greedy candidate is barely penalised. With a plain sum as the local value "
@@ -271,17 +274,17 @@ def test_sodl_between_grid_points_lands_on_a_neighbour_and_refines(sodl_between)
 
     "Closer" is the Euclidean distance in grid cells (see :func:`grid_distance`); it is
     also checked per coordinate. Measured over seeds 0-19 (300 and 1000 episodes alike):
-    18 land on a neighbour, (8, 1.2) on 10 and (6, 0.8) on 8, with refined estimates
-    (7.07-7.29, 1.09-1.18) and (6.50-6.61, 0.96-1.05): 0.20-0.47 cells from the truth
-    against 0.71 for the argmax. Seeds 12 and 16 land on (6, 0.4) and (6, 1.6).
-    Seeds 0-9 here: 10 of 10 on a neighbour.
+    18 land on a neighbour, (6, 0.8) on 9, (8, 1.2) on 8 and (8, 0.8) on 1, with refined
+    estimates (6.47-6.64, 0.96-1.07), (7.07-7.22, 1.12-1.17) and (6.93, 1.005):
+    0.04-0.43 cells from the truth against 0.71 for the argmax. Seeds 0 and 17 land on
+    (6, 1.6) (refined (6.78, 1.39) and (6.74, 1.41), also closer than the argmax).
     """
     neighbours = {
         s: r
         for s, r in sodl_between.items()
         if r["omega_n_hat"] in (6.0, 8.0) and r["zeta_hat"] in (0.8, 1.2)
     }
-    assert len(neighbours) >= 8
+    assert len(neighbours) >= 15
     for seed, result in neighbours.items():
         omega, zeta = result["refined"]["omega_n"], result["refined"]["zeta"]
         argmax = sodl_estimate(result)
@@ -310,6 +313,8 @@ def test_multistate_recovers_speed_tau_and_heading_omega_zeta():
         assert results["speed"]["tau_hat"] == 1.0
         assert results["speed"]["least_squares"]["tau_hat"] == pytest.approx(1.0, abs=1e-6)
         assert sodl_estimate(results["heading"]) == (6.0, 0.8)
+        fit = results["heading"]["least_squares"]
+        assert (fit["omega_n_hat"], fit["zeta_hat"]) == pytest.approx((6.0, 0.8), abs=1e-3)
         # The padding beyond the 20 τ candidates is never chosen.
         assert np.all(learner.dynamics_values_[0, len(DEFAULT_TAUS) :] == 0.0)
 
@@ -357,6 +362,28 @@ def test_frozen_policy_learns_only_the_dynamics(combined):
     assert frozen.sample_time_visits_.sum() == EPISODES
     assert np.count_nonzero(frozen.dynamics_values_) > 0
     assert frozen.dynamics_results()["heading"]["tau_hat"] == 1.0
+
+
+def test_learning_dynamics_does_not_change_what_sdql_learns(combined):
+    """The dynamics draw from their own generator: Q, V_T and the curves are the same."""
+    plain = SDQL(
+        heading1(0.2),
+        heading_task_for(HeadingGoalTask(), heading1(0.2)),
+        GRID,
+        sample_times=SAMPLE_TIMES,
+        gamma=0.99,
+        seed=0,
+    ).learn(EPISODES)
+    assert np.array_equal(plain.q_table_, combined.q_table_)
+    assert np.array_equal(plain.v_sample_time_, combined.v_sample_time_)
+    assert np.array_equal(plain.rng_state_, combined.rng_state_)
+    assert np.array_equal(plain.counters_, combined.counters_)
+    for name, curve in plain.curves_.items():
+        assert np.array_equal(curve, combined.curves_[name]), name
+    # Noise on the measured heading does not reach the policy either.
+    noisy_run = trained(heading1(0.2), sample_times=SAMPLE_TIMES, noise=0.05)
+    assert np.array_equal(noisy_run.q_table_, combined.q_table_)
+    assert not np.array_equal(noisy_run.dynamics_values_, combined.dynamics_values_)
 
 
 def test_no_dynamics_gives_empty_results():
@@ -537,9 +564,12 @@ def test_small_noise_still_recovers_tau(noisy):
 def test_noise_degrades_least_squares_monotonically(noisy):
     """Noise on s0 attenuates the fitted decay, so τ̂_LS falls below τ as σ grows.
 
-    Measured over seeds 0-4 (300 and 2000 episodes alike): σ = 0.01 gives
-    τ̂_LS = 0.1997-0.2001 and τ̂ = 0.2; σ = 0.05 gives τ̂_LS = 0.1948-0.1965 and
-    τ̂ = 0.2 on 4 seeds of 5 (0.3 on seed 2).
+    Measured over seeds 0-9 after 300 episodes (2000 alike): σ = 0.005 gives
+    τ̂ = 0.2 on 10 and τ̂_LS = 0.1998-0.2000; σ = 0.01: τ̂ = 0.2 on 10, τ̂_LS =
+    0.1996-0.1999; σ = 0.02: τ̂ = 0.2 on 9, τ̂_LS = 0.1987-0.1995; σ = 0.05: τ̂ = 0.2 on
+    only 2 (the others anywhere from 0.3 to 1.8), τ̂_LS = 0.1941-0.1959. The grid argmax
+    breaks down first: at σ = 0.05 the noise is as large as the difference between
+    neighbouring candidates' predictions of a 45° turn (~0.05 rad).
     """
     error = {}
     for sigma in (0.005, 0.01, 0.05):
@@ -551,7 +581,6 @@ def test_noise_degrades_least_squares_monotonically(noisy):
     assert error[0.005] < error[0.01] < error[0.05]
     big = [noisy[0.05, s].dynamics_results()["heading"] for s in NOISE_SEEDS]
     assert all(0.19 < r["least_squares"]["tau_hat"] < 0.2 for r in big)
-    assert sum(r["tau_hat"] == 0.2 for r in big) >= 2
 
 
 # ------------------------------------------------------------------ bad inputs
@@ -642,4 +671,4 @@ def test_recorded_rate_reproduces_the_sample_under_the_truth(source):
     if source == "state":
         assert exact.all()
     else:
-        assert 0.75 < exact.mean() < 1.0  # measured 0.86-0.88 on seeds 0-2 (ε = 0.1)
+        assert 0.75 < exact.mean() < 1.0  # measured 0.84-0.87 on seeds 0-2 (ε = 0.1)

@@ -120,7 +120,7 @@ def dynamics_begin(dyn, state, noise, scratch):  # pragma: no cover - compiled
         visits[ch, :] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: per-step call overhead dominates
 def dynamics_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis):
     """Before the hold: choose a candidate per channel and predict the state after T."""  # pragma: no cover
     spec, _, n_cand, values, _, _, _, _, rng = dyn
@@ -158,7 +158,7 @@ def dynamics_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis
             scratch[ch, _RATE_USED] = rate
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: per-step call overhead dominates
 def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, scratch, choice):
     """After the hold: measure s′, reward the chosen candidates, record the transition."""  # pragma: no cover
     spec, _, _, _, local, visits, transitions, n_trans, rng = dyn
