@@ -1,0 +1,207 @@
+"""What the supervisor knows of an agent, and how it is learned (Chapter 5).
+
+A profile holds the agent's known top speed and heading order, its *learned* dynamics
+(τ_V, and τ_ψ or (ω_n, ζ)), its learned sample time and policy for each goal, and its
+start. ``train_profiles`` learns them: one SDQL run with FODL/SODL per agent and goal
+(the dissertation trains per goal), in parallel on the local cores.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql import _io
+from sdql.experiments import config as cfg
+from sdql.experiments.config import ConfigError
+from sdql.multiagent.scenario import AgentSpec, Scenario
+from sdql.systems import SpeedHeadingRobotParams
+
+#: The experiment config each agent-goal training starts from (§4.3.3: SDQL with FODL on
+#: speed and SODL on heading).
+TRAINING_CONFIG = "robot-multistate"
+
+
+@dataclass(frozen=True)
+class AgentProfile:
+    """The supervisor's model of one agent.
+
+    ``heading`` is ``{"tau": τ_ψ}`` (order 1) or ``{"omega_n": ω_n, "zeta": ζ}`` (order 2);
+    ``sample_times`` and ``policies`` map a goal name to the learned T in s and to the run
+    folder holding its greedy policy (a goal without a policy uses the pursuit law).
+    """
+
+    name: str
+    initial: tuple[float, float, float]
+    max_speed: float
+    heading_order: int
+    tau_speed: float
+    heading: dict[str, float]
+    sample_times: dict[str, float]
+    policies: dict[str, str] = field(default_factory=dict)
+
+    def learned_plant(self) -> SpeedHeadingRobotParams:
+        """The plant as the agent's learned dynamics describe it (never the true one)."""
+        if self.heading_order == 1:
+            return SpeedHeadingRobotParams(self.max_speed, self.tau_speed, 1, self.heading["tau"])
+        return SpeedHeadingRobotParams(
+            self.max_speed,
+            self.tau_speed,
+            2,
+            omega_heading=self.heading["omega_n"],
+            zeta_heading=self.heading["zeta"],
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AgentProfile:
+        return cls(**{**data, "initial": tuple(data["initial"])})
+
+
+def profile_from_spec(agent: AgentSpec, goals: list[str]) -> AgentProfile | None:
+    """A hand-written profile (``[agents.NAME] learned = {...}``), or None."""
+    learned = agent.learned
+    if learned is None:
+        return None
+    order = agent.plant.heading_order
+    try:
+        heading = (
+            {"tau": float(learned["tau_heading"])}
+            if order == 1
+            else {
+                "omega_n": float(learned["omega_heading"]),
+                "zeta": float(learned["zeta_heading"]),
+            }
+        )
+        times = {g: float(learned["sample_times"][g]) for g in goals}
+        tau_speed = float(learned["tau_speed"])
+    except KeyError as missing:
+        raise ConfigError(f"agents.{agent.name}.learned lacks {missing}") from None
+    return AgentProfile(
+        agent.name, agent.initial, agent.plant.max_speed, order, tau_speed, heading, times
+    )
+
+
+def _training_overrides(
+    agent: AgentSpec, goal: tuple[float, float], seed: int, episodes: int | None
+) -> list[str]:
+    plant = agent.plant
+    heading_state = (
+        '{name="heading", order=1}'
+        if plant.heading_order == 1
+        else '{name="heading", order=2, rate_source="model"}'
+    )
+    out = [
+        f"system.max_speed={plant.max_speed}",
+        f"system.tau_speed={plant.tau_speed}",
+        f"system.heading_order={plant.heading_order}",
+        f"system.tau_heading={plant.tau_heading}",
+        f"system.omega_heading={plant.omega_heading}",
+        f"system.zeta_heading={plant.zeta_heading}",
+        f"task.goal=[{goal[0]}, {goal[1]}]",
+        f"run.seed={seed}",
+        f'dynamics.states=[{{name="speed", order=1}}, {heading_state}]',
+        f'name="{agent.name}"',
+    ]
+    if episodes is not None:
+        out.append(f"learning.episodes={episodes}")
+    return out
+
+
+def _train_one(job: tuple[list[str], str]) -> str:
+    from sdql.experiments import runner
+
+    overrides, folder = job
+    config = cfg.load(TRAINING_CONFIG, overrides)
+    path = Path(folder)
+    if not (path / runner.SUMMARY_FILE).is_file():
+        runner.train(config, path, resume=path.exists(), progress=False)
+    return folder
+
+
+def train_profiles(
+    scenario: Scenario,
+    out: Path,
+    episodes: int | None = None,
+    seed: int = 0,
+    workers: int | None = None,
+) -> dict[str, AgentProfile]:
+    """Train every agent for every goal and build the profiles; write ``profiles.json``.
+
+    Each agent-goal run learns that goal's sample time and policy. The agent's dynamics
+    come from all its runs together: the sum of their value tables, whose argmax is the
+    profile's estimate (each table is already a sum over episodes, Alg. 4.1/4.3).
+    Completed runs are reused, so an interrupted training resumes.
+    """
+    seeds = np.random.SeedSequence(seed).spawn(len(scenario.agents))
+    jobs = []
+    for agent, child in zip(scenario.agents, seeds, strict=True):
+        agent_seed = int(child.generate_state(1, np.uint32)[0])
+        for goal_name, goal in scenario.goals.items():
+            folder = out / "training" / f"{agent.name}-{goal_name}"
+            jobs.append((_training_overrides(agent, goal, agent_seed, episodes), str(folder)))
+    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
+    if n_workers > 1:
+        with ProcessPoolExecutor(max_workers=n_workers) as pool:
+            list(pool.map(_train_one, jobs))
+    else:
+        for job in jobs:
+            _train_one(job)
+    profiles = {a.name: _profile_from_runs(a, scenario, out) for a in scenario.agents}
+    _io.atomic_write_json(out / "profiles.json", {k: p.to_dict() for k, p in profiles.items()})
+    return profiles
+
+
+def _profile_from_runs(agent: AgentSpec, scenario: Scenario, out: Path) -> AgentProfile:
+    times: dict[str, float] = {}
+    policies: dict[str, str] = {}
+    speed_v = heading_v = None
+    speed_grid: list[float] | None = None
+    heading_grid: list[list[float]] | None = None
+    for goal_name in scenario.goals:
+        folder = out / "training" / f"{agent.name}-{goal_name}"
+        summary = json.loads((folder / "summary.json").read_text())
+        times[goal_name] = float(summary["best_sample_time"])
+        policies[goal_name] = str(folder)
+        speed = summary["dynamics"]["speed"]["values"]
+        heading = summary["dynamics"]["heading"]["values"]
+        speed_grid = speed["tau"]
+        sv = np.array(speed["V1"])
+        speed_v = sv if speed_v is None else speed_v + sv
+        if agent.plant.heading_order == 1:
+            heading_grid = [heading["tau"]]
+            hv = np.array(heading["V1"])
+        else:
+            heading_grid = [heading["omega_n"], heading["zeta"]]
+            hv = np.array(heading["V2"])
+        heading_v = hv if heading_v is None else heading_v + hv
+    assert speed_v is not None and heading_v is not None and speed_grid and heading_grid
+    tau_speed = float(speed_grid[int(np.argmax(speed_v))])
+    if agent.plant.heading_order == 1:
+        heading_est = {"tau": float(heading_grid[0][int(np.argmax(heading_v))])}
+    else:
+        wi, zi = np.unravel_index(int(np.argmax(heading_v)), heading_v.shape)
+        heading_est = {"omega_n": float(heading_grid[0][wi]), "zeta": float(heading_grid[1][zi])}
+    return AgentProfile(
+        agent.name,
+        agent.initial,
+        agent.plant.max_speed,
+        agent.plant.heading_order,
+        tau_speed,
+        heading_est,
+        times,
+        policies,
+    )
+
+
+def load_profiles(path: Path) -> dict[str, AgentProfile]:
+    data = json.loads(path.read_text())
+    return {k: AgentProfile.from_dict(v) for k, v in data.items()}

@@ -1,0 +1,169 @@
+"""Multiagent scenarios (Chapter 5): goals, agents' true plants and starts, as TOML.
+
+A scenario file has ``name``, ``description``, ``time_limit`` (s), a ``[goals]`` table
+``G1 = [x, y]`` (m) and one ``[agents.NAME]`` table per agent with ``initial =
+[x m, y m, ψ deg]`` (at rest) and ``plant = {max_speed, tau_speed, heading_order,
+tau_heading | omega_heading, zeta_heading}``: the *true* speed-and-heading robot. The
+supervisor knows only ``max_speed`` and ``heading_order``; the rest it learns. An agent
+may also carry ``learned = {tau_speed, tau_heading | omega_heading, zeta_heading,
+sample_times = {G1 = T, ...}}``, a profile written by hand instead of trained.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from sdql import _validate
+from sdql.experiments.config import ConfigError
+from sdql.systems import SpeedHeadingRobotParams
+
+_PLANT_KEYS = {
+    "max_speed",
+    "tau_speed",
+    "heading_order",
+    "tau_heading",
+    "omega_heading",
+    "zeta_heading",
+}
+_LEARNED_KEYS = {"tau_speed", "tau_heading", "omega_heading", "zeta_heading", "sample_times"}
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent of a scenario: its true plant, its start and any hand-written profile."""
+
+    name: str
+    plant: SpeedHeadingRobotParams
+    initial: tuple[float, float, float]  # x [m], y [m], ψ [deg]
+    learned: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Goals and agents of one multiagent mission."""
+
+    name: str
+    description: str
+    goals: dict[str, tuple[float, float]]
+    agents: tuple[AgentSpec, ...]
+    time_limit: float = 30.0
+    goal_tolerance: float = 1.0
+    arena: float = 10.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def agent(self, name: str) -> AgentSpec:
+        return next(a for a in self.agents if a.name == name)
+
+
+def _table(name: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ConfigError(f"{name} must be a table, got {value!r}")
+    return value
+
+
+def parse(raw: dict[str, Any], origin: str) -> Scenario:
+    """Validate a parsed scenario; raise :class:`ConfigError` naming the key."""
+    allowed = {"name", "description", "time_limit", "goals", "agents"}
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"unknown key {unknown[0]} in {origin}; allowed: {', '.join(sorted(allowed))}"
+        )
+    try:
+        time_limit = _validate.positive("time_limit", raw.get("time_limit", 30.0))
+        goals_raw = _table("goals", raw.get("goals", {}))
+        goals = {g: _validate.point(f"goals.{g}", v) for g, v in goals_raw.items()}
+        for g, (x, y) in goals.items():
+            if abs(x) > 10.0 or abs(y) > 10.0:
+                raise ConfigError(f"goals.{g} must lie inside the ±10 m arena, got {[x, y]}")
+        agents_raw = _table("agents", raw.get("agents", {}))
+        if not agents_raw:
+            raise ConfigError(f"{origin} must define at least one [agents.NAME] table")
+        agents = []
+        for name, spec in agents_raw.items():
+            spec = _table(f"agents.{name}", spec)
+            bad = sorted(set(spec) - {"initial", "plant", "learned"})
+            if bad:
+                raise ConfigError(
+                    f"unknown key agents.{name}.{bad[0]}; allowed: initial, learned, plant"
+                )
+            plant_raw = _table(f"agents.{name}.plant", spec.get("plant", {}))
+            bad = sorted(set(plant_raw) - _PLANT_KEYS)
+            if bad:
+                raise ConfigError(
+                    f"unknown key agents.{name}.plant.{bad[0]}; allowed: {', '.join(sorted(_PLANT_KEYS))}"
+                )
+            try:
+                plant = SpeedHeadingRobotParams(**plant_raw)
+            except ValueError as error:
+                raise ConfigError(f"agents.{name}.plant.{error}") from None
+            initial = spec.get("initial")
+            if not isinstance(initial, list) or len(initial) != 3:
+                raise ConfigError(
+                    f"agents.{name}.initial must be [x m, y m, heading deg], got {initial!r}"
+                )
+            x, y, psi = (_validate.finite(f"agents.{name}.initial", v) for v in initial)
+            if abs(x) > 10.0 or abs(y) > 10.0:
+                raise ConfigError(
+                    f"agents.{name}.initial must lie inside the ±10 m arena, got {[x, y]}"
+                )
+            learned = spec.get("learned")
+            if learned is not None:
+                learned = _table(f"agents.{name}.learned", learned)
+                bad = sorted(set(learned) - _LEARNED_KEYS)
+                if bad:
+                    raise ConfigError(
+                        f"unknown key agents.{name}.learned.{bad[0]}; allowed: {', '.join(sorted(_LEARNED_KEYS))}"
+                    )
+            agents.append(AgentSpec(str(name), plant, (x, y, psi), learned))
+    except ConfigError:
+        raise
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    if len(goals) > len(agents):
+        raise ConfigError(
+            f"{origin} has {len(goals)} goals but only {len(agents)} agents; each goal needs its own agent"
+        )
+    name = raw.get("name", Path(origin).stem)
+    return Scenario(str(name), str(raw.get("description", "")), goals, tuple(agents), time_limit)
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("sdql.multiagent") / "scenarios"
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str) -> Scenario:
+    """A shipped scenario by name, or a scenario TOML file by path."""
+    if name_or_path in builtin_names():
+        text = (
+            resources.files("sdql.multiagent") / "scenarios" / f"{name_or_path}.toml"
+        ).read_text("utf-8")
+        origin = name_or_path
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ConfigError(
+                f"unknown scenario {name_or_path!r}: not a file and not one of {', '.join(builtin_names())}"
+            )
+        try:
+            text = path.read_text("utf-8")
+        except (OSError, UnicodeDecodeError) as error:
+            raise ConfigError(
+                f"scenario file {path} cannot be read ({error.__class__.__name__})"
+            ) from None
+        origin = str(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{origin} is not valid TOML: {error}") from None
+    return parse(raw, origin)
+
+
+def heading_rad(initial: tuple[float, float, float]) -> float:
+    return math.radians(initial[2])
