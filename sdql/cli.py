@@ -70,6 +70,22 @@ def build_parser() -> argparse.ArgumentParser:
     show = config_sub.add_parser("show", help="print a shipped config")
     show.add_argument("name", metavar="NAME")
 
+    alloc = sub.add_parser("allocate", help="assign a scenario's goals to its agents and fly it")
+    alloc.add_argument(
+        "scenario", metavar="NAME|FILE.toml", help="a shipped scenario or a TOML file"
+    )
+    alloc.add_argument(
+        "--train",
+        action="store_true",
+        help="train the profiles the agents lack (SDQL + FODL/SODL per agent and goal)",
+    )
+    alloc.add_argument("--profiles", type=Path, help="profiles.json from an earlier --train")
+    alloc.add_argument("--episodes", type=int, help="training episodes per agent and goal")
+    alloc.add_argument("--seed", type=int, default=0, help="root seed of the training")
+    alloc.add_argument("--objective", choices=["makespan", "sum"], default="makespan")
+    alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
+    alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
+
     bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
     bench.add_argument("--quick", action="store_true", help="fewer episodes")
     bench.add_argument("--json", action="store_true", help="print JSON")
@@ -146,6 +162,75 @@ def _cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_allocate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from sdql import _io
+    from sdql.experiments.config import ConfigError
+    from sdql.multiagent import profiles as prof
+    from sdql.multiagent import scenario as scen
+    from sdql.multiagent.supervisor import allocate
+
+    scenario = scen.load(args.scenario)
+    out = args.out or Path("runs") / f"allocate-{scenario.name}"
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder path")
+    if args.episodes is not None and args.episodes < 1:
+        raise ConfigError(f"--episodes must be an integer >= 1, got {args.episodes}")
+    goals = list(scenario.goals)
+    profiles = {
+        a.name: p for a in scenario.agents if (p := prof.profile_from_spec(a, goals)) is not None
+    }
+    missing = [a.name for a in scenario.agents if a.name not in profiles]
+    stored = args.profiles or (out / "profiles.json")
+    if missing and stored.is_file():
+        known = prof.load_profiles(stored)
+        lacking = [m for m in missing if m not in known or set(known[m].sample_times) < set(goals)]
+        if lacking:
+            raise ConfigError(f"{stored} has no profile for {', '.join(lacking)} and every goal")
+        # Profiles describe the agent, not its start: take the start from this scenario.
+        for m in missing:
+            profiles[m] = dataclasses.replace(known[m], initial=scenario.agent(m).initial)
+        missing = []
+    if missing:
+        if not args.train:
+            raise ConfigError(
+                f"agents {', '.join(missing)} have no learned profile; pass --train, "
+                "--profiles FILE, or give learned = {...} in the scenario"
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        trained = prof.train_profiles(scenario, out, episodes=args.episodes, seed=args.seed)
+        profiles.update({m: trained[m] for m in missing})
+    allocation = allocate(scenario, profiles, objective=args.objective)
+    result = allocation.to_dict()
+    out.mkdir(parents=True, exist_ok=True)
+    _io.atomic_write_json(out / "allocation.json", result)
+    import io as _bytes
+
+    import matplotlib.pyplot as plt
+
+    for stem, fig in allocation.plot().items():
+        buffer = _bytes.BytesIO()
+        fig.savefig(buffer, format="png", dpi=100)
+        plt.close(fig)
+        _io.atomic_write_bytes(out / f"{stem}.png", buffer.getvalue())
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        arrivals = ", ".join(
+            f"{a} {t:.2f} s" if t is not None else f"{a} never"
+            for a, t in result["arrivals"].items()
+        )
+        print(
+            f"{scenario.name} ({args.objective}): {result['assignment']}, idle {result['idle']}; "
+            f"predicted makespan {result['makespan_predicted']}, simulated mission "
+            f"{result['mission_time_simulated']} s ({arrivals})"
+        )
+        print(f"distance-only baseline: {result['distance_baseline']['assignment']}")
+        print(f"output folder: {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sdql import bench
 
@@ -168,6 +253,7 @@ _COMMANDS: dict[str, Any] = {
     "list": _cmd_list,
     "config": _cmd_config,
     "bench": _cmd_bench,
+    "allocate": _cmd_allocate,
 }
 
 

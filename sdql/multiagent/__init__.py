@@ -1,2 +1,5 @@
-"""Hierarchical multiagent control (Chapter 5): scenarios, agent profiles, the supervisor,
-missions and a PettingZoo world."""
+"""Multiagent supervision: assigning goals to agents from predicted times to goal."""
+
+from sdql.multiagent.assign import Assignment, assign
+
+__all__ = ["Assignment", "assign"]

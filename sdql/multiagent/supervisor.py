@@ -1,0 +1,213 @@
+"""The hierarchical supervisor (Chapter 5): predict, assign, then fly the mission.
+
+1. For every agent and goal, simulate the agent with its *learned* dynamics, at its
+   learned sample time for that goal, steered by its policy for that goal (or the
+   pursuit law when it has none): a matrix of predicted times to goal.
+2. Assign goals to agents for the least makespan (or sum) of predicted times.
+3. Fly the mission: each assigned agent with its *true* dynamics and the same
+   controller; idle agents stay at rest. Report arrivals and the mission time.
+
+A distance-only baseline (straight-line distance in place of predicted time) is
+computed beside it, to show where the learned dynamics change the decision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from sdql.multiagent.assign import Assignment, assign
+from sdql.multiagent.profiles import AgentProfile
+from sdql.multiagent.scenario import Scenario
+from sdql.multiagent.simulate import Controller, Trajectory, pursuit, simulate
+
+
+@cache
+def _policy(run_dir: str) -> Any:
+    from pathlib import Path
+
+    from sdql.experiments import runner
+
+    learner, _ = runner.load_run(Path(run_dir))
+    return learner
+
+
+def _policy_controller(profile: AgentProfile, goal_name: str) -> Controller | None:
+    run_dir = profile.policies.get(goal_name)
+    if not run_dir:
+        return None
+    learner = _policy(run_dir)
+    sample_time = profile.sample_times[goal_name]
+
+    def control(x: float, y: float, psi: float) -> int:
+        return learner.predict(np.array([x, y, psi]), sample_time)
+
+    return control
+
+
+def plan(
+    scenario: Scenario, profiles: dict[str, AgentProfile]
+) -> tuple[np.ndarray, dict[tuple[str, str], tuple[str, Controller]]]:
+    """Predicted time to goal in s, shape (agents, goals), and the controller of each pair.
+
+    Each pair is simulated with the agent's learned dynamics and its greedy policy for
+    that goal. Where the agent has no policy, or the simulation shows that the policy does
+    not reach the goal from this start within the time limit, the supervisor falls back to
+    the pursuit law (:func:`~sdql.multiagent.simulate.pursuit`) and predicts with it: a
+    supervisor that can simulate its agents does not send one on a policy it has just
+    seen fail. Unreachable pairs are ``inf``.
+    """
+    out = np.full((len(scenario.agents), len(scenario.goals)), math.inf)
+    chosen: dict[tuple[str, str], tuple[str, Controller]] = {}
+    for i, agent in enumerate(scenario.agents):
+        profile = profiles[agent.name]
+        for j, (goal_name, goal) in enumerate(scenario.goals.items()):
+            options: list[tuple[str, Controller]] = []
+            policy = _policy_controller(profile, goal_name)
+            if policy is not None:
+                options.append(("policy", policy))
+            options.append(("pursuit", pursuit(goal)))
+            for label, controller in options:
+                trajectory = simulate(
+                    profile.learned_plant(),
+                    profile.initial,
+                    goal,
+                    profile.sample_times[goal_name],
+                    controller,
+                    scenario.time_limit,
+                    scenario.goal_tolerance,
+                    scenario.arena,
+                    stop_at_arrival=True,
+                )
+                chosen[agent.name, goal_name] = (label, controller)
+                out[i, j] = trajectory.time_to_goal
+                if math.isfinite(out[i, j]):
+                    break
+    return out, chosen
+
+
+def predict_times(scenario: Scenario, profiles: dict[str, AgentProfile]) -> np.ndarray:
+    """Predicted time to goal in s, shape (agents, goals); see :func:`plan`."""
+    return plan(scenario, profiles)[0]
+
+
+def distances(scenario: Scenario) -> np.ndarray:
+    """Straight-line distance from each agent's start to each goal, in m."""
+    return np.array(
+        [[math.dist(a.initial[:2], g) for g in scenario.goals.values()] for a in scenario.agents]
+    )
+
+
+@dataclass
+class Allocation:
+    """The supervisor's decision and the mission that followed it."""
+
+    scenario: Scenario
+    objective: str
+    predicted: np.ndarray
+    assignment: Assignment
+    distance_assignment: Assignment
+    trajectories: dict[str, Trajectory]
+    controllers: dict[str, str]
+    controller_table: dict[str, str]
+
+    def goal_to_agent(self, assignment: Assignment | None = None) -> dict[str, str]:
+        a = self.assignment if assignment is None else assignment
+        names = [agent.name for agent in self.scenario.agents]
+        return {g: names[i] for g, i in zip(self.scenario.goals, a.goal_to_agent, strict=True)}
+
+    @property
+    def arrivals(self) -> dict[str, float | None]:
+        return {
+            name: t.arrival
+            for name, t in self.trajectories.items()
+            if name in self.goal_to_agent().values()
+        }
+
+    @property
+    def mission_time(self) -> float:
+        arrivals = [math.inf if a is None else a for a in self.arrivals.values()]
+        return max(arrivals, default=0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        names = [a.name for a in self.scenario.agents]
+        return {
+            "scenario": self.scenario.name,
+            "objective": self.objective,
+            "assignment": self.goal_to_agent(),
+            "idle": [names[i] for i in self.assignment.idle],
+            "predicted_times": {
+                names[i]: {
+                    g: _finite(self.predicted[i, j]) for j, g in enumerate(self.scenario.goals)
+                }
+                for i in range(len(names))
+            },
+            "makespan_predicted": _finite(self.assignment.makespan),
+            "total_predicted": _finite(self.assignment.total),
+            "mission_time_simulated": _finite(self.mission_time),
+            "arrivals": self.arrivals,
+            "controllers": self.controllers,
+            "controllers_by_pair": self.controller_table,
+            "distance_baseline": {
+                "assignment": self.goal_to_agent(self.distance_assignment),
+                "makespan_m": _finite(self.distance_assignment.makespan),
+            },
+        }
+
+    def plot(self) -> dict[str, Any]:
+        """Figures of the dissertation's kinds: paths, states, commands, speeds."""
+        from sdql.plots.missions import mission_figures
+
+        return mission_figures(self)
+
+
+def _finite(value: float) -> float | None:
+    return None if not math.isfinite(value) else float(value)
+
+
+def allocate(
+    scenario: Scenario, profiles: dict[str, AgentProfile], objective: str = "makespan"
+) -> Allocation:
+    """Predict, assign and simulate one scenario."""
+    predicted, chosen = plan(scenario, profiles)
+    decision = assign(predicted, objective=objective)
+    baseline = assign(distances(scenario), objective=objective)
+    trajectories: dict[str, Trajectory] = {}
+    controllers: dict[str, str] = {}
+    goal_names = list(scenario.goals)
+    assigned = {agent: goal_names[g] for g, agent in enumerate(decision.goal_to_agent)}
+    for i, agent in enumerate(scenario.agents):
+        goal_name = assigned.get(i)
+        if goal_name is None:
+            trajectories[agent.name] = simulate(
+                agent.plant, agent.initial, None, 0.1, None, scenario.time_limit
+            )
+            continue
+        goal = scenario.goals[goal_name]
+        label, controller = chosen[agent.name, goal_name]
+        controllers[agent.name] = label
+        trajectories[agent.name] = simulate(
+            agent.plant,
+            agent.initial,
+            goal,
+            profiles[agent.name].sample_times[goal_name],
+            controller,
+            scenario.time_limit,
+            scenario.goal_tolerance,
+            scenario.arena,
+        )
+    controller_table = {f"{a}-{g}": label for (a, g), (label, _) in chosen.items()}
+    return Allocation(
+        scenario,
+        objective,
+        predicted,
+        decision,
+        baseline,
+        trajectories,
+        controllers,
+        controller_table,
+    )
