@@ -168,3 +168,71 @@ def test_predictions_use_the_learned_dynamics_not_the_true_ones():
         for k, p in right.items()
     }
     assert (predict_times(scenario, slow) > predict_times(scenario, right)).all()
+
+
+def test_allocate_cli_prints_the_decision_as_json(tmp_path, capsys):
+    import json
+
+    from sdql import _io
+    from sdql.cli import main
+
+    scenario = sc.load("heterogeneous-sim3")
+    profiles = tmp_path / "profiles.json"
+    _io.atomic_write_json(profiles, {k: p.to_dict() for k, p in true_profiles(scenario).items()})
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "allocate",
+                "heterogeneous-sim3",
+                "--profiles",
+                str(profiles),
+                "--json",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    for key in (
+        "assignment",
+        "idle",
+        "predicted_times",
+        "makespan_predicted",
+        "mission_time_simulated",
+        "arrivals",
+    ):
+        assert key in result
+    assert result["assignment"] == {"G1": "A1", "G2": "A2"} and result["idle"] == ["A3"]
+    assert set(result["predicted_times"]) == {"A1", "A2", "A3"}
+    assert {p.name for p in out.iterdir()} >= {"allocation.json", "paths.png", "speeds.png"}
+    assert (
+        main(
+            [
+                "allocate",
+                "heterogeneous-sim3",
+                "--profiles",
+                str(profiles),
+                "--objective",
+                "sum",
+                "--out",
+                str(tmp_path / "sum"),
+            ]
+        )
+        == 0
+    )
+
+
+def test_allocate_without_profiles_exits_2_and_writes_nothing(tmp_path, capsys):
+    from sdql.cli import main
+
+    out = tmp_path / "out"
+    assert main(["allocate", "homogeneous-sim1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("sdql: error:") and "--train" in err[0]
+    assert not out.exists()
+    assert main(["allocate", "no-such-scenario", "--out", str(out)]) == 2
+    with pytest.raises(SystemExit) as exited:  # argparse's own choice check
+        main(["allocate", "homogeneous-sim1", "--objective", "fastest"])
+    assert exited.value.code == 2
