@@ -236,3 +236,17 @@ def test_allocate_without_profiles_exits_2_and_writes_nothing(tmp_path, capsys):
     with pytest.raises(SystemExit) as exited:  # argparse's own choice check
         main(["allocate", "homogeneous-sim1", "--objective", "fastest"])
     assert exited.value.code == 2
+
+
+@pytest.mark.expensive
+def test_trained_profiles_recover_the_dynamics_and_decide_sim3(tmp_path):
+    from sdql.multiagent.profiles import train_profiles
+    from sdql.multiagent.supervisor import allocate
+
+    scenario = sc.load("heterogeneous-sim3")
+    profiles = train_profiles(scenario, tmp_path, episodes=3000, seed=0)
+    assert profiles["A1"].heading == {"tau": 0.2}
+    assert profiles["A2"].heading == {"omega_n": 6.0, "zeta": 0.8}
+    assert profiles["A3"].heading == {"omega_n": 10.0, "zeta": 1.2}
+    assert all(p.tau_speed == 1.0 for p in profiles.values())
+    assert allocate(scenario, profiles).to_dict()["assignment"] == {"G1": "A1", "G2": "A2"}
