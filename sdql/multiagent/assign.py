@@ -15,11 +15,13 @@ sum (NOTES.md item 5), so both objectives exist here:
 Every remaining tie goes to the lexicographically smallest ``goal_to_agent`` tuple: goal 0
 gets the lowest-numbered agent any optimal assignment gives it, then goal 1, and so on.
 
-Unreachable pairs (``times[a, g] == inf``) do not make the problem infeasible. The number
-of goals left with an unreachable agent comes first: no assignment with finite makespan
-may be traded for one that reaches less. Only then do the objective and the tie-break
-apply, to the finite times alone; the agents given unreachable goals are chosen by the
-tie-break like any others. The reported ``makespan`` and ``total`` are then ``inf``.
+Unreachable pairs (``times[a, g] == inf``) do not make the problem infeasible, and no
+error is raised when every assignment leaves some goal unreachable. The number of goals
+given an agent that cannot reach them comes first: an assignment that reaches more goals
+wins, whatever its times. Among those that reach the most, the objective applies to the
+finite times alone, then the tie-break, which also picks the agents that get the
+unreachable goals. The reported ``makespan`` and ``total`` are then ``inf``; compare
+``times[goal_to_agent[g], g]`` with ``inf`` to see which goals those are.
 
 Method
 ------
@@ -41,25 +43,27 @@ All of it is exact at any size; nothing is searched by brute force.
    whose price is negative. ``"sum"`` then finds, within those tight pairs, the smallest
    makespan the same way as in step 2, with matchings as probes.
 4. The tie-break fixes goals in order. A goal keeps its current agent unless a tight
-   pair offers a lower-numbered one; only then is a strongly-connected-components test on
-   the alternating-path graph run, which says exactly which of those agents some optimal
-   assignment (with the earlier goals fixed) gives it, and an alternating cycle moves it
-   there. When the optimum is unique, as for generic real-valued times, step 4 costs
-   almost nothing; with many ties it costs a graph search per goal.
+   pair (or, for a goal that may go unreached, an unreachable pair) offers a
+   lower-numbered one. Then a two-goal exchange is tried for the lowest candidate, and
+   failing that a strongly-connected-components test on the alternating-path graph says
+   exactly which candidates some optimal assignment (with the earlier goals fixed)
+   allows; an alternating cycle moves the goal to the lowest. When the optimum is unique,
+   as for generic real-valued times, step 4 costs almost nothing; in the worst case it
+   costs one search of the tight graph per goal.
 
-Ties between sums are decided with a tolerance: a pair is tight when its reduced cost is
-at most ``RTOL`` times the largest finite time in play, so two assignments whose sums
-differ by at most that much are treated as equal, and sums that differ by more than
-``n_goals`` times that much never are. Makespans compare exactly (they are entries of
-``times``). Integer-valued or otherwise well-separated times are therefore decided exactly,
-and the same input always gives the same output.
+Sums are compared with a tolerance: a pair is tight when its reduced cost is at most
+``RTOL`` times the largest finite time in play (the bottleneck for ``"makespan"``), so an
+assignment whose sum is within that much of the minimum counts as minimal, and one more
+than ``n_goals`` times that above it never does. Makespans compare exactly (they are
+entries of ``times``). Integer-valued or otherwise well-separated times are therefore
+decided exactly, and the same input always gives the same output.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,8 +86,6 @@ RTOL = 1e-9
 # agent it cannot reach. ``holder[a] == _NOBODY``: no goal holds agent a yet.
 _UNREACHABLE = -1
 _NOBODY = -1
-
-Objective = Literal["makespan", "sum"]
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,7 @@ class Assignment:
     objective: str
 
 
-def assign(times: ArrayLike, objective: Objective = "makespan") -> Assignment:
+def assign(times: ArrayLike, objective: str = "makespan") -> Assignment:
     """Give every goal its own agent, minimising the makespan or the sum of times.
 
     Parameters
@@ -162,6 +164,12 @@ def assign(times: ArrayLike, objective: Objective = "makespan") -> Assignment:
     # Goals are rows from here on: linear_sum_assignment then returns them in order.
     cost = np.ascontiguousarray(matrix.T)
     finite = np.isfinite(cost)
+    largest = float(cost[finite].max()) if finite.any() else 0.0
+    if largest * (n_goals + 2) ** 2 > 1e300:
+        # Prices reach n_goals + 1 times the largest time, and sums of them more: bring
+        # huge times down by a power of two, which is exact (bar times below 2^-1074 of
+        # the largest) and so changes no comparison.
+        cost = np.ldexp(cost, -math.frexp(largest)[1])
     n_reached = _matching_size(*np.nonzero(finite), shape=cost.shape)
     n_unreached = n_goals - n_reached
     if objective == "makespan":
@@ -179,10 +187,18 @@ def assign(times: ArrayLike, objective: Objective = "makespan") -> Assignment:
     return Assignment(
         goal_to_agent=tuple(int(a) for a in goal_to_agent),
         makespan=float(assigned.max()),
-        total=math.fsum(assigned.tolist()),
+        total=_exact_sum(assigned),
         idle=tuple(int(a) for a in np.flatnonzero(~used)),
         objective=objective,
     )
+
+
+def _exact_sum(values: NDArray[np.float64]) -> float:
+    """Correctly rounded sum; ``inf`` when it exceeds the float range."""
+    try:
+        return math.fsum(values.tolist())
+    except OverflowError:
+        return math.inf
 
 
 def _times_matrix(times: ArrayLike) -> NDArray[np.float64]:
@@ -190,7 +206,7 @@ def _times_matrix(times: ArrayLike) -> NDArray[np.float64]:
     try:
         raw = np.asarray(times)
     except ValueError as error:  # ragged nested sequences
-        raise ValueError(f"times must be a 2-D array of numbers, got {error}") from None
+        raise ValueError(f"times must be a 2-D array of numbers: {error}") from None
     if raw.ndim != 2:
         raise ValueError(f"times must be a 2-D array (agents × goals), got shape {raw.shape}")
     # Booleans are not times, as in sdql._validate; object arrays hide anything.
@@ -201,7 +217,8 @@ def _times_matrix(times: ArrayLike) -> NDArray[np.float64]:
     if bad.any():
         agent, goal = (int(i) for i in np.argwhere(bad)[0])
         raise ValueError(
-            f"times must be >= 0 and not NaN, got {matrix[agent, goal]!r} at [{agent}, {goal}]"
+            f"times must be >= 0 and not NaN, got {float(matrix[agent, goal])!r} "
+            f"at [{agent}, {goal}]"
         )
     return matrix
 
@@ -483,10 +500,10 @@ class _TieBreak:
     ``IDLE`` (the idle agents) and ``EXTRA`` (the extra columns). An edge x -> y means x
     can take y's resource: goal r -> the goal holding agent a for a tight pair (r, a), or
     -> IDLE if a is idle; r -> EXTRA if r may take an unreachable agent; EXTRA -> each goal
-    on an extra column; IDLE -> each goal holding an agent that may stay idle. Moving
-    resources backwards along a cycle of this graph gives another optimal assignment, and
-    every optimal assignment with the same fixed goals is reached that way, so a pair can
-    be used exactly when its ends share a strongly connected component.
+    on an extra column; IDLE -> each goal holding an agent that may stay idle. Every node
+    of a cycle taking its successor's resource gives another optimal assignment, and every
+    optimal assignment with the same fixed goals is reached that way, so a pair can be
+    used exactly when its ends share a strongly connected component.
     """
 
     def __init__(self, optimum: _Optimum, *, unreachable: NDArray[np.bool_]) -> None:
@@ -567,6 +584,8 @@ class _TieBreak:
         )
         path = [target]
         while path[-1] != source:
+            if predecessors[path[-1]] < 0:  # pragma: no cover - callers test components
+                raise RuntimeError("no alternating path between the chosen nodes")
             path.append(int(predecessors[path[-1]]))
         return path[::-1]
 
@@ -580,7 +599,7 @@ class _TieBreak:
         self.cached = None
         idle = self._idle()
         received: list[tuple[int, int]] = []
-        for taker, giver in zip(path[:-1], path[1:], strict=True):
+        for taker, giver in itertools.pairwise(path):
             if giver == self.idle_node:
                 allowed = self.edge_agent[self.first_edge[taker] : self.first_edge[taker + 1]]
                 resource = int(allowed[idle[allowed]][0])
