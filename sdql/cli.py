@@ -83,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     alloc.add_argument("--episodes", type=int, help="training episodes per agent and goal")
     alloc.add_argument("--seed", type=int, default=0, help="root seed of the training")
     alloc.add_argument("--objective", choices=["makespan", "sum"], default="makespan")
+    alloc.add_argument(
+        "--policy",
+        choices=["per-goal", "goal-relative"],
+        default="per-goal",
+        help="one learned policy per goal, or the first goal's for all goals",
+    )
     alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
     alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
 
@@ -201,6 +207,16 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         trained = prof.train_profiles(scenario, out, episodes=args.episodes, seed=args.seed)
         profiles.update({m: trained[m] for m in missing})
+    if args.policy == "goal-relative":
+        # One policy, learned at the first goal's sample time, serves every goal.
+        profiles = {
+            k: dataclasses.replace(
+                p,
+                policy_mode="goal_relative",
+                sample_times=dict.fromkeys(p.sample_times, next(iter(p.sample_times.values()))),
+            )
+            for k, p in profiles.items()
+        }
     allocation = allocate(scenario, profiles, objective=args.objective)
     result = allocation.to_dict()
     out.mkdir(parents=True, exist_ok=True)

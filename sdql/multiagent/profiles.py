@@ -35,6 +35,9 @@ class AgentProfile:
     ``heading`` is ``{"tau": τ_ψ}`` (order 1) or ``{"omega_n": ω_n, "zeta": ζ}`` (order 2);
     ``sample_times`` and ``policies`` map a goal name to the learned T in s and to the run
     folder holding its greedy policy (a goal without a policy uses the pursuit law).
+    ``policy_mode = "goal_relative"`` serves every goal with the first goal's policy,
+    fed the position relative to the goal (the dissertation trains one policy per goal,
+    ``"per_goal"``; the comparison is in the closing notes).
     """
 
     name: str
@@ -45,6 +48,7 @@ class AgentProfile:
     heading: dict[str, float]
     sample_times: dict[str, float]
     policies: dict[str, str] = field(default_factory=dict)
+    policy_mode: str = "per_goal"
 
     def learned_plant(self) -> SpeedHeadingRobotParams:
         """The plant as the agent's learned dynamics describe it (never the true one)."""

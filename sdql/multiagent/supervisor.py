@@ -36,15 +36,27 @@ def _policy(run_dir: str) -> Any:
     return learner
 
 
-def _policy_controller(profile: AgentProfile, goal_name: str) -> Controller | None:
-    run_dir = profile.policies.get(goal_name)
-    if not run_dir:
-        return None
-    learner = _policy(run_dir)
-    sample_time = profile.sample_times[goal_name]
+def _policy_controller(
+    profile: AgentProfile, goal_name: str, goal: tuple[float, float]
+) -> Controller | None:
+    if profile.policy_mode == "goal_relative" and profile.policies:
+        # One policy for every goal: the first goal's, fed positions shifted so that the
+        # goal at hand sits where that policy's goal was.
+        run_dir = next(iter(profile.policies.values()))
+        learner = _policy(run_dir)
+        trained_goal = learner.task.goal
+        shift = (trained_goal[0] - goal[0], trained_goal[1] - goal[1])
+        sample_time = next(iter(profile.sample_times.values()))
+    else:
+        run_dir = profile.policies.get(goal_name, "")
+        if not run_dir:
+            return None
+        learner = _policy(run_dir)
+        shift = (0.0, 0.0)
+        sample_time = profile.sample_times[goal_name]
 
     def control(x: float, y: float, psi: float) -> int:
-        return learner.predict(np.array([x, y, psi]), sample_time)
+        return learner.predict(np.array([x + shift[0], y + shift[1], psi]), sample_time)
 
     return control
 
@@ -67,7 +79,7 @@ def plan(
         profile = profiles[agent.name]
         for j, (goal_name, goal) in enumerate(scenario.goals.items()):
             options: list[tuple[str, Controller]] = []
-            policy = _policy_controller(profile, goal_name)
+            policy = _policy_controller(profile, goal_name, goal)
             if policy is not None:
                 options.append(("policy", policy))
             options.append(("pursuit", pursuit(goal)))
