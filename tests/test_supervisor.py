@@ -222,6 +222,8 @@ def test_allocate_cli_prints_the_decision_as_json(tmp_path, capsys):
         )
         == 0
     )
+    relative = ["--policy", "goal-relative", "--out", str(tmp_path / "relative")]
+    assert main(["allocate", "heterogeneous-sim3", "--profiles", str(profiles), *relative]) == 0
 
 
 def test_allocate_without_profiles_exits_2_and_writes_nothing(tmp_path, capsys):
