@@ -93,3 +93,20 @@ def point(name: str, value: Any) -> tuple[float, float]:
         raise ValueError(f"{name} must be [x, y], got {value!r}")
     first, second = (_as_real(name, v) for v in value)
     return first, second
+
+
+def increasing_grid(name: str, value: Any) -> Any:
+    """Return ``value`` as a 1-D float array, or raise unless finite and strictly increasing."""
+    import numpy as np
+
+    try:
+        grid = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 1-D array of real numbers, got {value!r}") from None
+    if grid.ndim != 1 or grid.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {grid.shape}")
+    if not np.isfinite(grid).all():
+        raise ValueError(f"{name} must be finite, got {grid.tolist()}")
+    if grid.size > 1 and not (np.diff(grid) > 0.0).all():
+        raise ValueError(f"{name} must be strictly increasing, got {grid.tolist()}")
+    return grid

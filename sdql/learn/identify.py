@@ -235,34 +235,7 @@ def fit_second_order(
         # the parameters, and this keeps the columns as separate 1-D arrays.
         return np.asarray(second_order(s0, sdot0, s_c, sample_time, omega_n, zeta)[0])
 
-    result: dict[str, Any] = {"n": int(data.shape[0]), "warning": ""}
-    try:
-        with warnings.catch_warnings():
-            # The covariance is not reported, so its "cannot be estimated" note is noise.
-            warnings.simplefilter("ignore", OptimizeWarning)
-            params, _ = curve_fit(
-                model,
-                np.arange(data.shape[0]),
-                s1,
-                p0=(omega_start, zeta_start),
-                bounds=([1e-6, 0.0], [np.inf, np.inf]),
-                method="trf",
-                xtol=1e-15,
-                ftol=1e-15,
-                gtol=1e-15,
-                max_nfev=2000,
-            )
-    except (RuntimeError, ValueError) as error:
-        result.update(omega_n_hat=math.nan, zeta_hat=math.nan, residual_rms=math.nan)
-        result["warning"] = f"curve_fit failed: {error}"
-        result["seconds"] = time.perf_counter() - start
-        return result
-    omega_hat, zeta_hat = (float(p) for p in params)
-    result["omega_n_hat"] = omega_hat
-    result["zeta_hat"] = zeta_hat
-    result["residual_rms"] = _rms(s1 - model(None, omega_hat, zeta_hat))
-    result["seconds"] = time.perf_counter() - start
-    return result
+    return _fit_omega_zeta(model, s1, omega_start, zeta_start, start)
 
 
 def fit_second_order_implied_rate(
@@ -307,17 +280,28 @@ def fit_second_order_implied_rate(
         rate = np.where(has_prev != 0.0, c * e_prev + d * rate_prev, 0.0)
         return np.asarray(s_c + a * (s0 - s_c) + b * rate)
 
-    result: dict[str, Any] = {"n": int(data.shape[0]), "warning": ""}
+    return _fit_omega_zeta(model, s1, omega_start, zeta_start, start)
+
+
+def _fit_omega_zeta(
+    model: Any, s1: np.ndarray, omega_start: float, zeta_start: float, start: float
+) -> dict[str, Any]:
+    """``curve_fit`` of (ω_n, ζ) in ``model`` to ``s1``, bounded to ω_n >= 1e-6 and ζ >= 0."""
+    result: dict[str, Any] = {"n": int(s1.shape[0]), "warning": ""}
     try:
         with warnings.catch_warnings():
+            # The covariance is not reported, so its "cannot be estimated" note is noise.
             warnings.simplefilter("ignore", OptimizeWarning)
             params, _ = curve_fit(
                 model,
-                np.arange(data.shape[0]),
+                np.arange(s1.shape[0]),
                 s1,
                 p0=(omega_start, zeta_start),
                 bounds=([1e-6, 0.0], [np.inf, np.inf]),
                 method="trf",
+                xtol=1e-15,
+                ftol=1e-15,
+                gtol=1e-15,
                 max_nfev=2000,
             )
     except (RuntimeError, ValueError) as error:
@@ -326,10 +310,8 @@ def fit_second_order_implied_rate(
         result["seconds"] = time.perf_counter() - start
         return result
     omega_hat, zeta_hat = (float(p) for p in params)
-    result.update(
-        omega_n_hat=omega_hat,
-        zeta_hat=zeta_hat,
-        residual_rms=_rms(model(None, omega_hat, zeta_hat) - s1),
-    )
+    result["omega_n_hat"] = omega_hat
+    result["zeta_hat"] = zeta_hat
+    result["residual_rms"] = _rms(s1 - model(None, omega_hat, zeta_hat))
     result["seconds"] = time.perf_counter() - start
     return result

@@ -15,22 +15,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sdql import _validate
+
 __all__ = ["refine_1d", "refine_2d"]
 
 
 def _grid(name: str, value: Any) -> np.ndarray:
     """Return ``value`` as a 1-D float array, or raise unless finite and strictly increasing."""
-    try:
-        grid = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a 1-D array of real numbers, got {value!r}") from None
-    if grid.ndim != 1 or grid.size == 0:
-        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {grid.shape}")
-    if not np.isfinite(grid).all():
-        raise ValueError(f"{name} must be finite, got {grid.tolist()}")
-    if grid.size > 1 and not (np.diff(grid) > 0.0).all():
-        raise ValueError(f"{name} must be strictly increasing, got {grid.tolist()}")
-    return grid
+    return _validate.increasing_grid(name, value)
 
 
 def _values(value: Any, shape: tuple[int, ...]) -> np.ndarray:

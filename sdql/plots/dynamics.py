@@ -42,19 +42,7 @@ _V2 = r"$V_2$"
 
 def _grid(name: str, value: Any) -> np.ndarray:
     """Return ``value`` as a 1-D float array, or raise unless finite and strictly increasing."""
-    # The same rule as sdql.learn.refine, kept here so drawing a saved table does not
-    # import the learners.
-    try:
-        grid = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a 1-D array of real numbers, got {value!r}") from None
-    if grid.ndim != 1 or grid.size == 0:
-        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {grid.shape}")
-    if not np.isfinite(grid).all():
-        raise ValueError(f"{name} must be finite, got {grid.tolist()}")
-    if grid.size > 1 and not (np.diff(grid) > 0.0).all():
-        raise ValueError(f"{name} must be strictly increasing, got {grid.tolist()}")
-    return grid
+    return _validate.increasing_grid(name, value)
 
 
 def _pyplot() -> Any:
