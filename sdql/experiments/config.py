@@ -324,6 +324,7 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
         hold=learner.hold,
     )
     frozen.q_table_[0] = trained.q_table_[best]
+    frozen.v_sample_time_[0] = trained.v_sample_time_[best]
     return frozen
 
 

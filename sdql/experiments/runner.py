@@ -221,6 +221,7 @@ def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
         "decisions": learner.decisions_,
         "rk4_steps": learner.rk4_steps_,
         "wall_time_s": learner.wall_time_s_,
+        "compile_time_s": learner.compile_time_s_,
         **({"dynamics": learner.dynamics_results()} if learner.dynamics is not None else {}),
     }
 

@@ -218,6 +218,7 @@ class SDQL:
             "outcome": np.zeros(0, dtype=np.int64),
         }
         self.wall_time_s_ = 0.0
+        self.compile_time_s_ = 0.0
         self._episodes_done = 0
         n_ch = 0 if self.dynamics is None else len(self.dynamics.states)
         if self.dynamics is None:
@@ -325,10 +326,8 @@ class SDQL:
         args = self._problem_args()
         hp = self.hyper_array()
         sample_times = np.asarray(self.sample_times)
-        done = start
-        while done < stop:
-            upto = min(done + chunk, stop)
-            began = time.perf_counter()
+
+        def run(first: int, last: int) -> None:
             kernels.train_episodes(
                 *args,
                 self.q_table_,
@@ -343,11 +342,22 @@ class SDQL:
                 curves["steps"],
                 curves["outcome"],
                 *self._sizes(),
-                done,
-                upto,
+                first,
+                last,
                 dyn,
                 self.dynamics_history_,
             )
+
+        # An empty range compiles the loop (on a process's first call) and changes
+        # nothing, so wall_time_s_ measures learning and compile_time_s_ the compiler.
+        began = time.perf_counter()
+        run(start, start)
+        self.compile_time_s_ += time.perf_counter() - began
+        done = start
+        while done < stop:
+            upto = min(done + chunk, stop)
+            began = time.perf_counter()
+            run(done, upto)
             self.wall_time_s_ += time.perf_counter() - began
             done = upto
             self._episodes_done = done
