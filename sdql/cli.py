@@ -92,6 +92,24 @@ def build_parser() -> argparse.ArgumentParser:
     alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
     alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
 
+    repro = sub.add_parser(
+        "reproduce", help="re-run the dissertation and write a side-by-side report"
+    )
+    repro.add_argument(
+        "experiments",
+        nargs="*",
+        metavar="EXPERIMENT",
+        help="config or scenario names (default: all of chapters 2-5)",
+    )
+    repro.add_argument("--seeds", type=int, default=5, help="seeds per experiment (default 5)")
+    repro.add_argument(
+        "--quick",
+        action="store_true",
+        help="a tenth of the episodes, fewer sample times, 2 seeds unless --seeds",
+    )
+    repro.add_argument("--out", type=Path, default=Path("reproduction"), help="report folder")
+    repro.add_argument("--workers", type=int, help="parallel runs (default: one per core)")
+
     bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
     bench.add_argument("--quick", action="store_true", help="fewer episodes")
     bench.add_argument("--json", action="store_true", help="print JSON")
@@ -247,6 +265,41 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from sdql import report, reproduce
+
+    seeds = args.seeds
+    if args.quick and "--seeds" not in sys.argv[1:]:
+        seeds = 2
+    bar = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(unit="run", file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    results = reproduce.reproduce(
+        args.experiments or None,
+        seeds,
+        args.quick,
+        args.out,
+        workers=args.workers,
+        progress=progress,
+    )
+    if bar is not None:
+        bar.close()
+    paths = report.write(results, args.out)
+    print(
+        f"report: {paths['markdown']} and {paths['html']} "
+        f"({results['meta']['runs']} runs, {results['meta']['wall_time_s']:.0f} s)"
+    )
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sdql import bench
 
@@ -270,6 +323,7 @@ _COMMANDS: dict[str, Any] = {
     "config": _cmd_config,
     "bench": _cmd_bench,
     "allocate": _cmd_allocate,
+    "reproduce": _cmd_reproduce,
 }
 
 

@@ -1,0 +1,282 @@
+"""``sdql reproduce``: re-run the dissertation's experiments over seeds and collect
+every figure its tables report, for :mod:`sdql.report` to set beside the paper's.
+
+Every number here comes from a run folder written by this command; the dissertation's
+values are read only by the report, from the copy shipped in ``sdql/data``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sdql.experiments import config as cfg
+from sdql.experiments.config import ConfigError
+
+#: Experiments by chapter, in report order.
+CHAPTER_3 = [
+    "pendulum-constant",
+    "pendulum-quadratic",
+    "robot-sdql",
+    "robot-qlearning-0.05",
+    "reward-shaping-study",
+]
+CHAPTER_2 = ["planar-robot-coarse", "planar-robot-fine"]
+CHAPTER_4 = [
+    "robot-fodl-tau0.2",
+    "robot-fodl-tau1",
+    "robot-sodl-6-0.8",
+    "robot-sodl-10-1.2",
+    "robot-multistate",
+    "fodl-sample-times",
+    "sodl-sample-times",
+]
+SCENARIOS = [f"{k}-sim{i}" for k in ("homogeneous", "heterogeneous") for i in range(1, 5)]
+EXPERIMENTS = CHAPTER_2 + CHAPTER_3 + CHAPTER_4 + SCENARIOS
+
+SHAPINGS = ["none", "linear", "square", "cube", "exp"]
+FODL_TABLES = {
+    "table_4_7": [round(0.01 * i, 3) for i in range(1, 11)],
+    "table_4_8": [round(0.1 + 0.05 * i, 3) for i in range(19)],
+    "table_4_9": [round(1.0 + 0.1 * i, 3) for i in range(11)],
+    "table_4_10": [round(0.001 * i, 3) for i in range(1, 11)],
+}
+SODL_TABLES = {
+    "table_4_11": [round(0.01 * i, 3) for i in range(1, 11)],
+    "table_4_12": [round(0.1 * i, 3) for i in range(1, 11)],
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One training run: a shipped config, overrides, and its run folder."""
+
+    key: str
+    config: str
+    overrides: tuple[str, ...]
+    folder: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _episodes(name: str, quick: bool) -> list[str]:
+    if not quick:
+        return []
+    episodes = cfg.load(name)["learning"]["episodes"]
+    return [f"learning.episodes={max(300, episodes // 10)}"]
+
+
+def plan_jobs(experiments: list[str], seeds: int, quick: bool, out: Path) -> list[Job]:
+    """The training runs behind the named experiments."""
+    jobs: list[Job] = []
+    runs = out / "runs"
+    for name in experiments:
+        if name in SCENARIOS:
+            continue
+        for seed in range(seeds):
+            base = (f"run.seed={seed}", *_episodes(name, quick))
+            if name == "reward-shaping-study":
+                for shaping in SHAPINGS:
+                    jobs.append(
+                        Job(
+                            f"{name}/{shaping}/{seed}",
+                            name,
+                            (*base, f'sdql.shaping="{shaping}"'),
+                            str(runs / f"{name}-{shaping}-seed{seed}"),
+                            {"shaping": shaping, "seed": seed},
+                        )
+                    )
+            elif name in ("fodl-sample-times", "sodl-sample-times"):
+                tables = FODL_TABLES if name.startswith("fodl") else SODL_TABLES
+                holds = ["exact", "rounded"] if name.startswith("fodl") else ["exact"]
+                for hold in holds:
+                    for table, times in tables.items():
+                        if hold == "rounded" and table != "table_4_10":
+                            continue
+                        chosen = times[:: max(1, len(times) // 3)] if quick else times
+                        for t in chosen:
+                            jobs.append(
+                                Job(
+                                    f"{name}/{hold}/{table}/{t}/{seed}",
+                                    name,
+                                    (*base, f"sdql.sample_times=[{t}]", f'learning.hold="{hold}"'),
+                                    str(runs / f"{name}-{hold}-{table}-T{t}-seed{seed}"),
+                                    {"hold": hold, "table": table, "T": t, "seed": seed},
+                                )
+                            )
+            else:
+                jobs.append(
+                    Job(
+                        f"{name}/{seed}",
+                        name,
+                        base,
+                        str(runs / f"{name}-seed{seed}"),
+                        {"seed": seed},
+                    )
+                )
+    return jobs
+
+
+def _run(job: Job) -> str:
+    from sdql.experiments import runner
+
+    folder = Path(job.folder)
+    if not (folder / runner.SUMMARY_FILE).is_file():
+        config = cfg.load(job.config, list(job.overrides))
+        runner.train(
+            config,
+            folder,
+            resume=(folder / runner.CHECKPOINT_FILE).is_file(),
+            progress=False,
+            figures=False,
+        )
+    return job.key
+
+
+def run_jobs(
+    jobs: list[Job], workers: int | None = None, progress: Callable[[int, int], None] | None = None
+) -> None:
+    """Run the jobs on a local process pool; completed runs are skipped (resumable)."""
+    n = min(workers or os.cpu_count() or 1, max(len(jobs), 1))
+    done = 0
+    if n <= 1:
+        for job in jobs:
+            _run(job)
+            done += 1
+            if progress:
+                progress(done, len(jobs))
+        return
+    with ProcessPoolExecutor(max_workers=n) as pool:
+        for _ in pool.map(_run, jobs, chunksize=1):
+            done += 1
+            if progress:
+                progress(done, len(jobs))
+
+
+def _summary(folder: str) -> dict[str, Any]:
+    return json.loads((Path(folder) / "summary.json").read_text())
+
+
+def collect(
+    jobs: list[Job], experiments: list[str], seeds: int, quick: bool, out: Path
+) -> dict[str, Any]:
+    """Gather the figures of every run into one JSON-ready structure."""
+    results: dict[str, Any] = {}
+    for job in jobs:
+        s = _summary(job.folder)
+        name = job.config
+        entry = results.setdefault(name, {})
+        if name == "reward-shaping-study":
+            row = entry.setdefault(job.extra["shaping"], {"best_T": [], "success_by_T": {}})
+            row["best_T"].append(s["best_sample_time"])
+            for t, ev in s["evaluation"]["by_sample_time"].items():
+                row["success_by_T"].setdefault(t, []).append(ev["success_rate"])
+        elif name in ("fodl-sample-times", "sodl-sample-times"):
+            dyn = s["dynamics"]["heading"]
+            value = dyn["tau_hat"] if "tau_hat" in dyn else [dyn["omega_n_hat"], dyn["zeta_hat"]]
+            table = entry.setdefault(f"{job.extra['hold']}/{job.extra['table']}", {})
+            table.setdefault(f"{job.extra['T']:g}", []).append(value)
+        else:
+            entry.setdefault("seeds", []).append(
+                {
+                    "seed": job.extra["seed"],
+                    "best_T": s["best_sample_time"],
+                    "V_T": s["sample_time_values"],
+                    "success": s["evaluation"]["best"]["success_rate"],
+                    "success_by_T": {
+                        t: ev["success_rate"]
+                        for t, ev in s["evaluation"].get("by_sample_time", {}).items()
+                    },
+                    "dynamics": s.get("dynamics"),
+                    "episodes": s["episodes"],
+                    "wall_time_s": s["wall_time_s"],
+                    "folder": job.folder,
+                }
+            )
+    scenarios = [e for e in experiments if e in SCENARIOS]
+    if scenarios:
+        results["chapter_5"] = multiagent(scenarios, seeds, quick, out)
+    return results
+
+
+def multiagent(scenarios: list[str], seeds: int, quick: bool, out: Path) -> dict[str, Any]:
+    """Train each agent type's profiles once (per seed) and allocate every scenario."""
+    import dataclasses
+
+    from sdql.multiagent import scenario as scen
+    from sdql.multiagent.profiles import train_profiles
+    from sdql.multiagent.supervisor import allocate
+
+    episodes = 1000 if quick else None
+    result: dict[str, Any] = {}
+    for seed in range(seeds):
+        trained: dict[str, Any] = {}
+        for kind in ("homogeneous", "heterogeneous"):
+            if any(s.startswith(kind) for s in scenarios):
+                trained[kind] = train_profiles(
+                    scen.load(f"{kind}-sim1"),
+                    out / "profiles" / f"{kind}-seed{seed}",
+                    episodes=episodes,
+                    seed=seed,
+                )
+        for name in scenarios:
+            scenario = scen.load(name)
+            profiles = {
+                a.name: dataclasses.replace(trained[name.split("-")[0]][a.name], initial=a.initial)
+                for a in scenario.agents
+            }
+            row = result.setdefault(name, {})
+            for objective in ("makespan", "sum"):
+                allocation = allocate(scenario, profiles, objective=objective)
+                row.setdefault(objective, []).append(allocation.to_dict())
+                if seed == 0 and objective == "makespan":
+                    row["_figures"] = allocation  # drawn by the report, not serialised
+    return result
+
+
+def reproduce(
+    experiments: list[str] | None,
+    seeds: int,
+    quick: bool,
+    out: Path,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run, collect and write ``results.json``; return the results."""
+    from sdql import _io
+
+    names = experiments or EXPERIMENTS
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown:
+        raise ConfigError(
+            f"unknown experiment {unknown[0]!r}; choose from {', '.join(EXPERIMENTS)}"
+        )
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be an integer >= 1, got {seeds}")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder path")
+    began = time.perf_counter()
+    jobs = plan_jobs(names, seeds, quick, out)
+    out.mkdir(parents=True, exist_ok=True)
+    run_jobs(jobs, workers, progress)
+    results = collect(jobs, names, seeds, quick, out)
+    results["meta"] = {
+        "experiments": names,
+        "seeds": seeds,
+        "quick": quick,
+        "runs": len(jobs),
+        "wall_time_s": time.perf_counter() - began,
+    }
+    serialisable = {k: v for k, v in results.items() if k != "chapter_5"}
+    if "chapter_5" in results:
+        serialisable["chapter_5"] = {
+            n: {k: v for k, v in row.items() if not k.startswith("_")}
+            for n, row in results["chapter_5"].items()
+        }
+    _io.atomic_write_json(out / "results.json", serialisable)
+    return results

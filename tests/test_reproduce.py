@@ -1,0 +1,58 @@
+"""A tiny reproduction: the report's structure, and its numbers come from the runs."""
+
+from __future__ import annotations
+
+import json
+import statistics
+
+import pytest
+
+from sdql import report, reproduce
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduction")
+    results = reproduce.reproduce(["pendulum-constant"], seeds=2, quick=True, out=out)
+    paths = report.write(results, out)
+    return out, results, paths
+
+
+def test_results_come_from_the_run_folders(tiny):
+    out, results, _ = tiny
+    seeds = results["pendulum-constant"]["seeds"]
+    assert len(seeds) == 2
+    for row in seeds:
+        summary = json.loads(
+            (out / "runs" / f"pendulum-constant-seed{row['seed']}" / "summary.json").read_text()
+        )
+        assert row["V_T"] == summary["sample_time_values"]
+        assert row["best_T"] == summary["best_sample_time"]
+        assert row["episodes"] == 1000  # quick: a tenth of the config's 10,000
+    stored = json.loads((out / "results.json").read_text())
+    assert stored["pendulum-constant"]["seeds"][0]["V_T"] == seeds[0]["V_T"]
+    assert stored["meta"]["runs"] == 2 and stored["meta"]["quick"] is True
+
+
+def test_report_sets_our_values_beside_the_dissertation(tiny):
+    out, results, paths = tiny
+    text = paths["markdown"].read_text()
+    assert "## Table 3.2: pendulum-constant" in text
+    ref = report.dissertation()["section_3_4_1_inverted_pendulum"]["table_3_2_constant_reward"]
+    seeds = results["pendulum-constant"]["seeds"]
+    median = statistics.median(r["V_T"]["0.01"] for r in seeds)
+    row = next(line for line in text.splitlines() if line.startswith("| 0.01 |"))
+    assert f"| {ref['V_T'][0]} |" in row and f"{median:.4g}" in row
+    assert "## Checklist of the dissertation's claims" in text
+    assert "Constant reward picks the smallest T (Table 3.2)" in text
+    assert (out / "pendulum-constant-rollouts.png").is_file()
+    page = paths["html"].read_text()
+    assert "<table>" in page and "data:image/png;base64," in page  # self-contained
+
+
+def test_unknown_experiment_exits_2(tmp_path, capsys):
+    from sdql.cli import main
+
+    assert main(["reproduce", "no-such-experiment", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.startswith("sdql: error: unknown experiment")
+    assert not (tmp_path / "r").exists()
