@@ -166,7 +166,9 @@ _DIAG = {
     "0.05 s steers as well at 0.08 s; the dissertation's 61% is not reproduced.",
     "shaping": "Success rises with T here (more episodes' worth of learning per decision) rather "
     "than falling; see the robot diagnosis.",
-    "dynamics": "see the table",
+    "dynamics": "Alg. 4.1 adds each episode's local value divided by its visits, so a candidate "
+    "chosen greedily early is penalised little and can stay ahead; noise-free "
+    "predictions are exact at the true parameter.",
     "ranges": "sdql holds exactly T with steps ≤ h; the dissertation's failures below T ≈ 0.007 s "
     "reappear with a fixed-step hold of round(T/h) steps of h (learning.hold = 'rounded').",
     "assignment": "Identical agents (Sims 2 and 4) make every assignment optimal; elsewhere the "
@@ -492,6 +494,18 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
             rows,
         )
 
+    # The summary goes first: what reproduces and what does not, from the checklist.
+    held = [r[0] for r in checks.rows if r[2] == "holds"]
+    not_held = [r for r in checks.rows if r[2] != "holds"]
+    summary = _Doc()
+    summary.h(2, "Summary")
+    summary.p(f"{len(held)} of {len(checks.rows)} checked claims hold on every seed.")
+    if not_held:
+        summary.table(
+            ["does not hold on every seed", "seeds agreeing", "why"],
+            [[r[0], r[1], r[3]] for r in not_held],
+        )
+    doc.blocks[2:2] = summary.blocks
     doc.h(2, "Checklist of the dissertation's claims")
     doc.table(
         ["claim", "seeds agreeing", "verdict", "diagnosis where it does not hold"], checks.rows
