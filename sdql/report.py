@@ -122,6 +122,12 @@ def _png(fig: Any) -> bytes:
     return buffer.getvalue()
 
 
+def _close(fig: Any) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
 def _run_figures(doc: _Doc, folder: str, stem: str, out: Path, caption: str) -> None:
     """Greedy rollouts (and dynamics figures) of one run folder, saved and added to ``doc``."""
     from sdql.experiments import runner
@@ -134,9 +140,7 @@ def _run_figures(doc: _Doc, folder: str, stem: str, out: Path, caption: str) -> 
         if name.endswith("history") or name.endswith(f"_value_{learner.episodes_}"):
             figures[name] = fig
         else:
-            import matplotlib.pyplot as plt
-
-            plt.close(fig)
+            _close(fig)
     for name, fig in figures.items():
         png = _png(fig)
         _io.atomic_write_bytes(out / f"{stem}-{name}.png", png)
@@ -171,9 +175,23 @@ _DIAG = {
     "predictions are exact at the true parameter.",
     "ranges": "sdql holds exactly T with steps ≤ h; the dissertation's failures below T ≈ 0.007 s "
     "reappear with a fixed-step hold of round(T/h) steps of h (learning.hold = 'rounded').",
-    "assignment": "Identical agents (Sims 2 and 4) make every assignment optimal; elsewhere the "
-    "learned sample times and the policies used differ from the dissertation's.",
+    "assignment": "Predicted times come from sdql's learned sample times and policies (or the "
+    "pursuit fallback where a policy fails), which differ from the dissertation's.",
 }
+
+
+def _assignment_diagnosis(name: str) -> str:
+    if name.endswith(("sim2", "sim4")) and name.startswith("homogeneous"):
+        return (
+            "Identical agents at identical starts: every assignment is optimal, so the one "
+            "picked is a tie-break (lowest agent index first in sdql)."
+        )
+    if name == "homogeneous-sim1":
+        return (
+            "The dissertation's Sim 1 assignment minimises the sum, not the makespan "
+            "(reference NOTES item 5): sdql's makespan runs pick the other assignment."
+        )
+    return _DIAG["assignment"]
 
 
 def build(results: dict[str, Any], out: Path) -> _Doc:
@@ -185,7 +203,8 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
     doc.h(1, "sdql reproduction of the dissertation")
     doc.p(
         f"Seeds: {meta.get('seeds')}; quick: {meta.get('quick')}; runs: {meta.get('runs')}; "
-        f"wall time {meta.get('wall_time_s', 0):.0f} s. Values are the median [min, max] over "
+        f"this invocation took {meta.get('wall_time_s', 0):.0f} s (runs already in the output folder are "
+        "reused, not re-run). Values are the median [min, max] over "
         "seeds. The dissertation's values are read from its reported tables; V magnitudes are "
         "not comparable (reference NOTES items 1 and 2), their order and argmax are."
     )
@@ -465,7 +484,7 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
                 f"{name}: assignment as the dissertation's (makespan and sum runs)",
                 match,
                 len(ms) + len(sm),
-                _DIAG["assignment"],
+                _assignment_diagnosis(name),
             )
             reached = sum(
                 all(t is not None and t <= 30.0 for t in r["arrivals"].values()) for r in ms
@@ -478,7 +497,10 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
             )
             allocation = row.get("_figures")
             if allocation is not None:
-                png = _png(allocation.plot()["paths"])
+                figures = allocation.plot()
+                png = _png(figures.pop("paths"))
+                for unused in figures.values():
+                    _close(unused)
                 _io.atomic_write_bytes(out / f"{name}-paths.png", png)
                 doc.image(f"{name}-paths.png", png, f"{name}: paths (makespan, seed 0)")
         doc.table(
