@@ -101,7 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="EXPERIMENT",
         help="config or scenario names (default: all of chapters 2-5)",
     )
-    repro.add_argument("--seeds", type=int, default=5, help="seeds per experiment (default 5)")
+    repro.add_argument(
+        "--seeds", type=int, help="seeds per experiment (default 5, or 2 with --quick)"
+    )
     repro.add_argument(
         "--quick",
         action="store_true",
@@ -268,9 +270,7 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from sdql import report, reproduce
 
-    seeds = args.seeds
-    if args.quick and "--seeds" not in sys.argv[1:]:
-        seeds = 2
+    seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
     bar = None
     if sys.stderr.isatty():
         from tqdm import tqdm
