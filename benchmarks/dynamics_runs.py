@@ -21,6 +21,7 @@ from pathlib import Path
 
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
+from sdql.reproduce import FODL_TABLES, SODL_TABLES
 
 MAIN = [
     "robot-fodl-tau0.2",
@@ -29,16 +30,9 @@ MAIN = [
     "robot-sodl-10-1.2",
     "robot-multistate",
 ]
-FODL_TIMES = {
-    "table_4_7": [round(0.01 * i, 3) for i in range(1, 11)],
-    "table_4_8": [round(0.1 + 0.05 * i, 3) for i in range(19)],
-    "table_4_9": [round(1.0 + 0.1 * i, 3) for i in range(11)],
-    "table_4_10": [round(0.001 * i, 3) for i in range(1, 11)],
-}
-SODL_TIMES = {
-    "table_4_11": [round(0.01 * i, 3) for i in range(1, 11)],
-    "table_4_12": [round(0.1 * i, 3) for i in range(1, 11)],
-}
+# The same sample-time lists as `sdql reproduce` (Tables 4.7–4.12).
+FODL_TIMES = FODL_TABLES
+SODL_TIMES = SODL_TABLES
 
 
 def _estimate(learner) -> dict:

@@ -180,6 +180,17 @@ _DIAG = {
 }
 
 
+def _value_table(doc: _Doc, table: dict[str, Any], rows: list[dict[str, Any]]) -> None:
+    """The dissertation's V_T by T beside ours (median [min, max] over seeds)."""
+    doc.table(
+        ["T (s)", "dissertation V_T", "sdql V_T"],
+        [
+            [t, v, _spread([r["V_T"].get(f"{t:g}") for r in rows])]
+            for t, v in zip(table["T"], table["V_T"], strict=True)
+        ],
+    )
+
+
 def _assignment_diagnosis(name: str) -> str:
     if name.endswith(("sim2", "sim4")) and name.startswith("homogeneous"):
         return (
@@ -230,13 +241,7 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
         rows = results[name]["seeds"]
         table = sec[key]
         doc.h(2, f"Table {'3.2' if 'constant' in key else '3.3'}: {name}")
-        doc.table(
-            ["T (s)", "dissertation V_T", "sdql V_T"],
-            [
-                [t, v, _spread([r["V_T"].get(f"{t:g}") for r in rows])]
-                for t, v in zip(table["T"], table["V_T"], strict=True)
-            ],
-        )
+        _value_table(doc, table, rows)
         best = [r["best_T"] for r in rows]
         doc.p(
             f"Best T: dissertation {table['best_T']} s; sdql {best}. Success at the best T: "
@@ -263,13 +268,7 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
         rows = results["robot-sdql"]["seeds"]
         table = robot["table_3_4_V_T"]
         doc.h(2, "Table 3.4: robot-sdql")
-        doc.table(
-            ["T (s)", "dissertation V_T", "sdql V_T"],
-            [
-                [t, v, _spread([r["V_T"].get(f"{t:g}") for r in rows])]
-                for t, v in zip(table["T"], table["V_T"], strict=True)
-            ],
-        )
+        _value_table(doc, table, rows)
         succ = [r["success"] for r in rows]
         doc.p(
             f"Best T: dissertation {table['best_T']} s, sdql {[r['best_T'] for r in rows]}; "
