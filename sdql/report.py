@@ -133,7 +133,7 @@ def _run_figures(doc: _Doc, folder: str, stem: str, out: Path, caption: str) -> 
     from sdql.experiments import runner
     from sdql.plots.runs import dynamics_figures
 
-    learner, _ = runner.load_run(Path(folder))
+    learner, _ = runner.load_run(out / folder)
     evaluation = learner.evaluate(20, keep=8)
     figures = {"rollouts": evaluation.plot()}
     for name, fig in dynamics_figures(learner).items():
@@ -535,7 +535,8 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
 
 
 def write(results: dict[str, Any], out: Path) -> dict[str, Path]:
-    """Write ``report.md`` and ``report.html`` (and the figures) into ``out``."""
+    """Write ``report.md`` and ``report.html`` (and the figures) into ``out``, the folder
+    :func:`sdql.reproduce.reproduce` wrote (run folders are read relative to it)."""
     out.mkdir(parents=True, exist_ok=True)
     doc = build(results, out)
     _io.atomic_write_text(out / "report.md", doc.markdown())

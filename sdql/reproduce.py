@@ -195,7 +195,8 @@ def collect(
                     "dynamics": s.get("dynamics"),
                     "episodes": s["episodes"],
                     "wall_time_s": s["wall_time_s"],
-                    "folder": job.folder,
+                    # Relative to the output folder, so results.json does not name this machine.
+                    "folder": str(Path(job.folder).relative_to(out)),
                 }
             )
     scenarios = [e for e in experiments if e in SCENARIOS]
