@@ -357,14 +357,17 @@ def load_raw(name_or_path: str) -> dict[str, Any]:
         path = Path(name_or_path)
         if not path.is_file():
             raise ConfigError(f"config file {path} does not exist or is not a file")
-        try:
-            text = path.read_text("utf-8")
-        except (OSError, UnicodeDecodeError) as error:
-            raise ConfigError(
-                f"config file {path} cannot be read ({error.__class__.__name__})"
-            ) from None
-        return parse_text(text, str(path))
+        return read_toml_file(path, "config file")
     return parse_text(builtin_text(name_or_path), name_or_path)
+
+
+def read_toml_file(path: Path, what: str) -> dict[str, Any]:
+    """Parse a TOML file; an unreadable or malformed one is a :class:`ConfigError`."""
+    try:
+        text = path.read_text("utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"{what} {path} cannot be read ({error.__class__.__name__})") from None
+    return parse_text(text, str(path))
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:

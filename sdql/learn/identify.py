@@ -35,6 +35,9 @@ __all__ = ["COLUMNS", "fit_first_order", "fit_second_order"]
 COLUMNS = ("s0", "sdot0", "s_c", "T", "s1")
 """Column order of a transition array."""
 
+#: Columns of a transition recorded with its previous sample (the implied-rate fit).
+CONTEXT_COLUMNS = (*COLUMNS, "s_prev", "s_c_prev", "has_prev")
+
 # Sample times closer than this (relative) count as one T, so the closed form applies.
 _SAME_T_RTOL = 1e-12
 
@@ -43,29 +46,32 @@ _SAME_T_RTOL = 1e-12
 _MIN_DECAY = 1e-12
 
 
-def _transitions(value: Any, *, min_rows: int, need_rate: bool) -> np.ndarray:
-    """Return ``value`` as a float ``(n, 5)`` array, or raise naming ``transitions``."""
+def _transitions(
+    value: Any, *, min_rows: int, need_rate: bool, columns: tuple[str, ...] = COLUMNS
+) -> np.ndarray:
+    """Return ``value`` as a float ``(n, len(columns))`` array, or raise naming ``transitions``."""
+    width = len(columns)
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(
-            f"transitions must be an (n, 5) array of real numbers {COLUMNS}, got {value!r}"
+            f"transitions must be an (n, {width}) array of real numbers {columns}, got {value!r}"
         ) from None
-    if array.ndim != 2 or array.shape[1] != len(COLUMNS):
+    if array.ndim != 2 or array.shape[1] != width:
         raise ValueError(
-            f"transitions must have shape (n, 5) with columns {COLUMNS}, got shape {array.shape}"
+            f"transitions must have shape (n, {width}) with columns {columns}, got shape {array.shape}"
         )
     if array.shape[0] < min_rows:
         raise ValueError(f"transitions must have at least {min_rows} row(s), got {array.shape[0]}")
     # The rate column is only an estimate and first order never reads it, so NaN is fine
     # there; every other column a fit uses must be a real measurement.
-    used = [0, 1, 2, 3, 4] if need_rate else [0, 2, 3, 4]
+    used = [c for c in range(width) if need_rate or c != 1]
     bad = ~np.isfinite(array[:, used])
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        name = COLUMNS[used[col]]
+        name = columns[used[col]]
         raise ValueError(
-            f"transitions must be finite in columns {tuple(COLUMNS[c] for c in used)}, "
+            f"transitions must be finite in columns {tuple(columns[c] for c in used)}, "
             f"got {array[row, used[col]]!r} in column {name} of row {row}"
         )
     if (array[:, 3] <= 0.0).any():
@@ -254,17 +260,8 @@ def fit_second_order_implied_rate(
     dict
         As :func:`fit_second_order`.
     """
-    try:
-        data = np.asarray(transitions, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"transitions must be an (n, 8) array of real numbers, got {transitions!r}"
-        ) from None
-    if data.ndim != 2 or data.shape[1] != 8:
-        raise ValueError(f"transitions must have shape (n, 8), got shape {data.shape}")
-    _transitions(np.where(np.isfinite(data[:, :5]), data[:, :5], 0.0), min_rows=2, need_rate=False)
-    if not np.isfinite(data[:, [0, 2, 3, 4, 5, 6, 7]]).all():
-        raise ValueError("transitions must be finite in every column but the rate")
+    # The recorded rate is not used: the fit infers its own from the previous sample.
+    data = _transitions(transitions, min_rows=2, need_rate=False, columns=CONTEXT_COLUMNS)
     omega_start = _validate.positive("omega0", omega0)
     zeta_start = _validate.non_negative("zeta0", zeta0)
     start = time.perf_counter()

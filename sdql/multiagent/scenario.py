@@ -12,14 +12,13 @@ sample_times = {G1 = T, ...}}``, a profile written by hand instead of trained.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from sdql import _validate
-from sdql.experiments.config import ConfigError
+from sdql.experiments.config import ConfigError, parse_text, read_toml_file
 from sdql.systems import SpeedHeadingRobotParams
 
 _PLANT_KEYS = {
@@ -144,24 +143,14 @@ def load(name_or_path: str) -> Scenario:
         text = (
             resources.files("sdql.multiagent") / "scenarios" / f"{name_or_path}.toml"
         ).read_text("utf-8")
-        origin = name_or_path
-    else:
-        path = Path(name_or_path)
-        if not path.is_file():
-            raise ConfigError(
-                f"unknown scenario {name_or_path!r}: not a file and not one of {', '.join(builtin_names())}"
-            )
-        try:
-            text = path.read_text("utf-8")
-        except (OSError, UnicodeDecodeError) as error:
-            raise ConfigError(
-                f"scenario file {path} cannot be read ({error.__class__.__name__})"
-            ) from None
-        origin = str(path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{origin} is not valid TOML: {error}") from None
+        return parse(parse_text(text, name_or_path), name_or_path)
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise ConfigError(
+            f"unknown scenario {name_or_path!r}: not a file and not one of {', '.join(builtin_names())}"
+        )
+    raw = read_toml_file(path, "scenario file")
+    origin = str(path)
     return parse(raw, origin)
 
 
