@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from sdql._version import __version__
+from sdql.errors import RunsFailed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -23,6 +24,18 @@ class _Parser(argparse.ArgumentParser):
 def _fail(message: str) -> int:
     print(f"sdql: error: {message}", file=sys.stderr)
     return 2
+
+
+def _add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="where runs go: local (a process pool, the default), local-ray (start a local "
+        "Ray instance), auto or ray://HOST:PORT (join a Ray cluster; pip install 'sdql[ray]')",
+    )
+    parser.add_argument(
+        "--workers", type=int, help="parallel workers (default: one per core; 1 = in-process)"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=int, help="rollouts (default evaluation.episodes)")
     evaluate.add_argument("--sample-time", type=float, help="sample the plant at this T (s)")
     evaluate.add_argument("--json", action="store_true", help="print JSON")
+    _add_backend_arguments(evaluate)
 
     sub.add_parser("list", help="list the shipped experiment configs")
     config = sub.add_parser("config", help="show a shipped config")
@@ -91,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
     alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
+    _add_backend_arguments(alloc)
 
     repro = sub.add_parser(
         "reproduce", help="re-run the dissertation and write a side-by-side report"
@@ -110,7 +125,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="a tenth of the episodes, fewer sample times, 2 seeds unless --seeds",
     )
     repro.add_argument("--out", type=Path, default=Path("reproduction"), help="report folder")
-    repro.add_argument("--workers", type=int, help="parallel runs (default: one per core)")
+    _add_backend_arguments(repro)
+
+    sweep = sub.add_parser(
+        "sweep", help="train a config over parameter grids and seeds, in parallel"
+    )
+    sweep.add_argument(
+        "config", metavar="NAME|FILE.toml", help="a shipped config name or a TOML file"
+    )
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a config key and its values (TOML; commas inside [...] stay), e.g. "
+        "--grid sdql.shaping=none,square; several --grid make a cartesian product",
+    )
+    sweep.add_argument(
+        "--seeds", type=int, help="seeds per grid point, from SeedSequence(run.seed) (default 1)"
+    )
+    sweep.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value in every run",
+    )
+    _add_backend_arguments(sweep)
+    sweep.add_argument("--out", type=Path, help="sweep folder (default runs/sweep-NAME)")
+    sweep.add_argument(
+        "--no-eval", action="store_true", help="skip each run's Monte Carlo evaluation"
+    )
+    sweep.add_argument("--no-figures", action="store_true", help="skip each run's figures")
 
     bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
     bench.add_argument("--quick", action="store_true", help="fewer episodes")
@@ -147,16 +194,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from sdql import _validate
+    from sdql.distribute import SerialBackend, make_backend
     from sdql.experiments import runner
+    from sdql.learn.sdql import EVALUATION_BLOCK
 
     learner, config = runner.load_run(args.run_dir)
     episodes = config["evaluation"]["episodes"] if args.episodes is None else args.episodes
     _validate.positive_int("--episodes", episodes)
     if args.sample_time is not None:
         _validate.positive("--sample-time", args.sample_time)
-        evaluation = learner.evaluate(episodes, sample_time=args.sample_time)
-    else:
-        evaluation = learner.evaluate(episodes)
+    # Blocks of rollouts fan out only when there is more than one; the result is the
+    # same either way (each block has its own seed stream).
+    fan_out = episodes > EVALUATION_BLOCK or args.address is not None or args.workers is not None
+    with make_backend(args.address, args.workers) if fan_out else SerialBackend() as backend:
+        evaluation = learner.evaluate(episodes, sample_time=args.sample_time, backend=backend)
     result = evaluation.to_dict()
     if args.json:
         print(json.dumps(result, indent=2))
@@ -225,7 +276,12 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
                 "--profiles FILE, or give learned = {...} in the scenario"
             )
         out.mkdir(parents=True, exist_ok=True)
-        trained = prof.train_profiles(scenario, out, episodes=args.episodes, seed=args.seed)
+        from sdql.distribute import make_backend
+
+        with make_backend(args.address, args.workers) as backend:
+            trained = prof.train_profiles(
+                scenario, out, episodes=args.episodes, seed=args.seed, backend=backend
+            )
         profiles.update({m: trained[m] for m in missing})
     if args.policy == "goal-relative":
         # One policy, learned at the first goal's sample time, serves every goal.
@@ -271,32 +327,76 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from sdql import report, reproduce
 
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
-    bar = None
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(unit="run", file=sys.stderr)
-
-    def progress(done: int, total: int) -> None:
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
-
-    results = reproduce.reproduce(
-        args.experiments or None,
-        seeds,
-        args.quick,
-        args.out,
-        workers=args.workers,
-        progress=progress,
-    )
-    if bar is not None:
+    bar = _RunBar()
+    try:
+        results = reproduce.reproduce(
+            args.experiments or None,
+            seeds,
+            args.quick,
+            args.out,
+            address=args.address,
+            workers=args.workers,
+            progress=bar,
+        )
+    finally:
         bar.close()
     paths = report.write(results, args.out)
     print(
         f"report: {paths['markdown']} and {paths['html']} "
         f"({results['meta']['runs']} runs, {results['meta']['wall_time_s']:.0f} s)"
     )
+    return 0
+
+
+class _RunBar:
+    """A progress bar over runs on a terminal; silent otherwise."""
+
+    def __init__(self, unit: str = "run"):
+        self.bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(unit=unit, file=sys.stderr, dynamic_ncols=True)
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            self.bar.total = total
+            self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from sdql.experiments import sweep as sw
+
+    grid = sw.parse_grid(args.grid)
+    out = args.out or Path("runs") / f"sweep-{Path(args.config).stem}"
+    bar = _RunBar()
+    try:
+        rows = sw.sweep(
+            args.config,
+            grid,
+            args.seeds,
+            list(args.overrides),
+            out,
+            address=args.address,
+            workers=args.workers,
+            progress=bar,
+            evaluate=not args.no_eval,
+            figures=not args.no_figures,
+        )
+    finally:
+        bar.close()
+    print(sw.format_rows(rows))
+    failed = sum(row["status"] != "ok" for row in rows)
+    print(f"{len(rows)} runs, {failed} failed; tables: {out / sw.TABLE_CSV}, {out / sw.TABLE_JSON}")
+    if failed:
+        print(
+            f"sdql: {failed} of {len(rows)} runs failed; see {out / sw.TABLE_CSV}", file=sys.stderr
+        )
+        return 1
     return 0
 
 
@@ -324,6 +424,7 @@ _COMMANDS: dict[str, Any] = {
     "bench": _cmd_bench,
     "allocate": _cmd_allocate,
     "reproduce": _cmd_reproduce,
+    "sweep": _cmd_sweep,
 }
 
 
@@ -335,10 +436,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(_COMMANDS[args.command](args))
+    except RunsFailed as error:  # not bad input: the runs' errors are in the table
+        print(f"sdql: {error}", file=sys.stderr)
+        return 1
     except ValueError as error:  # ConfigError and every parameter check
         return _fail(str(error).splitlines()[0] if str(error) else type(error).__name__)
     except KeyboardInterrupt:
-        return _fail("interrupted; resume with --resume")
+        if args.command == "train":
+            return _fail("interrupted; resume with --resume")
+        return _fail("interrupted; run the same command again to resume")
 
 
 if __name__ == "__main__":

@@ -8,16 +8,16 @@ values are read only by the report, from the copy shipped in ``sdql/data``.
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sdql.distribute import Backend, make_backend
+from sdql.errors import RunsFailed
 from sdql.experiments import config as cfg
 from sdql.experiments.config import ConfigError
+from sdql.experiments.sweep import Grid, RunSpec, check_folders, plan, run
 
 #: Experiments by chapter, in report order.
 CHAPTER_3 = [
@@ -53,17 +53,6 @@ SODL_TABLES = {
 }
 
 
-@dataclass(frozen=True)
-class Job:
-    """One training run: a shipped config, overrides, and its run folder."""
-
-    key: str
-    config: str
-    overrides: tuple[str, ...]
-    folder: str
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
 def _episodes(name: str, quick: bool) -> list[str]:
     if not quick:
         return []
@@ -71,120 +60,88 @@ def _episodes(name: str, quick: bool) -> list[str]:
     return [f"learning.episodes={max(300, episodes // 10)}"]
 
 
-def plan_jobs(experiments: list[str], seeds: int, quick: bool, out: Path) -> list[Job]:
-    """The training runs behind the named experiments."""
-    jobs: list[Job] = []
-    runs = out / "runs"
+def plan_jobs(experiments: list[str], seeds: int, quick: bool, out: Path) -> list[RunSpec]:
+    """The training runs behind the named experiments, as sweeps over their seeds.
+
+    The seeds are 0 … seeds − 1 (a grid over ``run.seed``), as in every earlier report.
+    """
+    specs: list[RunSpec] = []
+    seed_grid: tuple[str, list[Any]] = ("run.seed", list(range(seeds)))
     for name in experiments:
         if name in SCENARIOS:
             continue
-        for seed in range(seeds):
-            base = (f"run.seed={seed}", *_episodes(name, quick))
-            if name == "reward-shaping-study":
-                for shaping in SHAPINGS:
-                    jobs.append(
-                        Job(
-                            f"{name}/{shaping}/{seed}",
-                            name,
-                            (*base, f'sdql.shaping="{shaping}"'),
-                            str(runs / f"{name}-{shaping}-seed{seed}"),
-                            {"shaping": shaping, "seed": seed},
-                        )
-                    )
-            elif name in ("fodl-sample-times", "sodl-sample-times"):
-                tables = FODL_TABLES if name.startswith("fodl") else SODL_TABLES
-                holds = ["exact", "rounded"] if name.startswith("fodl") else ["exact"]
-                for hold in holds:
-                    for table, times in tables.items():
-                        if hold == "rounded" and table != "table_4_10":
-                            continue
-                        chosen = times[:: max(1, len(times) // 3)] if quick else times
-                        for t in chosen:
-                            jobs.append(
-                                Job(
-                                    f"{name}/{hold}/{table}/{t}/{seed}",
-                                    name,
-                                    (*base, f"sdql.sample_times=[{t}]", f'learning.hold="{hold}"'),
-                                    str(runs / f"{name}-{hold}-{table}-T{t}-seed{seed}"),
-                                    {"hold": hold, "table": table, "T": t, "seed": seed},
-                                )
-                            )
-            else:
-                jobs.append(
-                    Job(
-                        f"{name}/{seed}",
+        overrides = _episodes(name, quick)
+        extra = {"experiment": name}
+        if name == "reward-shaping-study":
+            grid: Grid = [("sdql.shaping", list(SHAPINGS)), seed_grid]
+            specs += plan(
+                name, grid, None, overrides, out, f"runs/{name}/", figures=False, extra=extra
+            )
+        elif name in ("fodl-sample-times", "sodl-sample-times"):
+            # The range studies: one sweep per table over its sample times.
+            tables = FODL_TABLES if name.startswith("fodl") else SODL_TABLES
+            holds = ["exact", "rounded"] if name.startswith("fodl") else ["exact"]
+            for hold in holds:
+                for table, times in tables.items():
+                    if hold == "rounded" and table != "table_4_10":
+                        continue
+                    chosen = times[:: max(1, len(times) // 3)] if quick else times
+                    grid = [
+                        ("learning.hold", [hold]),
+                        ("sdql.sample_times", [[t] for t in chosen]),
+                        seed_grid,
+                    ]
+                    prefix = f"runs/{name}/{hold}-{table}/"
+                    specs += plan(
                         name,
-                        base,
-                        str(runs / f"{name}-seed{seed}"),
-                        {"seed": seed},
+                        grid,
+                        None,
+                        overrides,
+                        out,
+                        prefix,
+                        figures=False,
+                        extra={**extra, "table": table},
                     )
-                )
-    return jobs
+        else:
+            specs += plan(
+                name, [seed_grid], None, overrides, out, f"runs/{name}/", figures=False, extra=extra
+            )
+    return specs
 
 
-def _run(job: Job) -> str:
-    from sdql.experiments import runner
-
-    folder = Path(job.folder)
-    if not (folder / runner.SUMMARY_FILE).is_file():
-        config = cfg.load(job.config, list(job.overrides))
-        runner.train(
-            config,
-            folder,
-            resume=(folder / runner.CHECKPOINT_FILE).is_file(),
-            progress=False,
-            figures=False,
-        )
-    return job.key
-
-
-def run_jobs(
-    jobs: list[Job], workers: int | None = None, progress: Callable[[int, int], None] | None = None
-) -> None:
-    """Run the jobs on a local process pool; completed runs are skipped (resumable)."""
-    n = min(workers or os.cpu_count() or 1, max(len(jobs), 1))
-    done = 0
-    if n <= 1:
-        for job in jobs:
-            _run(job)
-            done += 1
-            if progress:
-                progress(done, len(jobs))
-        return
-    with ProcessPoolExecutor(max_workers=n) as pool:
-        for _ in pool.map(_run, jobs, chunksize=1):
-            done += 1
-            if progress:
-                progress(done, len(jobs))
-
-
-def _summary(folder: str) -> dict[str, Any]:
-    return json.loads((Path(folder) / "summary.json").read_text())
+def _summary(folder: Path) -> dict[str, Any]:
+    return json.loads((folder / "summary.json").read_text())
 
 
 def collect(
-    jobs: list[Job], experiments: list[str], seeds: int, quick: bool, out: Path
+    jobs: list[RunSpec],
+    experiments: list[str],
+    seeds: int,
+    quick: bool,
+    out: Path,
+    backend: Backend | None = None,
 ) -> dict[str, Any]:
     """Gather the figures of every run into one JSON-ready structure."""
     results: dict[str, Any] = {}
     for job in jobs:
         s = _summary(job.folder)
-        name = job.config
+        name = job.extra["experiment"]
+        seed = job.labels["run.seed"]
         entry = results.setdefault(name, {})
         if name == "reward-shaping-study":
-            row = entry.setdefault(job.extra["shaping"], {"best_T": [], "success_by_T": {}})
+            row = entry.setdefault(job.labels["sdql.shaping"], {"best_T": [], "success_by_T": {}})
             row["best_T"].append(s["best_sample_time"])
             for t, ev in s["evaluation"]["by_sample_time"].items():
                 row["success_by_T"].setdefault(t, []).append(ev["success_rate"])
         elif name in ("fodl-sample-times", "sodl-sample-times"):
             dyn = s["dynamics"]["heading"]
             value = dyn["tau_hat"] if "tau_hat" in dyn else [dyn["omega_n_hat"], dyn["zeta_hat"]]
-            table = entry.setdefault(f"{job.extra['hold']}/{job.extra['table']}", {})
-            table.setdefault(f"{job.extra['T']:g}", []).append(value)
+            table = entry.setdefault(f"{job.labels['learning.hold']}/{job.extra['table']}", {})
+            table.setdefault(f"{job.labels['sdql.sample_times'][0]:g}", []).append(value)
         else:
             entry.setdefault("seeds", []).append(
                 {
-                    "seed": job.extra["seed"],
+                    "seed": seed,
                     "best_T": s["best_sample_time"],
                     "V_T": s["sample_time_values"],
                     "success": s["evaluation"]["best"]["success_rate"],
@@ -196,16 +153,18 @@ def collect(
                     "episodes": s["episodes"],
                     "wall_time_s": s["wall_time_s"],
                     # Relative to the output folder, so results.json does not name this machine.
-                    "folder": str(Path(job.folder).relative_to(out)),
+                    "folder": job.name,
                 }
             )
     scenarios = [e for e in experiments if e in SCENARIOS]
     if scenarios:
-        results["chapter_5"] = multiagent(scenarios, seeds, quick, out)
+        results["chapter_5"] = multiagent(scenarios, seeds, quick, out, backend)
     return results
 
 
-def multiagent(scenarios: list[str], seeds: int, quick: bool, out: Path) -> dict[str, Any]:
+def multiagent(
+    scenarios: list[str], seeds: int, quick: bool, out: Path, backend: Backend | None = None
+) -> dict[str, Any]:
     """Train each agent type's profiles once (per seed) and allocate every scenario."""
     import dataclasses
 
@@ -224,6 +183,7 @@ def multiagent(scenarios: list[str], seeds: int, quick: bool, out: Path) -> dict
                     out / "profiles" / f"{kind}-seed{seed}",
                     episodes=episodes,
                     seed=seed,
+                    backend=backend,
                 )
         for name in scenarios:
             scenario = scen.load(name)
@@ -245,10 +205,16 @@ def reproduce(
     seeds: int,
     quick: bool,
     out: Path,
+    address: str | None = None,
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
-    """Run, collect and write ``results.json``; return the results."""
+    """Run, collect and write ``results.json``; return the results.
+
+    The runs go through :func:`sdql.experiments.sweep.run` on the backend of
+    ``address`` and ``workers`` (a local pool by default), so a reproduction resumes
+    like any sweep and its folder holds ``sweep.csv`` with one row per run.
+    """
     from sdql import _io
 
     names = experiments or EXPERIMENTS
@@ -263,9 +229,14 @@ def reproduce(
         raise ConfigError(f"--out {out} is a file; give a folder path")
     began = time.perf_counter()
     jobs = plan_jobs(names, seeds, quick, out)
-    out.mkdir(parents=True, exist_ok=True)
-    run_jobs(jobs, workers, progress)
-    results = collect(jobs, names, seeds, quick, out)
+    check_folders(jobs)
+    with make_backend(address, workers) as backend:
+        rows = run(jobs, out, backend, progress, {"experiments": names, "quick": quick})
+        failed = [row for row in rows if row["status"] != "ok"]
+        if failed:
+            first = f"{failed[0]['run']}: {failed[0]['error']}"
+            raise RunsFailed(len(failed), len(rows), first, str(out / "sweep.csv"))
+        results = collect(jobs, names, seeds, quick, out, backend)
     results["meta"] = {
         "experiments": names,
         "seeds": seeds,

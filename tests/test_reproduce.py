@@ -24,7 +24,7 @@ def test_results_come_from_the_run_folders(tiny):
     assert len(seeds) == 2
     for row in seeds:
         summary = json.loads(
-            (out / "runs" / f"pendulum-constant-seed{row['seed']}" / "summary.json").read_text()
+            (out / "runs" / "pendulum-constant" / f"run.seed={row['seed']}" / "summary.json").read_text()
         )
         assert row["V_T"] == summary["sample_time_values"]
         assert row["best_T"] == summary["best_sample_time"]
@@ -32,6 +32,11 @@ def test_results_come_from_the_run_folders(tiny):
     stored = json.loads((out / "results.json").read_text())
     assert stored["pendulum-constant"]["seeds"][0]["V_T"] == seeds[0]["V_T"]
     assert stored["meta"]["runs"] == 2 and stored["meta"]["quick"] is True
+    # The runs went through the sweep machinery, whose table lists each one.
+    table = json.loads((out / "sweep.json").read_text())["runs"]
+    assert [(r["run"], r["status"]) for r in table] == [
+        (f"runs/pendulum-constant/run.seed={i}", "ok") for i in range(2)
+    ]
 
 
 def test_report_sets_our_values_beside_the_dissertation(tiny):

@@ -9,9 +9,12 @@ resumed with ``resume=True`` ends bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
+import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,8 +68,8 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
             stored = resolve(parse_text(stored_path.read_text("utf-8"), str(stored_path)))
         except OSError as error:
             raise ConfigError(f"--resume: cannot read {stored_path} ({error})") from None
-        if _comparable(stored) != _comparable(config):
-            diff = _first_difference(_comparable(stored), _comparable(config))
+        diff = config_difference(stored, config)
+        if diff is not None:
             raise ConfigError(
                 f"--resume: the config differs from the checkpoint's at {diff}; "
                 "resume with the same config (only learning.episodes may change)"
@@ -88,6 +91,12 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
         for stale in out.glob(".*.tmp"):
             stale.unlink(missing_ok=True)
     return learner
+
+
+def config_difference(stored: dict[str, Any], config: dict[str, Any]) -> str | None:
+    """Where ``config`` differs from a run's stored one (``learning.episodes`` aside), or None."""
+    a, b = _comparable(stored), _comparable(config)
+    return None if a == b else _first_difference(a, b)
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str:
@@ -153,8 +162,25 @@ def train(
     figures: bool = True,
 ) -> dict[str, Any]:
     """Train a resolved config into ``out`` and return its summary."""
-    learner = prepare(config, out, resume)
-    out.mkdir(parents=True, exist_ok=True)
+    existed = out.is_dir()
+    with contextlib.ExitStack() as stack:
+        if existed:  # lock before ``prepare`` clears stale temporary files
+            stack.enter_context(folder_lock(out))
+        learner = prepare(config, out, resume)
+        out.mkdir(parents=True, exist_ok=True)
+        if not existed:
+            stack.enter_context(folder_lock(out))
+        return _train(learner, config, out, progress, evaluate, figures)
+
+
+def _train(
+    learner: SDQL,
+    config: dict[str, Any],
+    out: Path,
+    progress: bool | None,
+    evaluate: bool,
+    figures: bool,
+) -> dict[str, Any]:
     _io.atomic_write_text(out / CONFIG_FILE, toml_out.dumps(config))
     total = config["learning"]["episodes"]
     every = config["run"]["checkpoint_every"]
@@ -177,6 +203,69 @@ def train(
     if figures:
         save_figures(learner, out)
     return summary
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the run folder, so two processes never train into it.
+
+    The lock is on the folder itself (``flock`` of its descriptor), so it leaves no file
+    behind and dies with the process that holds it.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(
+                f"{out} is being written by another sdql process; wait for it to end "
+                "or choose another folder"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def finished_summary(config: dict[str, Any], out: Path) -> dict[str, Any] | None:
+    """The summary of a finished run of ``config`` in ``out``, or None.
+
+    Finished means a readable summary of this format version for the episodes asked
+    for; anything else (none, torn, older, fewer episodes) is a run still to finish.
+    """
+    try:
+        summary = json.loads((out / SUMMARY_FILE).read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict) or summary.get("format_version") != FORMAT_VERSION:
+        return None
+    return summary if summary.get("episodes") == config["learning"]["episodes"] else None
+
+
+def train_or_resume(
+    config: dict[str, Any], out: Path, progress: bool | None = False, **kwargs: Any
+) -> dict[str, Any]:
+    """Finish the run in ``out`` from whatever state it was left in, and return its summary.
+
+    A finished run (its summary has the episodes asked for) is returned as it is; an
+    interrupted one resumes from its checkpoint; one killed before its first checkpoint,
+    which holds nothing but its config and temporary files, starts afresh.
+    """
+    summary = finished_summary(config, out)
+    if summary is not None:
+        return summary
+    if (out / CHECKPOINT_FILE).is_file():
+        return train(config, out, resume=True, progress=progress, **kwargs)
+    if out.is_dir():
+        with folder_lock(out):
+            leftovers = [out / CONFIG_FILE, *out.glob(".*.tmp")]
+            for path in leftovers:
+                path.unlink(missing_ok=True)
+    return train(config, out, progress=progress, **kwargs)
 
 
 def save_figures(learner: SDQL, out: Path) -> None:

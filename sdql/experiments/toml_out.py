@@ -6,7 +6,8 @@ import math
 from typing import Any
 
 
-def _value(v: Any) -> str:
+def value(v: Any) -> str:
+    """One TOML value, as it would appear after `key = `."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -21,9 +22,9 @@ def _value(v: Any) -> str:
         escaped = v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
         return f'"{escaped}"'
     if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
+        return "[" + ", ".join(value(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
     if v is None:
         raise ValueError("TOML has no null value")
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
@@ -32,7 +33,7 @@ def _value(v: Any) -> str:
 def dumps(document: dict[str, Any]) -> str:
     """Top-level scalars first, then one ``[section]`` per table; ``None`` values are left out."""
     lines = [
-        f"{k} = {_value(v)}"
+        f"{k} = {value(v)}"
         for k, v in document.items()
         if not isinstance(v, dict) and v is not None
     ]
@@ -40,5 +41,5 @@ def dumps(document: dict[str, Any]) -> str:
         if isinstance(table, dict):
             lines.append("")
             lines.append(f"[{section}]")
-            lines.extend(f"{k} = {_value(v)}" for k, v in table.items() if v is not None)
+            lines.extend(f"{k} = {value(v)}" for k, v in table.items() if v is not None)
     return "\n".join(lines) + "\n"

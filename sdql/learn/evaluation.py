@@ -60,6 +60,26 @@ class Evaluation:
     trajectories: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     state_names: tuple[str, ...] = ()
 
+    @classmethod
+    def concatenate(cls, parts: list[Evaluation]) -> Evaluation:
+        """One evaluation from blocks of rollouts at the same T, in block order."""
+        if not parts:
+            raise ValueError("concatenate needs at least one evaluation")
+        first = parts[0]
+        if any(p.sample_time != first.sample_time for p in parts):
+            raise ValueError("cannot concatenate evaluations at different sample times")
+        if len(parts) == 1:
+            return first
+        return cls(
+            first.sample_time,
+            np.concatenate([p.outcomes for p in parts]),
+            np.concatenate([p.successes for p in parts]),
+            np.concatenate([p.steps for p in parts]),
+            np.concatenate([p.returns for p in parts]),
+            [t for p in parts for t in p.trajectories],
+            first.state_names,
+        )
+
     @property
     def n(self) -> int:
         return int(self.outcomes.shape[0])

@@ -8,6 +8,7 @@ and it keeps the k-NN search from mixing policies of different sample times.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import time
@@ -40,6 +41,9 @@ HOLDS = ("exact", "rounded")
 
 #: Version of the checkpoint layout; a different one is refused on load.
 FORMAT_VERSION = 2
+
+#: Rollouts per block of a Monte Carlo evaluation (each block has its own seed stream).
+EVALUATION_BLOCK = 1000
 
 _DATACLASSES: dict[str, Any] = {
     cls.__name__: cls
@@ -410,8 +414,13 @@ class SDQL:
         policy_sample_time: float | None = None,
         seed: int | None = None,
         keep: int = 10,
+        backend: Any = None,
     ) -> Evaluation:
         """Monte Carlo greedy rollouts from ``episodes`` sampled initial states.
+
+        Rollouts are drawn in blocks of :data:`EVALUATION_BLOCK`, block 0 from the
+        evaluation stream and block ``b`` from its ``b``-th spawned child, so the result
+        is the same whether the blocks run here or are shared out by a backend.
 
         Parameters
         ----------
@@ -425,6 +434,8 @@ class SDQL:
             Seed of the initial states; by default a stream independent of training.
         keep : int
             Number of rollouts whose trajectories are kept.
+        backend : sdql.distribute.Backend or None
+            Runs the blocks in parallel, e.g. ``sdql.distribute.PoolBackend()``.
         """
         _validate.positive_int("episodes", episodes)
         run_t = (
@@ -441,15 +452,49 @@ class SDQL:
             )
         else:
             i_t = self.sample_time_index(policy_sample_time)
-        sequence = (
+        stream = (
             np.random.SeedSequence(self.seed).spawn(2)[1]
             if seed is None
             else np.random.SeedSequence(seed)
         )
-        rng = _rng.new_state(sequence)
+        n_blocks = -(-episodes // EVALUATION_BLOCK)
+        # Block 0 is the stream itself, so evaluations of up to one block are unchanged
+        # from before blocks existed.
+        streams = [stream, *stream.spawn(n_blocks - 1)]
+        sizes = [min(EVALUATION_BLOCK, episodes - b * EVALUATION_BLOCK) for b in range(n_blocks)]
+        keeps = [max(0, min(size, keep - b * EVALUATION_BLOCK)) for b, size in enumerate(sizes)]
+        slim = self._for_rollouts(i_t)
+        blocks = [
+            (slim, size, block_stream, run_t, block_keep)
+            for size, block_stream, block_keep in zip(sizes, streams, keeps, strict=True)
+        ]
+        # Block 0 runs here even with a backend: it compiles the rollout kernel in this
+        # process, which a forked pool then inherits.
+        parts = [_rollout_block(blocks[0])]
+        if backend is None:
+            parts.extend(_rollout_block(block) for block in blocks[1:])
+        elif n_blocks > 1:
+            for b, outcome in enumerate(backend.map(_rollout_block, blocks[1:]), start=1):
+                if not outcome.ok:
+                    raise RuntimeError(f"evaluation block {b} failed: {outcome.error}")
+                parts.append(outcome.value)
+        return Evaluation.concatenate(parts)
+
+    def _for_rollouts(self, i_t: int) -> SDQL:
+        # What a worker needs for greedy rollouts: the acting Q slice, not the rest of
+        # the table, the learning curves or the recorded transitions.
+        slim = copy.copy(self)
+        slim.q_table_ = self.q_table_[i_t : i_t + 1]
+        slim.curves_ = {k: v[:0] for k, v in self.curves_.items()}
+        slim.transitions_ = self.transitions_[:, :0]
+        slim.dynamics_history_ = self.dynamics_history_[:0]
+        return slim
+
+    def _rollouts(self, episodes: int, stream: Any, run_t: float, keep: int) -> Evaluation:
+        # ``self`` holds the acting slice only (see ``_for_rollouts``).
+        rng = _rng.new_state(stream)
         n_states = len(self.plant.state_names)
         cap = int(np.ceil(self.task.max_time / run_t - 1e-9)) + 1
-        keep = min(keep, episodes)
         traj_states = np.zeros((keep, cap + 1, n_states))
         traj_actions = np.zeros((keep, cap), dtype=np.int64)
         traj_len = np.zeros(keep, dtype=np.int64)
@@ -460,7 +505,7 @@ class SDQL:
         factor = shaping_factor(shaping_code(self.shaping), run_t)
         kernels.greedy_rollouts(
             *args,
-            self.q_table_[i_t],
+            self.q_table_[0],
             run_t,
             factor,
             form_code(self.shaping_form),
@@ -600,19 +645,67 @@ class SDQL:
         return learner
 
 
+def _rollout_block(block: tuple[SDQL, int, Any, float, int]) -> Evaluation:
+    """One block of :meth:`SDQL.evaluate` (module level, so workers can run it)."""
+    learner, episodes, stream, run_t, keep = block
+    return learner._rollouts(episodes, stream, run_t, keep)
+
+
 def read_checkpoint(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Arrays and metadata of a saved learner; ``ValueError`` if unreadable or incompatible."""
+    """Arrays and metadata of a saved learner; ``ValueError`` if unreadable or incompatible.
+
+    Every refusal is one line naming the file and what was expected: a readable ``.npz``
+    with a JSON ``meta`` object, ``format_version`` equal to :data:`FORMAT_VERSION` and
+    every array of that layout (a KeyError deep in a resume would name neither).
+    """
+    from sdql._version import __version__
+
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
+    except Exception as error:  # OSError, ValueError, EOFError, zipfile.BadZipFile, ...
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise ValueError(
+            f"checkpoint {path} is unreadable or truncated ({reason}); "
+            "expected an .npz written by sdql train"
+        ) from None
+    if "meta" not in arrays:
+        raise ValueError(f"checkpoint {path} has no meta entry; it was not written by sdql")
+    try:
         meta = json.loads(str(arrays.pop("meta")))
-    except (OSError, ValueError, KeyError, EOFError) as error:
-        raise ValueError(f"checkpoint {path} is unreadable or truncated ({error})") from None
-    except Exception as error:  # zipfile.BadZipFile and friends
-        raise ValueError(f"checkpoint {path} is unreadable or truncated ({error})") from None
+    except ValueError:
+        meta = None
+    if not isinstance(meta, dict):
+        raise ValueError(f"checkpoint {path} has a corrupt meta entry; expected a JSON object")
     version = meta.get("format_version")
     if version != FORMAT_VERSION:
+        written = f" (written by sdql {meta['sdql_version']})" if "sdql_version" in meta else ""
         raise ValueError(
-            f"checkpoint {path} has format version {version!r}; this sdql reads version {FORMAT_VERSION}"
+            f"checkpoint {path} has format version {version!r}{written}; sdql {__version__} "
+            f"reads only format version {FORMAT_VERSION}: train the run again, or use the "
+            "sdql that wrote it"
+        )
+    layout = (
+        "q_table",
+        "v_sample_time",
+        "sample_time_visits",
+        "rng_state",
+        "counters",
+        "wall_time_s",
+        "curve_sample_time_index",
+        "curve_average_reward",
+        "curve_steps",
+        "curve_outcome",
+        "dynamics_values",
+        "dynamics_history",
+        "transitions",
+        "n_transitions",
+        "dynamics_rng_state",
+    )
+    missing = [name for name in layout if name not in arrays]
+    if missing:
+        raise ValueError(
+            f"checkpoint {path} lacks {', '.join(missing)}; it is not a complete "
+            f"format-{FORMAT_VERSION} sdql checkpoint"
         )
     return arrays, meta

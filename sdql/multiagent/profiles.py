@@ -9,8 +9,6 @@ start. ``train_profiles`` learns them: one SDQL run with FODL/SODL per agent and
 from __future__ import annotations
 
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,8 +16,12 @@ from typing import Any
 import numpy as np
 
 from sdql import _io
+from sdql.distribute import Backend, PoolBackend, spawn_seeds
+from sdql.errors import RunsFailed
 from sdql.experiments import config as cfg
+from sdql.experiments import sweep
 from sdql.experiments.config import ConfigError
+from sdql.experiments.sweep import RunSpec
 from sdql.multiagent.scenario import AgentSpec, Scenario
 from sdql.systems import SpeedHeadingRobotParams
 
@@ -120,15 +122,26 @@ def _training_overrides(
     return out
 
 
-def _train_one(job: tuple[list[str], str]) -> str:
-    from sdql.experiments import runner
-
-    overrides, folder = job
-    config = cfg.load(TRAINING_CONFIG, overrides)
-    path = Path(folder)
-    if not (path / runner.SUMMARY_FILE).is_file():
-        runner.train(config, path, resume=path.exists(), progress=False)
-    return folder
+def training_specs(
+    scenario: Scenario, out: Path, episodes: int | None = None, seed: int = 0
+) -> list[RunSpec]:
+    """One run per agent and goal, under ``out/training``; agent ``i`` trains with the
+    ``i``-th seed of ``SeedSequence(seed)`` for all its goals."""
+    specs = []
+    root = out / "training"
+    agent_seeds = spawn_seeds(seed, len(scenario.agents))
+    for agent, agent_seed in zip(scenario.agents, agent_seeds, strict=True):
+        for goal_name, goal in scenario.goals.items():
+            overrides = _training_overrides(agent, goal, agent_seed, episodes)
+            specs.append(
+                RunSpec(
+                    f"{agent.name}-{goal_name}",
+                    cfg.load(TRAINING_CONFIG, overrides),
+                    {"agent": agent.name, "goal": goal_name},
+                    str(root),
+                )
+            )
+    return specs
 
 
 def train_profiles(
@@ -136,29 +149,29 @@ def train_profiles(
     out: Path,
     episodes: int | None = None,
     seed: int = 0,
-    workers: int | None = None,
+    backend: Backend | None = None,
 ) -> dict[str, AgentProfile]:
     """Train every agent for every goal and build the profiles; write ``profiles.json``.
 
     Each agent-goal run learns that goal's sample time and policy. The agent's dynamics
     come from all its runs together: the sum of their value tables, whose argmax is the
     profile's estimate (each table is already a sum over episodes, Alg. 4.1/4.3).
-    Completed runs are reused, so an interrupted training resumes.
+    The runs are a sweep (:mod:`sdql.experiments.sweep`) on ``backend`` (a local pool by
+    default), with its table in ``out/training/sweep.csv``; finished runs are reused, so
+    an interrupted training resumes.
     """
-    seeds = np.random.SeedSequence(seed).spawn(len(scenario.agents))
-    jobs = []
-    for agent, child in zip(scenario.agents, seeds, strict=True):
-        agent_seed = int(child.generate_state(1, np.uint32)[0])
-        for goal_name, goal in scenario.goals.items():
-            folder = out / "training" / f"{agent.name}-{goal_name}"
-            jobs.append((_training_overrides(agent, goal, agent_seed, episodes), str(folder)))
-    n_workers = min(workers or os.cpu_count() or 1, len(jobs))
-    if n_workers > 1:
-        with ProcessPoolExecutor(max_workers=n_workers) as pool:
-            list(pool.map(_train_one, jobs))
+    specs = training_specs(scenario, out, episodes, seed)
+    sweep.check_folders(specs)
+    meta = {"scenario": scenario.name, "seed": seed}
+    if backend is None:
+        with PoolBackend() as pool:
+            rows = sweep.run(specs, out / "training", pool, meta=meta)
     else:
-        for job in jobs:
-            _train_one(job)
+        rows = sweep.run(specs, out / "training", backend, meta=meta)
+    failed = [row for row in rows if row["status"] != "ok"]
+    if failed:
+        first = f"{failed[0]['run']}: {failed[0]['error']}"
+        raise RunsFailed(len(failed), len(rows), first, str(out / "training" / "sweep.csv"))
     profiles = {a.name: _profile_from_runs(a, scenario, out) for a in scenario.agents}
     _io.atomic_write_json(out / "profiles.json", {k: p.to_dict() for k, p in profiles.items()})
     return profiles

@@ -1,0 +1,259 @@
+"""Fan independent tasks out to the local cores or to a Ray cluster.
+
+Every parallel piece of sdql (sweeps, ``sdql reproduce``, per-goal agent training,
+Monte Carlo evaluation) hands a module-level function and a list of picklable items to
+:meth:`Backend.map`, and gets one :class:`Outcome` per item back, in item order. So a
+result never depends on the backend, the number of workers or the order in which
+tasks finish.
+
+Two kinds of failure are kept apart:
+
+* a task that **raises** is a failed task: its error is recorded and it is not
+  retried (it would fail again);
+* a task whose **worker is lost** (the process killed, the node gone) is retried once,
+  on a fresh worker; a second loss is recorded as a failure.
+
+Backends: :class:`SerialBackend` (in this process), :class:`PoolBackend` (a local
+process pool, the default) and :class:`RayBackend` (the optional ``sdql[ray]`` extra).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sdql.experiments.config import ConfigError
+
+#: How many times a task may run when its worker is lost (the first run and one retry).
+MAX_ATTEMPTS = 2
+
+#: ``progress(done, total)`` after each finished task.
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What became of one task: its return value, or the error that ended it."""
+
+    value: Any = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def spawn_seeds(root: int, n: int) -> list[int]:
+    """``n`` independent 32-bit seeds from ``SeedSequence(root).spawn(n)``.
+
+    The seeds depend on ``root`` and the position only, never on who runs what.
+    """
+    children = np.random.SeedSequence(root).spawn(n)
+    return [int(child.generate_state(1, np.uint32)[0]) for child in children]
+
+
+def _call(fn: Callable[[Any], Any], item: Any) -> tuple[bool, Any]:
+    # Runs in the worker. An exception of the task comes back as a value, so that only
+    # a lost worker surfaces as an exception in the driver (and is retried).
+    try:
+        return True, fn(item)
+    except Exception as error:
+        return False, _describe(error)
+
+
+def _describe(error: BaseException) -> str:
+    text = str(error).splitlines()[0] if str(error) else ""
+    return f"{type(error).__name__}: {text}" if text else type(error).__name__
+
+
+def _settle(result: tuple[bool, Any]) -> Outcome:
+    ok, payload = result
+    return Outcome(value=payload) if ok else Outcome(error=payload)
+
+
+class Backend:
+    """Runs ``fn(item)`` for every item; see the module docstring for failures."""
+
+    #: Parallel workers this backend runs at most.
+    workers: int = 1
+
+    def map(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], progress: Progress | None = None
+    ) -> list[Outcome]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release what the backend started (a no-op unless it started something)."""
+
+    def describe(self) -> str:
+        return type(self).__name__
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialBackend(Backend):
+    """Every task in this process, one after the other."""
+
+    def map(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], progress: Progress | None = None
+    ) -> list[Outcome]:
+        outcomes = []
+        for i, item in enumerate(items):
+            outcomes.append(_settle(_call(fn, item)))
+            if progress:
+                progress(i + 1, len(items))
+        return outcomes
+
+    def describe(self) -> str:
+        return "serial"
+
+
+class PoolBackend(Backend):
+    """A pool of ``workers`` local processes (default: one per core).
+
+    On Linux the workers are forked, so they start with the parent's imports and
+    whatever numba has already compiled in it (see :func:`sdql.experiments.sweep.warm_up`).
+    At most ``workers`` tasks are in flight, so when a worker dies the runs that were
+    in flight are exactly the ones to retry.
+    """
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        methods = multiprocessing.get_all_start_methods()
+        self._context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+    def describe(self) -> str:
+        return f"local pool ({self.workers} workers)"
+
+    def map(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], progress: Progress | None = None
+    ) -> list[Outcome]:
+        outcomes: list[Outcome | None] = [None] * len(items)
+        attempts = [0] * len(items)
+        pending = deque(range(len(items)))
+        done = 0
+        while pending:
+            lost: list[int] = []
+            workers = min(self.workers, len(pending))
+            with ProcessPoolExecutor(workers, mp_context=self._context) as pool:
+                in_flight: dict[Any, int] = {}
+                while (pending or in_flight) and not lost:
+                    while pending and len(in_flight) < workers:
+                        i = pending.popleft()
+                        attempts[i] += 1
+                        in_flight[pool.submit(_call, fn, items[i])] = i
+                    finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        i = in_flight.pop(future)
+                        try:
+                            outcomes[i] = _settle(future.result())
+                        except BrokenProcessPool:
+                            lost.append(i)
+                            continue
+                        except Exception as error:  # e.g. a result that cannot be pickled
+                            outcomes[i] = Outcome(error=_describe(error))
+                        done += 1
+                        if progress:
+                            progress(done, len(items))
+                # A broken pool fails every task still in flight; we cannot tell which
+                # one killed its worker, so each is charged an attempt.
+                lost.extend(in_flight.values())
+            for i in sorted(lost, reverse=True):
+                if attempts[i] < MAX_ATTEMPTS:
+                    pending.appendleft(i)
+                else:
+                    outcomes[i] = Outcome(
+                        error=f"WorkerLost: the worker died {attempts[i]} times on this task"
+                    )
+                    done += 1
+                    if progress:
+                        progress(done, len(items))
+        return [o if o is not None else Outcome(error="not run") for o in outcomes]
+
+
+class RayBackend(Backend):
+    """Tasks on Ray: a local instance (``"local-ray"``) or a cluster (``"auto"``,
+    ``"ray://host:port"``); ``None`` uses the Ray instance already initialised.
+
+    Ray retries a task whose worker died once (``max_retries=1``); a task that raised
+    is not retried. Only an instance this backend started is shut down by :meth:`close`.
+    On a cluster, run folders are written on the node that runs them: give ``--out`` on
+    a file system all nodes share, or collect the tables (they come back to the driver).
+    """
+
+    def __init__(self, address: str | None = None, workers: int | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError(
+                f"--address {address or 'ray'} needs Ray, an optional extra: "
+                "pip install 'sdql[ray]'"
+            ) from None
+        self._ray = ray
+        self._started = False
+        if address is not None and not ray.is_initialized():
+            options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address == "local-ray":
+                ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
+            else:
+                ray.init(address=address, **options)
+            self._started = True
+        elif not ray.is_initialized():
+            raise ConfigError("RayBackend(None) needs ray.init() first, or an address")
+        self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self._remote = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(_call)
+        self.address = address
+
+    def describe(self) -> str:
+        return f"ray ({self.address or 'current instance'}, {self.workers} CPUs)"
+
+    def map(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], progress: Progress | None = None
+    ) -> list[Outcome]:
+        ray = self._ray
+        refs = [self._remote.remote(fn, item) for item in items]
+        index = {ref: i for i, ref in enumerate(refs)}
+        outcomes: list[Outcome | None] = [None] * len(items)
+        remaining = list(refs)
+        while remaining:
+            ready, remaining = ray.wait(remaining, num_returns=1)
+            for ref in ready:
+                try:
+                    outcomes[index[ref]] = _settle(ray.get(ref))
+                except ray.exceptions.RayError as error:  # worker or node lost twice
+                    outcomes[index[ref]] = Outcome(error=f"WorkerLost: {_describe(error)}")
+                if progress:
+                    progress(len(items) - len(remaining), len(items))
+        return [o if o is not None else Outcome(error="not run") for o in outcomes]
+
+    def close(self) -> None:
+        if self._started:
+            self._ray.shutdown()
+            self._started = False
+
+
+#: What ``--address`` accepts, for messages.
+ADDRESSES = "local (the default), local-ray, auto or ray://HOST:PORT"
+
+
+def make_backend(address: str | None = None, workers: int | None = None) -> Backend:
+    """The backend for ``--address`` and ``--workers``; :class:`ConfigError` if invalid."""
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise ConfigError(f"--workers must be an integer >= 1, got {workers}")
+    if address in (None, "local"):
+        return SerialBackend() if workers == 1 else PoolBackend(workers)
+    if address in ("local-ray", "auto") or address.startswith("ray://"):
+        return RayBackend(address, workers)
+    raise ConfigError(f"--address must be {ADDRESSES}, got {address!r}")

@@ -1,0 +1,12 @@
+"""Exceptions the command line turns into one-line messages (light to import)."""
+
+from __future__ import annotations
+
+
+class RunsFailed(RuntimeError):
+    """Some runs of a sweep failed; the sweep table records each one's error."""
+
+    def __init__(self, failed: int, total: int, first: str, table: str):
+        super().__init__(f"{failed} of {total} runs failed (first: {first}); see {table}")
+        self.failed = failed
+        self.total = total
