@@ -205,10 +205,16 @@ class RayBackend(Backend):
         self._started = False
         if address is not None and not ray.is_initialized():
             options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            if address == "local-ray":
-                ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
-            else:
-                ray.init(address=address, **options)
+            try:
+                if address == "local-ray":
+                    ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, **options)
+                else:
+                    ray.init(address=address, **options)
+            except ConnectionError as error:
+                raise ConfigError(
+                    f"--address {address}: no Ray cluster answers there ({_describe(error)}); "
+                    "start one with `ray start --head` or use --address local-ray"
+                ) from None
             self._started = True
         elif not ray.is_initialized():
             raise ConfigError("RayBackend(None) needs ray.init() first, or an address")

@@ -24,7 +24,9 @@ def test_results_come_from_the_run_folders(tiny):
     assert len(seeds) == 2
     for row in seeds:
         summary = json.loads(
-            (out / "runs" / "pendulum-constant" / f"run.seed={row['seed']}" / "summary.json").read_text()
+            (
+                out / "runs" / "pendulum-constant" / f"run.seed={row['seed']}" / "summary.json"
+            ).read_text()
         )
         assert row["V_T"] == summary["sample_time_values"]
         assert row["best_T"] == summary["best_sample_time"]

@@ -298,6 +298,16 @@ def test_ray_without_the_extra_is_a_one_line_error(tmp_path, monkeypatch, capsys
     assert not out.exists()
 
 
+def test_joining_a_cluster_that_is_not_there_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("ray")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    out = tmp_path / "auto"
+    assert main(sweep_argv(out, "--address", "auto")) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sdql: error: --address auto: no Ray cluster")
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "extra, words",
     [
