@@ -58,6 +58,10 @@ def _decay_terms(t, omega_n, zeta):  # pragma: no cover - compiled
         # round away most of the digits of a small ω_d.
         omega_d = omega_n * math.sqrt(1.0 - zeta) * math.sqrt(1.0 + zeta)
         decay = math.exp(-zeta * omega_n * t)
+        if decay == 0.0:
+            # Fully decayed. Return before the phase: ω_d t can overflow where ζω_n t
+            # has not (a tiny ζ, a huge t), and 0·cos(inf) would be NaN.
+            return 0.0, 0.0
         if omega_d == 0.0:
             # ζ = 1 exactly: the critically damped limit, C = 1 and S = t (Eq. 4.42).
             return decay, decay * t

@@ -16,7 +16,7 @@ import numpy as np
 from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
 from sdql.systems.base import Plant
-from sdql.tasks.base import OUTCOME_NAMES, RUNNING, TIMEOUT, Task, is_success
+from sdql.tasks.base import OUTCOME_NAMES, RUNNING, TIMEOUT, Task, all_finite, is_success
 
 # Float slack when comparing the elapsed time with the limit, so that 500 samples of
 # 0.01 s reach t_f = 5 s although their float sum is 4.999999999999.
@@ -29,6 +29,11 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
     Each step holds the input chosen by the action for one sample time T, integrating
     with RK4 steps of at most ``h``. The reward is the task's constant reward r_c;
     sample-time shaping belongs to the learner, not the environment.
+
+    A step whose integration diverges (a NaN or infinite state, e.g. a huge force or a
+    long T) terminates as a boundary violation with the boundary reward and
+    ``info["diverged"] = True``; its observation is the previous one, so every
+    observation returned is finite, and ``state`` keeps the diverged values.
 
     Parameters
     ----------
@@ -128,9 +133,14 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         )
         self.time += self.sample_time
         reward, status = self._evaluate_fn(self.state, self._tp)
-        self._observe_fn(
-            self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
-        )
+        diverged = not all_finite(self.state)
+        if not diverged:
+            self._observe_fn(
+                self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
+            )
+        # else the last observation stands: one of a NaN state is outside the Box, and a
+        # learner that masks the bootstrap of a terminal step by multiplying it with
+        # (1 − terminated) would still get 0·NaN = NaN. The state keeps the NaN to inspect.
         terminated = status != RUNNING
         truncated = not terminated and self.time >= self.task.max_time - _TIME_SLACK
         if truncated:
@@ -141,5 +151,6 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
             "success": is_success(self.task, int(status)),
             "rk4_steps": int(rk4_steps),
             "command": self._u.copy(),
+            "diverged": diverged,
         }
         return self._obs.copy(), float(reward), terminated, truncated, info

@@ -38,7 +38,8 @@ class CartPoleEnv(SampledDataEnv):
     Cart at rest at x = 0; θ₀ uniform in ±10°, θ̇₀ = 0 (``BalanceTask.initial_*``).
 
     ## Episode End
-    - Termination: |θ| > 12° (``info["outcome"] == "boundary"``).
+    - Termination: |θ| > 12°, or a diverged (non-finite) state, ``info["diverged"]``
+      (``info["outcome"] == "boundary"`` for both).
     - Truncation: t reaches t_f = 5 s (``"timeout"``, a success: the pendulum stayed up).
 
     ## Arguments

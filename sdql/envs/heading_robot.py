@@ -32,7 +32,8 @@ class HeadingRobotEnv(SampledDataEnv):
     Uniform position in [−9, 9]² m outside the goal box, uniform heading, ψ̇ = 0.
 
     ## Episode End
-    - Termination: the goal box is reached, or the arena is left.
+    - Termination: the goal box is reached, or the arena is left (also a diverged,
+      non-finite state: ``info["diverged"]``, outcome ``"boundary"``).
     - Truncation: ``task.max_time`` (30 s) elapses.
 
     ## Arguments

@@ -29,7 +29,8 @@ class PlanarRobotEnv(SampledDataEnv):
     of the lattice of `task.step` (so a goal on that lattice can be commanded exactly).
 
     ## Episode End
-    - Termination: the goal box is reached, or the arena is left.
+    - Termination: the goal box is reached, or the arena is left (also a diverged,
+      non-finite state: ``info["diverged"]``, outcome ``"boundary"``).
     - Truncation: ``task.max_time`` (30 s) elapses.
 
     ## Arguments

@@ -76,8 +76,15 @@ def implied_rate(s_prev, s_now, s_c, a, b, c, d):  # pragma: no cover - compiled
     noise-free measurements and the true (ω_n, ζ) this is the exact rate.
     """
     e_prev = s_prev - s_c
-    rate_prev = (s_now - s_c - a * e_prev) / b
-    return c * e_prev + d * rate_prev
+    if b != 0.0:
+        rate_prev = (s_now - s_c - a * e_prev) / b
+        if math.isfinite(rate_prev):
+            return c * e_prev + d * rate_prev
+    # b, the weight of ė_prev after T, is 0 or so small that the division overflows:
+    # e^{−ζω_n T} fell below the double range (a long T or a fast candidate), and d
+    # with it. The response has forgotten its initial rate, so ė_now is c·e_prev alone
+    # (numba would raise ZeroDivisionError on b = 0, and 0·inf is NaN).
+    return c * e_prev
 
 
 @njit(cache=True)
@@ -165,6 +172,11 @@ def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, scratch, c
     for ch in range(spec.shape[0]):
         m1 = _measure(state, spec[ch, 1], noise, rng)
         s0 = scratch[ch, _MEAS]
+        if not math.isfinite(m1):
+            # A diverged hold (the task ends the episode as a boundary) measures
+            # nothing: a NaN reward would stay in V^π for good, and a NaN transition
+            # would stop the least-squares fit.
+            continue
         if learn:
             c = choice[ch]
             reward = -abs(m1 - scratch[ch, _S_PRED])

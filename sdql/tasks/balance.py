@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from sdql import _validate
-from sdql.tasks.base import BOUNDARY, RUNNING
+from sdql.tasks.base import BOUNDARY, RUNNING, all_finite
 
 # Layout of the task array: thresholds (rad, rad/s), rewards, initial ranges, forces.
 _GOAL_THETA, _GOAL_RATE, _FAIL_THETA, _FAIL_RATE = 0, 1, 2, 3
@@ -47,8 +47,9 @@ def balance_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
 @njit(cache=True)
 def balance_evaluate(state, tp):  # pragma: no cover - compiled
     """Eq. 3.43; only |θ| beyond its limit ends the episode (§3.4.1)."""
-    # A NaN state (a diverged integration) is a boundary violation, never a silent value.
-    if not (math.isfinite(state[2]) and math.isfinite(state[3])):
+    # A diverged integration is a boundary violation, never a silent value: a long
+    # sample or a huge force can overflow the state within one hold.
+    if not all_finite(state):
         return tp[_R_FAIL], BOUNDARY
     theta = abs(state[2])
     rate = abs(state[3])

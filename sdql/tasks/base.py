@@ -13,7 +13,9 @@ float64 parameter array ``tp`` (built by the task dataclass's ``as_array``):
 ``command(action, state, ctrl, tp, u)``
     Map a discrete action index to the plant input ``u``, updating ``ctrl``.
 ``evaluate(state, tp) -> (r_c, status)``
-    The constant reward r_c of the state just reached and its status.
+    The constant reward r_c of the state just reached and its status. A state with a
+    NaN or infinite entry (a diverged integration, see :func:`all_finite`) is a
+    :data:`BOUNDARY` with the task's boundary reward, never a silent value.
 
 The episode time limit is the task's ``max_time`` and is applied by the caller, which
 reports it as :data:`TIMEOUT`.
@@ -21,9 +23,11 @@ reports it as :data:`TIMEOUT`.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Protocol
 
 import numpy as np
+from numba import njit
 
 #: The episode goes on.
 RUNNING = 0
@@ -35,6 +39,21 @@ BOUNDARY = 2
 TIMEOUT = 3
 
 OUTCOME_NAMES = {RUNNING: "running", GOAL: "goal", BOUNDARY: "boundary", TIMEOUT: "timeout"}
+
+
+@njit(cache=True, inline="always")
+def all_finite(values):  # pragma: no cover - compiled
+    """Whether every entry of ``values`` is finite.
+
+    Every entry is checked, not only those a reward reads: comparisons with NaN are
+    False, so a NaN that a task's limits never look at would otherwise ride on into the
+    next observation and the next bootstrap (an infinite ψ makes the next x NaN only a
+    step later).
+    """
+    for i in range(values.shape[0]):
+        if not math.isfinite(values[i]):
+            return False
+    return True
 
 
 class Task(Protocol):

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from sdql import _validate
-from sdql.tasks.base import BOUNDARY, GOAL, RUNNING
+from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, all_finite
 
 _GX, _GY, _TOL, _ARENA = 0, 1, 2, 3
 _R_GOAL, _R_BOUNDARY, _R_NEUTRAL = 4, 5, 6
@@ -135,10 +135,10 @@ def heading_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
 @njit(cache=True)
 def goal_evaluate(state, tp):  # pragma: no cover - compiled
     """Goal box first, then the arena boundary; a non-finite state is a boundary."""
+    if not all_finite(state):
+        return tp[_R_BOUNDARY], BOUNDARY
     x = state[0]
     y = state[1]
-    if not (math.isfinite(x) and math.isfinite(y)):
-        return tp[_R_BOUNDARY], BOUNDARY
     if _in_goal(x, y, tp):
         return tp[_R_GOAL], GOAL
     if abs(x) > tp[_ARENA] or abs(y) > tp[_ARENA]:

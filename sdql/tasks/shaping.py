@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -11,6 +12,9 @@ from numba import njit
 SHAPINGS = ("none", "linear", "square", "cube", "exp", "quadratic")
 #: ``multiplicative``: r = r_c f(T) (Eq. 3.27); ``additive``: r = r_c + f(T) (Eq. 3.23).
 SHAPING_FORMS = ("multiplicative", "additive")
+#: Largest f(T) a learner accepts: r_c f(T) summed over an episode stays finite while
+#: |r_c| times the episode's steps is below 1e8.
+LARGEST_FACTOR = 1e300
 
 
 @njit(cache=True)
@@ -52,6 +56,23 @@ def form_code(name: str) -> int:
         allowed = ", ".join(SHAPING_FORMS)
         raise ValueError(f"sdql.shaping_form must be one of {allowed}, got {name!r}")
     return SHAPING_FORMS.index(name)
+
+
+def check_sample_times(name: str, sample_times: Sequence[float]) -> None:
+    """Raise ``ValueError`` unless f(T) <= :data:`LARGEST_FACTOR` at every candidate T.
+
+    f(T) = e^T passes 1e300 beyond T ≈ 690.8 s (T³ beyond 1e100 s, T² beyond 1e150 s).
+    Past that, r_c f(T) summed over an episode can overflow; an infinite reward makes
+    V_T infinite, then NaN for good (inf − inf in Eq. 3.1), and a neutral reward
+    0·inf is NaN at once, which the ε-greedy choice of T would read silently.
+    """
+    code = shaping_code(name)
+    for i, t in enumerate(sample_times):
+        if not shaping_factor(code, float(t)) <= LARGEST_FACTOR:
+            raise ValueError(
+                f"sdql.sample_times[{i}] must keep f(T) <= {LARGEST_FACTOR:g} under "
+                f"sdql.shaping = {name!r}, got {t!r}"
+            )
 
 
 def f_of_t(name: str, sample_times: np.ndarray) -> np.ndarray:
