@@ -5,11 +5,13 @@ episodes in blocks of ``--every``, and after each block reads the process's resi
 set size (RSS) and times the block. The target is an RSS that grows less than 5 % after
 warm-up (the first block, which also pays for numba's compilation).
 
-The learner keeps one row of learning curves per episode (``SDQL.curves_``: four int64
-or float64 columns, 32 bytes an episode), which is O(episodes) memory by design. So the
-script reports the RSS twice: as measured, and net of the exact bytes the curves hold
-(``nbytes`` of ``curves_`` and ``dynamics_history_``). Growth in the net figure would be
-a leak; growth in the measured figure alone is the curves.
+By default the learner keeps one row of learning curves per episode (``SDQL.curves_``:
+four int64 or float64 columns, 32 bytes an episode), which is O(episodes) memory by
+design. So the script reports the RSS twice: as measured, and net of the exact bytes the
+curves hold (``nbytes`` of ``curves_`` and ``dynamics_history_``). Growth in the net
+figure would be a leak; growth in the measured figure alone is the curves. With
+``--no-curves`` (``learning.record_curves = false``) the learner keeps none, and the
+measured figure is the one to hold to the target.
 
 RSS comes from ``VmRSS`` in ``/proc/self/status`` (Linux), else from psutil when it is
 installed, else from :func:`resource.getrusage`, which gives only the peak RSS (the
@@ -91,12 +93,15 @@ def growth_pct(start: float, end: float) -> float:
     return 100.0 * (end - start) / start
 
 
-def soak(name: str, episodes: int, every: int, seed: int, report: bool) -> dict[str, Any]:
+def soak(
+    name: str, episodes: int, every: int, seed: int, report: bool, record_curves: bool = True
+) -> dict[str, Any]:
     """Train ``episodes`` episodes of config ``name`` in blocks of ``every``; measure RSS.
 
     Returns the JSON summary; prints a table row per block when ``report``.
     """
-    learner = config.build_learner(config.load(name, [f"run.seed={seed}"]))
+    overrides = [f"run.seed={seed}", f"learning.record_curves={str(record_curves).lower()}"]
+    learner = config.build_learner(config.load(name, overrides))
     rows: list[dict[str, float]] = []
     source = ""
     if report:
@@ -140,6 +145,7 @@ def soak(name: str, episodes: int, every: int, seed: int, report: bool) -> dict[
     return {
         "config": name,
         "seed": seed,
+        "record_curves": record_curves,
         "episodes": end["episodes"],
         "every": every,
         "rss_source": source,
@@ -172,10 +178,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--config", default="robot-sdql", help="a shipped config or TOML path")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print only the JSON summary")
+    parser.add_argument(
+        "--no-curves",
+        action="store_true",
+        help="learning.record_curves = false: keep no per-episode rows",
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.every < 1:
         parser.error("--episodes and --every must be >= 1")
-    summary = soak(args.config, args.episodes, args.every, args.seed, report=not args.json)
+    summary = soak(
+        args.config,
+        args.episodes,
+        args.every,
+        args.seed,
+        report=not args.json,
+        record_curves=not args.no_curves,
+    )
     print(json.dumps(summary))
 
 

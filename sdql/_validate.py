@@ -8,22 +8,28 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 
-def _as_real(name: str, value: Any) -> float:
+def _as_real(name: str, value: Any, allowed: str = "") -> float:
+    # ``allowed`` (e.g. "> 0") goes into the type and finiteness messages too, so a NaN
+    # or a string is told the same range a finite number out of range would be.
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
+        raise ValueError(
+            f"{name} must be a real number{' ' + allowed if allowed else ''}, got {value!r}"
+        )
     number = float(value)
     if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(
+            f"{name} must be finite{' and ' + allowed if allowed else ''}, got {value!r}"
+        )
     return number
 
 
 def positive(name: str, value: Any) -> float:
     """Return ``value`` as a float, or raise unless it is finite and > 0."""
-    number = _as_real(name, value)
+    number = _as_real(name, value, "> 0")
     if number <= 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
     return number
@@ -31,7 +37,7 @@ def positive(name: str, value: Any) -> float:
 
 def non_negative(name: str, value: Any) -> float:
     """Return ``value`` as a float, or raise unless it is finite and >= 0."""
-    number = _as_real(name, value)
+    number = _as_real(name, value, ">= 0")
     if number < 0.0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return number
@@ -52,12 +58,12 @@ def in_range(
     high_open: bool = False,
 ) -> float:
     """Return ``value`` as a float, or raise unless it lies in the given interval."""
-    number = _as_real(name, value)
+    bounds = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+    number = _as_real(name, value, f"in {bounds}")
     below = number <= low if low_open else number < low
     above = number >= high if high_open else number > high
     if below or above:
-        interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
-        raise ValueError(f"{name} must be in {interval}, got {value!r}")
+        raise ValueError(f"{name} must be in {bounds}, got {value!r}")
     return number
 
 
@@ -79,7 +85,7 @@ def positive_int(name: str, value: Any, *, minimum: int = 1) -> int:
 
 def interval(name: str, value: Any) -> tuple[float, float]:
     """Return ``(low, high)`` from a two-element sequence of finite numbers with low <= high."""
-    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+    if isinstance(value, str | Mapping) or not hasattr(value, "__len__") or len(value) != 2:
         raise ValueError(f"{name} must be [low, high], got {value!r}")
     low, high = (_as_real(name, v) for v in value)
     if low > high:
@@ -89,7 +95,8 @@ def interval(name: str, value: Any) -> tuple[float, float]:
 
 def point(name: str, value: Any) -> tuple[float, float]:
     """Return a two-element sequence of finite numbers as a tuple (a point, not a range)."""
-    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != 2:
+    # A table {x = .., y = ..} has a length too, but iterates over its keys.
+    if isinstance(value, str | Mapping) or not hasattr(value, "__len__") or len(value) != 2:
         raise ValueError(f"{name} must be [x, y], got {value!r}")
     first, second = (_as_real(name, v) for v in value)
     return first, second

@@ -259,6 +259,11 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
         a.name: p for a in scenario.agents if (p := prof.profile_from_spec(a, goals)) is not None
     }
     missing = [a.name for a in scenario.agents if a.name not in profiles]
+    if args.profiles is not None and not args.profiles.is_file():
+        raise ConfigError(
+            f"--profiles {args.profiles} does not exist or is not a file; give the "
+            "profiles.json of an earlier sdql allocate --train"
+        )
     stored = args.profiles or (out / "profiles.json")
     if missing and stored.is_file():
         known = prof.load_profiles(stored)

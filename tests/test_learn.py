@@ -267,6 +267,25 @@ def test_save_load_round_trip_continues_identically(tmp_path):
     assert np.array_equal(a.outcomes, b.outcomes) and np.array_equal(a.returns, b.returns)
 
 
+def test_a_learner_without_curves_learns_the_same_in_flat_memory(tmp_path):
+    kept = sdql_planar(seed=4).learn(230, chunk=40)
+    dropped = sdql_planar(seed=4, record_curves=False).learn(230, chunk=40)
+    per_episode = ("curve_", "dynamics_history")
+    same = {k: v for k, v in learned_state(kept).items() if not k.startswith(per_episode)}
+    for key, value in same.items():
+        assert np.array_equal(value, learned_state(dropped)[key]), key
+    assert dropped.episodes_ == 230 and kept.curves_["steps"].shape == (230,)
+    assert all(v.shape == (0,) for v in dropped.curves_.values())
+    # A checkpoint counts its episodes without curves, and resumes identically.
+    dropped.save(tmp_path / "dropped.npz")
+    resumed = SDQL.load(tmp_path / "dropped.npz")
+    assert resumed.episodes_ == 230 and resumed.record_curves is False
+    resumed.learn(70)
+    kept.learn(70, chunk=40)
+    assert np.array_equal(resumed.q_table_, kept.q_table_)
+    assert np.array_equal(resumed.v_sample_time_, kept.v_sample_time_)
+
+
 def test_load_refuses_a_truncated_file(tmp_path):
     path = tmp_path / "learner.npz"
     sdql_planar(1).learn(10).save(path)

@@ -76,6 +76,8 @@ _LEARNING_DEFAULTS: dict[str, Any] = {
     "grid": None,
     "memory_budget_mb": DEFAULT_MEMORY_BUDGET // 1024**2,
     "hold": "exact",
+    # One row of learning curves per episode (curves.csv); false keeps memory flat.
+    "record_curves": True,
 }
 _SDQL_DEFAULTS: dict[str, Any] = {
     "sample_times": [0.01],
@@ -85,6 +87,8 @@ _SDQL_DEFAULTS: dict[str, Any] = {
     "alpha": None,
 }
 _RUN_DEFAULTS: dict[str, Any] = {"seed": 0, "checkpoint_every": 500}
+#: Most candidate sample times a config may list (each is a whole Q-table slice).
+MAX_SAMPLE_TIMES = 100_000
 _EVALUATION_DEFAULTS: dict[str, Any] = {"episodes": 200, "sample_times": [], "keep": 10}
 
 
@@ -122,6 +126,13 @@ def expand_sample_times(value: Any) -> list[float]:
         if stop < start:
             raise ConfigError(f"sdql.sample_times.stop must be >= start = {start:g}, got {stop:g}")
         count = math.floor((stop - start) / step + 1e-9) + 1
+        if count > MAX_SAMPLE_TIMES:
+            # Checked before the list is built: {step = 1e-12} would otherwise exhaust
+            # memory long before the Q-table budget is consulted.
+            raise ConfigError(
+                f"sdql.sample_times {{start = {start:g}, stop = {stop:g}, step = {step:g}}} "
+                f"gives {count} sample times; at most {MAX_SAMPLE_TIMES} are allowed, use a larger step"
+            )
         return [round(start + i * step, 9) for i in range(count)]
     if not isinstance(value, list) or not value:
         raise ConfigError(
@@ -146,29 +157,40 @@ def resolve(raw: dict[str, Any]) -> dict[str, Any]:
 def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     _check_keys("config", raw, _TOP_KEYS)
     name = raw.get("name", "experiment")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"name must be a non-empty string, got {name!r}")
+    # The name becomes the default run folder runs/NAME-seedSEED: no separators, no
+    # leading dot (a hidden folder, or "..", would put the run somewhere unexpected).
+    if (
+        not isinstance(name, str)
+        or not name
+        or name.startswith(".")
+        or any(c in name for c in "/\\")
+    ):
+        raise ConfigError(
+            f"name must be a non-empty string without / or \\ and not starting with '.', got {name!r}"
+        )
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ConfigError(f"description must be a string, got {description!r}")
 
-    system_raw = dict(
-        _check_keys(
-            "system",
-            raw.get("system", {}),
-            {"kind"} | {k for cls, _ in SYSTEMS.values() for k in _fields(cls)},
-        )
-    )
+    system_raw = raw.get("system", {})
+    if not isinstance(system_raw, dict):
+        raise ConfigError(f"[system] must be a table, got {system_raw!r}")
+    system_raw = dict(system_raw)
     kind = system_raw.pop("kind", None)
-    if kind not in SYSTEMS:
+    if not isinstance(kind, str) or kind not in SYSTEMS:
         raise ConfigError(f"system.kind must be one of {', '.join(SYSTEMS)}, got {kind!r}")
     plant_cls, task_cls = SYSTEMS[kind]
     plant_fields = _fields(plant_cls)
-    _check_keys("system", system_raw, plant_fields)
+    # Keys are checked against this kind's plant, so the message lists only its keys.
+    _check_keys("system", system_raw, {"kind", *plant_fields})
     system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
 
     task_fields = {k: v for k, v in _fields(task_cls).items() if k not in _DERIVED_TASK_FIELDS}
     task_raw = _check_keys("task", raw.get("task", {}), task_fields)
+    for key, value in task_raw.items():
+        default = task_fields[key]
+        if isinstance(default, tuple) and not isinstance(value, list):
+            raise ConfigError(f"task.{key} must be a list like {list(default)}, got {value!r}")
     task = {**{k: _to_python(v) for k, v in task_fields.items()}, **task_raw}
 
     learning = {
@@ -198,6 +220,12 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
         )
     for i, t in enumerate(evaluation["sample_times"]):
         _validate.positive(f"evaluation.sample_times[{i}]", t)
+    widths = learning["knn_widths"]
+    if widths is not None and not isinstance(widths, list):
+        raise ConfigError(
+            "learning.knn_widths must be a list of widths > 0, one per observation dimension, "
+            f"or left out for the grid spacing, got {widths!r}"
+        )
     grid = learning["grid"]
     if grid is None:
         raise ConfigError(
@@ -207,7 +235,8 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     for key in ("low", "high", "bins"):
         if not isinstance(grid.get(key), list):
             raise ConfigError(
-                f"learning.grid.{key} must be a list with one entry per observation dimension"
+                f"learning.grid.{key} must be a list with one entry per observation dimension, "
+                f"got {grid.get(key)!r}"
             )
     resolved = {
         "name": name,
@@ -229,6 +258,14 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
                 f'dynamics.policy must be a run folder path or "", got {dynamics["policy"]!r}'
             )
         resolved["dynamics"] = dynamics
+    _, task_obj = build_plant_task(resolved)
+    names = task_obj.obs_names
+    sizes = [len(grid[key]) for key in ("low", "high", "bins")]
+    if sizes != [len(names)] * 3:
+        raise ConfigError(
+            f"learning.grid low, high and bins must each have {len(names)} entries, one per "
+            f"observation dimension ({', '.join(names)}), got {sizes[0]}, {sizes[1]} and {sizes[2]}"
+        )
     build_learner(resolved)  # constructs and so validates every remaining value
     return resolved
 
@@ -285,6 +322,7 @@ def build_learner(config: dict[str, Any]) -> SDQL:
         dynamics=dynamics,
         learn_policy=not policy,
         hold=learning["hold"],
+        record_curves=learning["record_curves"],
     )
     if policy:
         learner = _with_frozen_policy(learner, Path(policy))
@@ -299,7 +337,14 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
     """
     from sdql.experiments.runner import load_run
 
-    trained, _ = load_run(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(
+            f'dynamics.policy {run_dir} does not exist; give the folder of a finished SDQL run or ""'
+        )
+    try:
+        trained, _ = load_run(run_dir)
+    except ValueError as error:
+        raise ConfigError(f"dynamics.policy {run_dir}: {error}") from None
     if trained.grid != learner.grid or trained.task.n_actions != learner.task.n_actions:
         raise ConfigError(
             f"dynamics.policy {run_dir} was trained on another grid or action set than learning.grid"
@@ -322,6 +367,7 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
         dynamics=learner.dynamics,
         learn_policy=False,
         hold=learner.hold,
+        record_curves=learner.record_curves,
     )
     frozen.q_table_[0] = trained.q_table_[best]
     frozen.v_sample_time_[0] = trained.v_sample_time_[best]
@@ -365,8 +411,11 @@ def read_toml_file(path: Path, what: str) -> dict[str, Any]:
     """Parse a TOML file; an unreadable or malformed one is a :class:`ConfigError`."""
     try:
         text = path.read_text("utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{what} {path} cannot be read ({error.__class__.__name__})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {path} is not UTF-8 text; a TOML file must be UTF-8") from None
+    except OSError as error:
+        reason = error.strerror or error.__class__.__name__
+        raise ConfigError(f"{what} {path} cannot be read ({reason})") from None
     return parse_text(text, str(path))
 
 

@@ -23,7 +23,13 @@ import numpy as np
 from sdql import _io
 from sdql._version import __version__
 from sdql.experiments import toml_out
-from sdql.experiments.config import ConfigError, build_learner, parse_text, resolve
+from sdql.experiments.config import (
+    ConfigError,
+    build_learner,
+    parse_text,
+    read_toml_file,
+    resolve,
+)
 from sdql.learn.sdql import FORMAT_VERSION, SDQL, read_checkpoint
 from sdql.tasks.base import OUTCOME_NAMES
 
@@ -45,14 +51,27 @@ def _comparable(config: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _is_temporary(path: Path) -> bool:
+    # What a write killed midway leaves (see sdql._io): never part of a run.
+    return path.name.startswith(".") and path.name.endswith(".tmp")
+
+
 def check_out_dir(out: Path, resume: bool) -> None:
     """Refuse output paths that would lose or mix work, before anything is written."""
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a folder path")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ConfigError(f"--out {out}: {parent} is a file; give a folder path")
+    checkpoint = out / CHECKPOINT_FILE
+    if checkpoint.exists() and not checkpoint.is_file():
+        raise ConfigError(f"{checkpoint} is not a file; move it away or choose another folder")
     if resume:
-        if not (out / CHECKPOINT_FILE).is_file():
+        # A run killed before its first checkpoint holds only its config.toml: it resumes
+        # from episode 0 (prepare still checks the config against the stored one).
+        if not checkpoint.is_file() and not (out / CONFIG_FILE).is_file():
             raise ConfigError(f"--resume: {out} has no {CHECKPOINT_FILE} to resume from")
-    elif out.is_dir() and any(out.iterdir()):
+    elif out.is_dir() and any(not _is_temporary(p) for p in out.iterdir()):
         raise ConfigError(
             f"--out {out} already holds a run; pass --resume to continue it or choose another folder"
         )
@@ -74,20 +93,22 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
                 f"--resume: the config differs from the checkpoint's at {diff}; "
                 "resume with the same config (only learning.episodes may change)"
             )
-        arrays, _meta = read_checkpoint(out / CHECKPOINT_FILE)
-        try:
-            learner.set_state_arrays(arrays)
-        except (KeyError, ValueError) as error:
-            raise ConfigError(
-                f"--resume: checkpoint {out / CHECKPOINT_FILE} does not fit ({error})"
-            ) from None
-        if learner.episodes_ > config["learning"]["episodes"]:
-            raise ConfigError(
-                f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
-                f"got {config['learning']['episodes']}"
-            )
-        # Only once the resume is accepted: a kill inside an atomic write can leave its
-        # temporary file (the target itself is intact), and a refused resume changes nothing.
+        if (out / CHECKPOINT_FILE).is_file():  # else killed before its first checkpoint
+            arrays, _meta = read_checkpoint(out / CHECKPOINT_FILE)
+            try:
+                learner.set_state_arrays(arrays)
+            except (KeyError, ValueError) as error:
+                raise ConfigError(
+                    f"--resume: checkpoint {out / CHECKPOINT_FILE} does not fit ({error})"
+                ) from None
+            if learner.episodes_ > config["learning"]["episodes"]:
+                raise ConfigError(
+                    f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
+                    f"got {config['learning']['episodes']}"
+                )
+    # Only once the run is accepted: a kill inside an atomic write can leave its
+    # temporary file (the target itself is intact), and a refused run changes nothing.
+    if out.is_dir():
         for stale in out.glob(".*.tmp"):
             stale.unlink(missing_ok=True)
     return learner
@@ -195,7 +216,8 @@ def _train(
         bar.close()
     if not (out / CHECKPOINT_FILE).exists():  # zero episodes left to run
         save_checkpoint(learner, out)
-    _io.atomic_write_text(out / CURVES_FILE, curves_csv(learner))
+    if learner.record_curves:
+        _io.atomic_write_text(out / CURVES_FILE, curves_csv(learner))
     summary = summarize(learner, config)
     if evaluate:
         summary["evaluation"] = evaluate_learner(learner, config)
@@ -252,20 +274,16 @@ def train_or_resume(
     """Finish the run in ``out`` from whatever state it was left in, and return its summary.
 
     A finished run (its summary has the episodes asked for) is returned as it is; an
-    interrupted one resumes from its checkpoint; one killed before its first checkpoint,
-    which holds nothing but its config and temporary files, starts afresh.
+    interrupted one resumes from its checkpoint (or from episode 0, if it was killed
+    before its first checkpoint).
     """
     summary = finished_summary(config, out)
     if summary is not None:
         return summary
-    if (out / CHECKPOINT_FILE).is_file():
-        return train(config, out, resume=True, progress=progress, **kwargs)
-    if out.is_dir():
-        with folder_lock(out):
-            leftovers = [out / CONFIG_FILE, *out.glob(".*.tmp")]
-            for path in leftovers:
-                path.unlink(missing_ok=True)
-    return train(config, out, progress=progress, **kwargs)
+    # A config.toml without a checkpoint is a run killed before its first checkpoint,
+    # which resumes from episode 0.
+    started = (out / CHECKPOINT_FILE).is_file() or (out / CONFIG_FILE).is_file()
+    return train(config, out, resume=started, progress=progress, **kwargs)
 
 
 def save_figures(learner: SDQL, out: Path) -> None:
@@ -335,14 +353,21 @@ def evaluate_learner(
 
 def load_run(run_dir: Path) -> tuple[SDQL, dict[str, Any]]:
     """The learner and resolved config of a run folder."""
-    if not run_dir.is_dir():
-        raise ConfigError(f"run folder {run_dir} does not exist")
     config_path = run_dir / CONFIG_FILE
-    if not config_path.is_file():
-        raise ConfigError(f"{run_dir} is not a run folder: {CONFIG_FILE} is missing")
-    config = resolve(parse_text(config_path.read_text("utf-8"), str(config_path)))
+    try:
+        if run_dir.exists() and not run_dir.is_dir():
+            raise ConfigError(f"run folder {run_dir} is a file, not a folder")
+        if not run_dir.is_dir():
+            raise ConfigError(f"run folder {run_dir} does not exist")
+        if not config_path.is_file():
+            raise ConfigError(f"{run_dir} is not a run folder: {CONFIG_FILE} is missing")
+        has_checkpoint = (run_dir / CHECKPOINT_FILE).is_file()
+    except OSError as error:  # e.g. a folder without read or search permission
+        reason = error.strerror or type(error).__name__
+        raise ConfigError(f"run folder {run_dir} cannot be read ({reason})") from None
+    config = resolve(read_toml_file(config_path, "run config"))
     learner = build_learner(config)
-    if not (run_dir / CHECKPOINT_FILE).is_file():
+    if not has_checkpoint:
         raise ConfigError(f"{run_dir} has no {CHECKPOINT_FILE}")
     arrays, _ = read_checkpoint(run_dir / CHECKPOINT_FILE)
     learner.set_state_arrays(arrays)

@@ -318,10 +318,12 @@ def train_episodes(
         visits[i_t] += 1
         if episode < dyn_history.shape[0]:
             dyn_history[episode] = values
-        curve_t[episode] = i_t
-        curve_return[episode] = average
-        curve_steps[episode] = steps
-        curve_outcome[episode] = status
+        # Row e, or e mod a shorter ring's length when the learner keeps no curves.
+        row = episode % curve_t.shape[0]
+        curve_t[row] = i_t
+        curve_return[row] = average
+        curve_steps[row] = steps
+        curve_outcome[row] = status
         counters[0] += steps
         counters[1] += rk4
 

@@ -34,7 +34,7 @@ from sdql.systems import (
     SpeedHeadingRobotParams,
 )
 from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask, is_success
-from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
+from sdql.tasks.shaping import check_sample_times, form_code, shaping_code, shaping_factor
 
 #: How the plant is held over a sample time during training (see ``SDQL(hold=...)``).
 HOLDS = ("exact", "rounded")
@@ -93,7 +93,7 @@ def validate_learning(
         raise ValueError("sdql.sample_times must list at least one sample time, got []")
     for i, t in enumerate(sample_times):
         _validate.positive(f"sdql.sample_times[{i}]", t)
-    shaping_code(shaping)
+    check_sample_times(shaping, sample_times)  # f(T) must not overflow into NaN rewards
     form_code(shaping_form)
     _validate.in_range("learning.alpha", alpha, 0.0, 1.0, low_open=True)
     _validate.in_range("learning.gamma", gamma, 0.0, 1.0, high_open=True)
@@ -147,6 +147,11 @@ class SDQL:
         ``exact`` (sdql's integrator: steps of at most h summing to T) or ``rounded``
         (round(T/h) whole steps of h, a fixed-step simulator's hold, for the §4.4 study);
         training only, evaluation always holds exactly.
+    record_curves : bool
+        Keep one row of learning curves per episode (``curves_``, 32 bytes an episode)
+        and, with dynamics, V^π after every episode (``dynamics_history_``). ``False``
+        keeps memory flat over runs of millions of episodes; everything learned, and
+        the run's result, is the same either way.
     """
 
     def __init__(
@@ -168,6 +173,7 @@ class SDQL:
         dynamics: DynamicsLearning | None = None,
         learn_policy: bool = True,
         hold: str = "exact",
+        record_curves: bool = True,
     ):
         self.plant = plant
         self.task = task
@@ -186,6 +192,7 @@ class SDQL:
         self.dynamics = dynamics
         self.learn_policy = learn_policy
         self.hold = hold
+        self.record_curves = record_curves
         self._validate()
         self.reset_learning()
 
@@ -205,6 +212,10 @@ class SDQL:
         )
         _validate.positive("learning.h", self.h)
         _validate.one_of("learning.hold", self.hold, HOLDS)
+        if not isinstance(self.record_curves, bool):
+            raise ValueError(
+                f"learning.record_curves must be true or false, got {self.record_curves!r}"
+            )
 
     def reset_learning(self) -> None:
         """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
@@ -318,15 +329,21 @@ class SDQL:
         _validate.positive_int("chunk", chunk)
         start = self.episodes_
         stop = start + episodes
-        for name, arr in self.curves_.items():
-            grown = np.zeros(stop, dtype=arr.dtype)
-            grown[:start] = arr
-            self.curves_[name] = grown
-        history = np.zeros((stop, *self.dynamics_values_.shape))
-        history[:start] = self.dynamics_history_[:start]
-        self.dynamics_history_ = history
+        if self.record_curves:
+            for name, arr in self.curves_.items():
+                grown = np.zeros(stop, dtype=arr.dtype)
+                grown[:start] = arr
+                self.curves_[name] = grown
+            history = np.zeros((stop, *self.dynamics_values_.shape))
+            history[:start] = self.dynamics_history_[:start]
+            self.dynamics_history_ = history
+            curves = self.curves_
+        else:
+            # The loop writes episode e's row at e mod the length: a chunk-sized ring
+            # that is thrown away (the history has no room, so it is not written).
+            ring = max(1, min(chunk, episodes))
+            curves = {name: np.zeros(ring, dtype=arr.dtype) for name, arr in self.curves_.items()}
         dyn = self._dyn()
-        curves = self.curves_
         args = self._problem_args()
         hp = self.hyper_array()
         sample_times = np.asarray(self.sample_times)
@@ -367,10 +384,11 @@ class SDQL:
             self._episodes_done = done
             if callback is not None and callback(self) is False:
                 break
-        # The curves were grown to the requested length; keep the episodes actually run.
-        for name in curves:
-            curves[name] = curves[name][:done]
-        self.dynamics_history_ = self.dynamics_history_[:done]
+        if self.record_curves:
+            # The curves were grown to the requested length; keep the episodes actually run.
+            for name in curves:
+                curves[name] = curves[name][:done]
+            self.dynamics_history_ = self.dynamics_history_[:done]
         return self
 
     def dynamics_results(self) -> dict[str, Any]:
@@ -563,6 +581,7 @@ class SDQL:
             "dynamics": None if self.dynamics is None else self.dynamics.to_config(),
             "learn_policy": self.learn_policy,
             "hold": self.hold,
+            "record_curves": self.record_curves,
         }
 
     @classmethod
@@ -593,6 +612,7 @@ class SDQL:
             "rng_state": self.rng_state_,
             "counters": self.counters_,
             "wall_time_s": np.array(self.wall_time_s_),
+            "episodes": np.array(self._episodes_done),
         }
         arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
         arrays.update(
@@ -618,7 +638,8 @@ class SDQL:
         self.counters_ = np.array(arrays["counters"], dtype=np.int64)
         self.wall_time_s_ = float(arrays["wall_time_s"])
         self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
-        self._episodes_done = int(self.curves_["steps"].shape[0])
+        # Checkpoints before record_curves counted episodes by their curves.
+        self._episodes_done = int(arrays.get("episodes", self.curves_["steps"].shape[0]))
         for name in ("dynamics_values", "transitions"):
             if arrays[name].shape != getattr(self, f"{name}_").shape:
                 raise ValueError(
@@ -680,8 +701,9 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, 
     version = meta.get("format_version")
     if version != FORMAT_VERSION:
         written = f" (written by sdql {meta['sdql_version']})" if "sdql_version" in meta else ""
+        found = "no format version" if version is None else f"format version {version!r}"
         raise ValueError(
-            f"checkpoint {path} has format version {version!r}{written}; sdql {__version__} "
+            f"checkpoint {path} has {found}{written}; sdql {__version__} "
             f"reads only format version {FORMAT_VERSION}: train the run again, or use the "
             "sdql that wrote it"
         )

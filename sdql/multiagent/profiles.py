@@ -220,5 +220,18 @@ def _profile_from_runs(agent: AgentSpec, scenario: Scenario, out: Path) -> Agent
 
 
 def load_profiles(path: Path) -> dict[str, AgentProfile]:
-    data = json.loads(path.read_text())
-    return {k: AgentProfile.from_dict(v) for k, v in data.items()}
+    """The profiles of a ``profiles.json``; :class:`ConfigError` naming the file if not one."""
+    expected = "a profiles.json written by sdql allocate --train"
+    try:
+        data = json.loads(path.read_text("utf-8"))
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise ConfigError(f"profiles file {path} cannot be read ({reason})") from None
+    except ValueError as error:  # not JSON, or not UTF-8
+        raise ConfigError(f"profiles file {path} is not {expected} ({error})") from None
+    try:
+        return {str(k): AgentProfile.from_dict(v) for k, v in data.items()}
+    except (AttributeError, KeyError, TypeError, ValueError) as error:
+        raise ConfigError(
+            f"profiles file {path} is not {expected} ({type(error).__name__}: {error})"
+        ) from None

@@ -65,6 +65,63 @@ def _table(name: str, value: Any) -> dict[str, Any]:
     return value
 
 
+def _check_name(what: str, name: str) -> None:
+    # Agent and goal names become folder names (training/AGENT-GOAL).
+    if not name or name.startswith(".") or any(c in name for c in "/\\"):
+        raise ConfigError(
+            f"{what} name {name!r} must be non-empty, without / or \\ and not start with '.'"
+        )
+
+
+def _learned(name: str, learned: Any, order: int, goals: dict[str, Any]) -> dict[str, Any]:
+    """Validate a hand-written profile against the agent's heading order and the goals."""
+    where = f"agents.{name}.learned"
+    learned = _table(where, learned)
+    bad = sorted(set(learned) - _LEARNED_KEYS)
+    if bad:
+        raise ConfigError(
+            f"unknown key {where}.{bad[0]}; allowed: {', '.join(sorted(_LEARNED_KEYS))}"
+        )
+    # The heading model must match the plant's heading order, as the supervisor reads it so.
+    needed = (
+        ["tau_speed", "tau_heading"]
+        if order == 1
+        else ["tau_speed", "omega_heading", "zeta_heading"]
+    )
+    wrong = ["omega_heading", "zeta_heading"] if order == 1 else ["tau_heading"]
+    for key in needed:
+        if key not in learned:
+            raise ConfigError(
+                f"{where} lacks {key}; a heading-order-{order} agent needs "
+                f"{', '.join(needed)} and sample_times = {{GOAL = T, ...}}"
+            )
+    for key in wrong:
+        if key in learned:
+            raise ConfigError(
+                f"{where}.{key} does not apply to a heading-order-{order} agent; give "
+                f"{', '.join(needed)} and sample_times"
+            )
+    out: dict[str, Any] = {
+        key: _validate.positive(f"{where}.{key}", learned[key]) for key in needed
+    }
+    times = _table(f"{where}.sample_times", learned.get("sample_times", {}))
+    unknown = sorted(set(times) - set(goals))
+    if unknown:
+        raise ConfigError(
+            f"{where}.sample_times.{unknown[0]} is not a goal; goals: {', '.join(goals)}"
+        )
+    missing = [g for g in goals if g not in times]
+    if missing:
+        raise ConfigError(
+            f"{where}.sample_times lacks {missing[0]}; give a sample time in s for every goal "
+            f"({', '.join(goals)})"
+        )
+    out["sample_times"] = {
+        g: _validate.positive(f"{where}.sample_times.{g}", times[g]) for g in goals
+    }
+    return out
+
+
 def parse(raw: dict[str, Any], origin: str) -> Scenario:
     """Validate a parsed scenario; raise :class:`ConfigError` naming the key."""
     allowed = {"name", "description", "time_limit", "goals", "agents"}
@@ -73,9 +130,17 @@ def parse(raw: dict[str, Any], origin: str) -> Scenario:
         raise ConfigError(
             f"unknown key {unknown[0]} in {origin}; allowed: {', '.join(sorted(allowed))}"
         )
+    scenario_name = raw.get("name", Path(origin).stem)
+    if not isinstance(scenario_name, str) or not scenario_name:
+        raise ConfigError(f"name must be a non-empty string, got {scenario_name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"description must be a string, got {description!r}")
     try:
         time_limit = _validate.positive("time_limit", raw.get("time_limit", 30.0))
         goals_raw = _table("goals", raw.get("goals", {}))
+        for g in goals_raw:
+            _check_name("goal", g)
         goals = {g: _validate.point(f"goals.{g}", v) for g, v in goals_raw.items()}
         for g, (x, y) in goals.items():
             if abs(x) > 10.0 or abs(y) > 10.0:
@@ -85,6 +150,7 @@ def parse(raw: dict[str, Any], origin: str) -> Scenario:
             raise ConfigError(f"{origin} must define at least one [agents.NAME] table")
         agents = []
         for name, spec in agents_raw.items():
+            _check_name("agent", name)
             spec = _table(f"agents.{name}", spec)
             bad = sorted(set(spec) - {"initial", "plant", "learned"})
             if bad:
@@ -113,23 +179,19 @@ def parse(raw: dict[str, Any], origin: str) -> Scenario:
                 )
             learned = spec.get("learned")
             if learned is not None:
-                learned = _table(f"agents.{name}.learned", learned)
-                bad = sorted(set(learned) - _LEARNED_KEYS)
-                if bad:
-                    raise ConfigError(
-                        f"unknown key agents.{name}.learned.{bad[0]}; allowed: {', '.join(sorted(_LEARNED_KEYS))}"
-                    )
+                learned = _learned(name, learned, plant.heading_order, goals)
             agents.append(AgentSpec(str(name), plant, (x, y, psi), learned))
     except ConfigError:
         raise
     except ValueError as error:
         raise ConfigError(str(error)) from None
+    if not goals:
+        raise ConfigError(f"{origin} must define at least one goal: [goals] G1 = [x, y]")
     if len(goals) > len(agents):
         raise ConfigError(
             f"{origin} has {len(goals)} goals but only {len(agents)} agents; each goal needs its own agent"
         )
-    name = raw.get("name", Path(origin).stem)
-    return Scenario(str(name), str(raw.get("description", "")), goals, tuple(agents), time_limit)
+    return Scenario(scenario_name, description, goals, tuple(agents), time_limit)
 
 
 def builtin_names() -> list[str]:

@@ -36,9 +36,15 @@ def dynamics_figures(learner: Any) -> dict[str, Any]:
     for ch, state in enumerate(learner.dynamics.states):
         n = len(state.candidates)
         truth = _true_values(learner, state.name, state.order)
-        snapshots = sorted({e for e in SNAPSHOT_EPISODES if e <= done} | {done})
+        # The last snapshot is the learner's current table, which is there even when it
+        # keeps no history (``record_curves=False``).
+        last = learner.episodes_
+        snapshots = sorted({e for e in SNAPSHOT_EPISODES if e <= done} | {last})
         for e in snapshots:
-            values = np.zeros(n) if e == 0 else history[e - 1, ch, :n]
+            if e == last:
+                values = learner.dynamics_values_[ch, :n]
+            else:
+                values = np.zeros(n) if e == 0 else history[e - 1, ch, :n]
             title = f"{state.name}: V after {e} episodes"
             if state.order == 1:
                 fig = dplots.plot_value_1d(state.taus, values, title=title, true_value=truth)
