@@ -15,6 +15,7 @@ into a caller-owned ``work`` array of shape ``(5, n_states)`` and allocate nothi
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -28,6 +29,31 @@ DEFAULT_STEP = 0.01
 # Relative slack when counting steps, so T = 0.07 with h = 0.01 is 7 steps and not 8
 # because 0.07 / 0.01 evaluates to 7.000000000000001 in floating point.
 _STEP_SLACK = 1e-9
+
+
+#: RK4 is stable for a real eigenvalue λ while h|λ| is below this: the real root of
+#: |1 + z + z²/2 + z³/6 + z⁴/24| = 1 on the negative axis.
+RK4_STABILITY_LIMIT = 2.785293563405282
+
+
+def check_step(plant: Plant, sample_times: Sequence[float], h: float, hold: str = "exact") -> None:
+    """Refuse an RK4 step that the plant's fastest mode makes unstable.
+
+    Past the limit the integration does not fail: it grows by orders of magnitude each
+    step and gives finite, meaningless states (a heading of 10⁶ rad within one sample),
+    which no boundary check would flag. Plants without a ``fastest_rate`` (the
+    cart-pole, whose rate depends on the force) are not checked.
+    """
+    rate = getattr(plant, "fastest_rate", None)
+    if rate is None:
+        return
+    step = h if hold == "rounded" else max(t / substeps(t, h) for t in sample_times)
+    if step * rate > RK4_STABILITY_LIMIT:
+        raise ValueError(
+            f"learning.h must be <= {RK4_STABILITY_LIMIT / rate:.3g} s for this plant, got "
+            f"RK4 steps of {step:g} s: its fastest mode has rate {rate:g} 1/s and RK4 "
+            f"diverges once step × rate > {RK4_STABILITY_LIMIT:.4g}"
+        )
 
 
 @njit(cache=True, inline="always")

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 import sdql  # noqa: F401 - registers the environments
 from sdql.envs import ENV_IDS
 from sdql.experiments import config
-from sdql.integrate import advance
+from sdql.integrate import RK4_STABILITY_LIMIT, advance, check_step
 from sdql.learn import rng as _rng
 from sdql.learn.dynamics_kernels import SCRATCH_COLUMNS, dynamics_observe, implied_rate
 from sdql.learn.gym_loop import GymSDQL
@@ -204,6 +204,38 @@ def test_rk4_first_order_stability_limit(ratio, shrinks):
     assert bool(abs(end[1]) < 1.0) is shrinks
     assert end[0] == pytest.approx(_rk4_factor(-ratio), rel=1e-12)
     assert (abs(_rk4_factor(-RK4_REAL_LIMIT)) - 1.0) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_step_check_sits_on_the_stability_limit():
+    assert RK4_STABILITY_LIMIT == pytest.approx(RK4_REAL_LIMIT, rel=1e-12)
+    plant = PlanarRobotParams(tau=1e-3)
+    check_step(plant, [0.00278], 0.01)  # T < h is one step of T: 2.78 τ, stable
+    with pytest.raises(ValueError, match=r"learning.h must be <= 0.00279 s"):
+        check_step(plant, [0.00279], 0.01)
+    with pytest.raises(ValueError, match="learning.h"):
+        check_step(plant, [0.00278], 0.01, hold="rounded")  # whole steps of h
+    # Second order: ω_n while ζ <= 1, the faster real pole beyond.
+    assert (
+        HeadingRobotParams(heading_order=2, omega_heading=50.0, zeta_heading=0.5).fastest_rate
+        == 50.0
+    )
+    fast = HeadingRobotParams(heading_order=2, omega_heading=50.0, zeta_heading=2.0)
+    assert fast.fastest_rate == pytest.approx(50.0 * (2.0 + math.sqrt(3.0)))
+    assert SpeedHeadingRobotParams(tau_speed=1e-3).fastest_rate == 1e3
+
+
+def test_a_stiff_plant_is_refused_where_it_would_be_integrated(tmp_path, capsys):
+    from sdql.cli import main
+
+    out = tmp_path / "run"
+    assert (
+        main(["train", "robot-fodl-tau0.2", "--set", "system.tau_heading=1e-4", "--out", str(out)])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "learning.h must be <=" in err and not out.exists()
+    with pytest.raises(ValueError, match="learning.h"):
+        gym.make("sdql/PlanarRobot-v0", params=PlanarRobotParams(tau=1e-4), sample_time=0.05)
 
 
 # --------------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from sdql import _validate
-from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.integrate import DEFAULT_STEP, advance_inplace, check_step, work_array
 from sdql.systems.base import Plant
 from sdql.tasks.base import OUTCOME_NAMES, RUNNING, TIMEOUT, Task, all_finite, is_success
 
@@ -56,6 +56,7 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         self.task = task
         self.sample_time = _validate.positive("sample_time", sample_time)
         self.h = _validate.positive("h", h)
+        check_step(plant, [self.sample_time], self.h)
         self.observation_space = gym.spaces.Box(
             -np.inf, np.inf, shape=(task.n_obs,), dtype=np.float64
         )
@@ -89,6 +90,7 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         sample_time = self.sample_time
         if "sample_time" in options:
             sample_time = _validate.positive("sample_time", options["sample_time"])
+            check_step(self.plant, [sample_time], self.h)
         task = self.task
         if "goal" in options:
             if not hasattr(self.task, "goal"):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from sdql import _io, _validate
-from sdql.integrate import DEFAULT_STEP
+from sdql.integrate import DEFAULT_STEP, check_step
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
 from sdql.learn.dynamics import DynamicsLearning, empty_dyn
@@ -212,6 +212,7 @@ class SDQL:
         )
         _validate.positive("learning.h", self.h)
         _validate.one_of("learning.hold", self.hold, HOLDS)
+        check_step(self.plant, self.sample_times, self.h, self.hold)
         if not isinstance(self.record_curves, bool):
             raise ValueError(
                 f"learning.record_curves must be true or false, got {self.record_curves!r}"

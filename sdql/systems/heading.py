@@ -6,6 +6,8 @@ here once and the two robot modules only add how the robot translates.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -24,6 +26,19 @@ def first_order_rate(psi, psi_command, tau):  # pragma: no cover - compiled
 def second_order_accel(psi, psi_dot, psi_command, omega_n, zeta):  # pragma: no cover
     """Eq. 4.51: ψ̈ = −2ζω_n ψ̇ + ω_n² (ψ_c − ψ)."""
     return -2.0 * zeta * omega_n * psi_dot + omega_n * omega_n * (psi_command - psi)
+
+
+def heading_rate(order: int, tau: float, omega_n: float, zeta: float) -> float:
+    """Magnitude of the fastest eigenvalue of the heading loop, in 1/s.
+
+    1/τ at order 1; at order 2 ω_n while ζ <= 1 (complex or double poles of modulus ω_n)
+    and ω_n(ζ + √(ζ² − 1)) beyond, the faster real pole.
+    """
+    if order == 1:
+        return 1.0 / tau
+    if zeta <= 1.0:
+        return omega_n
+    return omega_n * (zeta + math.sqrt(zeta * zeta - 1.0))
 
 
 def validate_heading(

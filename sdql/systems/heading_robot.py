@@ -9,7 +9,12 @@ import numpy as np
 from numba import njit
 
 from sdql import _validate
-from sdql.systems.heading import first_order_rate, second_order_accel, validate_heading
+from sdql.systems.heading import (
+    first_order_rate,
+    heading_rate,
+    second_order_accel,
+    validate_heading,
+)
 
 
 @njit(cache=True)
@@ -84,6 +89,13 @@ class HeadingRobotParams:
     def state_names(self) -> tuple[str, ...]:
         base = ("x", "y", "psi")
         return base if self.heading_order == 1 else (*base, "psi_dot")
+
+    @property
+    def fastest_rate(self) -> float:
+        """Fastest eigenvalue magnitude in 1/s (see :func:`sdql.integrate.check_step`)."""
+        return heading_rate(
+            self.heading_order, self.tau_heading, self.omega_heading, self.zeta_heading
+        )
 
     @property
     def derivative(self):

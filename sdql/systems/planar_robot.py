@@ -44,6 +44,11 @@ class PlanarRobotParams:
         object.__setattr__(self, "tau", _validate.positive("tau", self.tau))
 
     @property
+    def fastest_rate(self) -> float:
+        """Fastest eigenvalue magnitude in 1/s (see :func:`sdql.integrate.check_step`)."""
+        return 1.0 / self.tau
+
+    @property
     def derivative(self):
         return planar_robot_derivative
 
