@@ -210,9 +210,9 @@ def test_the_step_check_sits_on_the_stability_limit():
     assert RK4_STABILITY_LIMIT == pytest.approx(RK4_REAL_LIMIT, rel=1e-12)
     plant = PlanarRobotParams(tau=1e-3)
     check_step(plant, [0.00278], 0.01)  # T < h is one step of T: 2.78 τ, stable
-    with pytest.raises(ValueError, match=r"learning.h must be <= 0.00279 s"):
+    with pytest.raises(ValueError, match=r"learning\.h must be <= 0\.00279 s"):
         check_step(plant, [0.00279], 0.01)
-    with pytest.raises(ValueError, match="learning.h"):
+    with pytest.raises(ValueError, match=r"learning\.h"):
         check_step(plant, [0.00278], 0.01, hold="rounded")  # whole steps of h
     # Second order: ω_n while ζ <= 1, the faster real pole beyond.
     assert (
@@ -234,7 +234,7 @@ def test_a_stiff_plant_is_refused_where_it_would_be_integrated(tmp_path, capsys)
     )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "learning.h must be <=" in err and not out.exists()
-    with pytest.raises(ValueError, match="learning.h"):
+    with pytest.raises(ValueError, match=r"learning\.h"):
         gym.make("sdql/PlanarRobot-v0", params=PlanarRobotParams(tau=1e-4), sample_time=0.05)
 
 
