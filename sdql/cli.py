@@ -26,6 +26,20 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _add_config_arguments(parser: argparse.ArgumentParser, set_help: str) -> None:
+    parser.add_argument(
+        "config", metavar="NAME|FILE.toml", help="a shipped config name or a TOML file"
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"{set_help} (a TOML value; bare words are strings)",
+    )
+
+
 def _add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--address",
@@ -48,20 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     train = sub.add_parser("train", help="train an experiment config into a run folder")
-    train.add_argument(
-        "config", metavar="NAME|FILE.toml", help="a shipped config name or a TOML file"
-    )
+    _add_config_arguments(train, "override a config value, e.g. --set sdql.shaping=linear")
     train.add_argument("--episodes", type=int, help="override learning.episodes")
     train.add_argument("--seed", type=int, help="override run.seed")
     train.add_argument("--out", type=Path, help="run folder (default runs/NAME-seedSEED)")
-    train.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value, e.g. --set sdql.shaping=linear (TOML value)",
-    )
     train.add_argument(
         "--resume", action="store_true", help="continue from the folder's checkpoint"
     )
@@ -130,9 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser(
         "sweep", help="train a config over parameter grids and seeds, in parallel"
     )
-    sweep.add_argument(
-        "config", metavar="NAME|FILE.toml", help="a shipped config name or a TOML file"
-    )
+    _add_config_arguments(sweep, "override a config value in every run")
     sweep.add_argument(
         "--grid",
         action="append",
@@ -143,14 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument(
         "--seeds", type=int, help="seeds per grid point, from SeedSequence(run.seed) (default 1)"
-    )
-    sweep.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value in every run",
     )
     _add_backend_arguments(sweep)
     sweep.add_argument("--out", type=Path, help="sweep folder (default runs/sweep-NAME)")
