@@ -494,3 +494,13 @@ def test_another_format_version_is_refused(tmp_path, command, version, found):
             f"reads only format version {FORMAT_VERSION}",
             "train the run again",
         )
+
+
+def test_a_folder_being_trained_is_refused_to_a_second_process(tmp_path):
+    # Two writers on one run folder (a second sweep, a second `train --resume`) would
+    # interleave checkpoints; the folder lock turns the second into a one-line refusal.
+    folder = tmp_path / "run"
+    write_run(folder, "planar-robot-coarse")
+    argv = ["train", "planar-robot-coarse", "--out", str(folder), "--resume"]
+    with runner.folder_lock(folder), nothing_written(tmp_path):
+        assert_refused(*run_cli(argv), str(folder), "being written by another sdql process")
