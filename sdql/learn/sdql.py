@@ -332,12 +332,8 @@ class SDQL:
         stop = start + episodes
         if self.record_curves:
             for name, arr in self.curves_.items():
-                grown = np.zeros(stop, dtype=arr.dtype)
-                grown[:start] = arr
-                self.curves_[name] = grown
-            history = np.zeros((stop, *self.dynamics_values_.shape))
-            history[:start] = self.dynamics_history_[:start]
-            self.dynamics_history_ = history
+                self.curves_[name] = _with_room(arr, stop)
+            self.dynamics_history_ = _with_room(self.dynamics_history_[:start], stop)
             curves = self.curves_
         else:
             # The loop writes episode e's row at e mod the length: a chunk-sized ring
@@ -665,6 +661,29 @@ class SDQL:
         learner = cls.from_params(meta["params"])
         learner.set_state_arrays(arrays)
         return learner
+
+
+def _with_room(rows: np.ndarray, stop: int) -> np.ndarray:
+    """``rows`` extended with zeroed rows to ``stop``, its first rows unchanged.
+
+    The per-episode records are leading slices of a buffer that at least doubles when it
+    grows, so a run learned in many short calls (a checkpoint every few hundred
+    episodes) does not copy its whole history at every call.
+    """
+    buffer = rows.base
+    if (
+        isinstance(buffer, np.ndarray)
+        and buffer.shape[0] >= stop
+        and buffer.shape[1:] == rows.shape[1:]
+        and buffer.dtype == rows.dtype
+        and buffer.flags.c_contiguous
+        and rows.ctypes.data == buffer.ctypes.data
+    ):
+        buffer[rows.shape[0] : stop] = 0
+        return buffer[:stop]
+    grown = np.zeros((max(stop, 2 * rows.shape[0]), *rows.shape[1:]), dtype=rows.dtype)
+    grown[: rows.shape[0]] = rows
+    return grown[:stop]
 
 
 def _rollout_block(block: tuple[SDQL, int, Any, float, int]) -> Evaluation:
