@@ -8,6 +8,7 @@ start. ``train_profiles`` learns them: one SDQL run with FODL/SODL per agent and
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -161,13 +162,10 @@ def train_profiles(
     an interrupted training resumes.
     """
     specs = training_specs(scenario, out, episodes, seed)
-    sweep.check_folders(specs)
     meta = {"scenario": scenario.name, "seed": seed}
-    if backend is None:
-        with PoolBackend() as pool:
-            rows = sweep.run(specs, out / "training", pool, meta=meta)
-    else:
-        rows = sweep.run(specs, out / "training", backend, meta=meta)
+    # A caller's backend stays open for the caller; a pool made here is closed here.
+    with PoolBackend() if backend is None else contextlib.nullcontext(backend) as runner:
+        rows = sweep.run(specs, out / "training", runner, meta=meta)
     failed = [row for row in rows if row["status"] != "ok"]
     if failed:
         first = f"{failed[0]['run']}: {failed[0]['error']}"
