@@ -1,6 +1,6 @@
 """RK4 steps per second: the compiled sampled-data path against a plain NumPy loop.
 
-For every plant, the compiled path is one call of :func:`sdql.integrate.advance_inplace`
+For every plant, the compiled path is one call of :func:`sdql.integrate.hold_for`'s
 whose sample time is ``steps * h``, so all steps run inside compiled code (a short
 warm-up call, excluded from the timing, loads or compiles it first). The NumPy path is
 a Python loop of classical RK4 steps of the same ``h`` whose derivative builds NumPy
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems import (
     CartPoleParams,
     HeadingRobotParams,
@@ -130,20 +130,20 @@ CASES = (
 
 def measure(case: Case, steps: int, numpy_steps: int, h: float, repeat: int) -> dict:
     plant = case.plant
-    derivative = plant.derivative
+    advance_inplace = hold_for(plant)
     params = plant.as_array()
     state0 = np.array(case.state, dtype=np.float64)
     u = np.array(case.action, dtype=np.float64)
     work = work_array(state0.shape[0])
 
     # Warm-up: load (or compile) this plant's specialisation; not timed.
-    advance_inplace(derivative, state0.copy(), u, params, 10 * h, h, work)
+    advance_inplace(state0.copy(), u, params, 10 * h, h, work)
 
     compiled_best = np.inf
     for _ in range(repeat):
         x = state0.copy()
         start = time.perf_counter()
-        n = advance_inplace(derivative, x, u, params, steps * h, h, work)
+        n = advance_inplace(x, u, params, steps * h, h, work)
         compiled_best = min(compiled_best, time.perf_counter() - start)
         if n != steps:
             raise RuntimeError(f"{case.name}: advance_inplace took {n} steps, not {steps}")
@@ -156,7 +156,7 @@ def measure(case: Case, steps: int, numpy_steps: int, h: float, repeat: int) -> 
 
     # Same arithmetic: the compiled path over numpy_steps steps ends at the same state.
     check = state0.copy()
-    advance_inplace(derivative, check, u, params, numpy_steps * h, h, work)
+    advance_inplace(check, u, params, numpy_steps * h, h, work)
     max_abs_diff = float(np.max(np.abs(check - numpy_final)))
 
     compiled_rate = steps / compiled_best

@@ -7,20 +7,22 @@ integrates the plant over exactly T with equal RK4 steps no longer than h
 is not a multiple of h is split into equal steps that sum to T, so the simulated time
 never drifts from the sample clock.
 
-The compiled functions take the plant's derivative as their first argument; numba
-specialises them for each plant, so every plant shares this one integrator. They write
-into a caller-owned ``work`` array of shape ``(5, n_states)`` and allocate nothing.
+The compiled functions are templates (see :mod:`sdql.compiled`) that call the plant
+through the global ``derivative``; :func:`hold_for` specialises them for one plant, and
+the training loop compiles them into its own specialisation, so every plant shares this
+one integrator. They write into a caller-owned ``work`` array of shape
+``(5, n_states)`` and allocate nothing.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.systems.base import Plant
 
 #: Default integration step h in s (dissertation §3.4.1).
@@ -34,6 +36,9 @@ _STEP_SLACK = 1e-9
 #: RK4 is stable for a real eigenvalue λ while h|λ| is below this: the real root of
 #: |1 + z + z²/2 + z³/6 + z⁴/24| = 1 on the negative axis.
 RK4_STABILITY_LIMIT = 2.785293563405282
+
+# The plant's compiled ``f(state, u, params, out)``, bound per plant by specialisation.
+derivative = compiled.unbound("derivative")
 
 
 def check_step(plant: Plant, sample_times: Sequence[float], h: float, hold: str = "exact") -> None:
@@ -56,16 +61,16 @@ def check_step(plant: Plant, sample_times: Sequence[float], h: float, hold: str 
         )
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def substeps(sample_time, h):  # pragma: no cover - compiled
     """Number of equal RK4 steps of at most ``h`` covering ``sample_time``."""
     n = math.ceil(sample_time / h * (1.0 - _STEP_SLACK))
     return max(n, 1)
 
 
-@njit  # no cache: numba's cache cannot key a function passed as an argument
-def rk4_step(derivative, state, u, params, dt, work):  # pragma: no cover - compiled
-    """One classical RK4 step of length ``dt`` in place (Eq. 2.11–2.15)."""
+@compiled.template(allocates=False)
+def rk4_step(state, u, params, dt, work):
+    """One classical RK4 step of length ``dt`` in place (Eq. 2.11–2.15)."""  # pragma: no cover
     k1 = work[0]
     k2 = work[1]
     k3 = work[2]
@@ -88,32 +93,47 @@ def rk4_step(derivative, state, u, params, dt, work):  # pragma: no cover - comp
         state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit  # no cache: numba's cache cannot key a function passed as an argument
-def advance_inplace(derivative, state, u, params, sample_time, h, work):  # pragma: no cover
+@compiled.template(allocates=False)
+def advance_inplace(state, u, params, sample_time, h, work):
     """Hold ``u`` for ``sample_time`` seconds, integrating ``state`` in place.
 
     Returns the number of RK4 steps taken.
-    """
+    """  # pragma: no cover - compiled
     n = substeps(sample_time, h)
     dt = sample_time / n
     for _ in range(n):
-        rk4_step(derivative, state, u, params, dt, work)
+        rk4_step(state, u, params, dt, work)
     return n
 
 
-@njit  # no cache: numba's cache cannot key a function passed as an argument
-def advance_rounded_inplace(derivative, state, u, params, sample_time, h, work):  # pragma: no cover
+@compiled.template(allocates=False)
+def advance_rounded_inplace(state, u, params, sample_time, h, work):
     """A fixed-step simulator's hold: ``round(T/h)`` whole steps of ``h``, none when T < h/2.
 
     Not sdql's integrator: it reproduces how a simulation with a fixed step h treats a
     sample time that is not a multiple of h, to test whether that explains the failures
     of FODL below T ≈ 0.007 s reported in the dissertation (§4.4, Table 4.10).
     Returns the number of steps taken.
-    """
+    """  # pragma: no cover - compiled
     n = math.floor(sample_time / h + 0.5)
     for _ in range(n):
-        rk4_step(derivative, state, u, params, h, work)
+        rk4_step(state, u, params, h, work)
     return n
+
+
+def plant_kernels(plant: Plant) -> dict[str, Any]:
+    """:func:`rk4_step`, :func:`advance_inplace` and :func:`advance_rounded_inplace`
+    compiled (and cached) for ``plant``, by name."""
+    return compiled.specialise(
+        [rk4_step, advance_inplace, advance_rounded_inplace],
+        {"derivative": plant.derivative},
+        type(plant).__name__,
+    )
+
+
+def hold_for(plant: Plant) -> Any:
+    """:func:`advance_inplace` compiled for ``plant``: ``(state, u, params, T, h, work) -> n``."""
+    return plant_kernels(plant)["advance_inplace"]
 
 
 def work_array(n_states: int) -> np.ndarray:
@@ -180,7 +200,5 @@ def advance(
             f"action must have {len(plant.input_names)} entries {plant.input_names}, "
             f"got {u.shape[0]}"
         )
-    advance_inplace(
-        plant.derivative, x, u, plant.as_array(), float(sample_time), float(h), work_array(expected)
-    )
+    hold_for(plant)(x, u, plant.as_array(), float(sample_time), float(h), work_array(expected))
     return x

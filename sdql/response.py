@@ -20,14 +20,15 @@ s(0) ≠ s₀ whenever s₀ ≠ 0 (``tests/test_response.py`` checks both forms)
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NoReturn
 
 import numpy as np
-from numba import guvectorize, njit, vectorize
+from numba import guvectorize, vectorize
 from numpy.typing import ArrayLike
 
-from sdql import _validate
+from sdql import _validate, compiled
 
 __all__ = ["first_order", "first_order_scalar", "second_order", "second_order_scalar"]
 
@@ -37,7 +38,7 @@ __all__ = ["first_order", "first_order_scalar", "second_order", "second_order_sc
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def first_order_scalar(s0, s_c, t, tau):  # pragma: no cover - compiled
     """Eq. 4.13: s(t) = s_c + (s0 − s_c) e^{−t/τ}.
 
@@ -46,7 +47,7 @@ def first_order_scalar(s0, s_c, t, tau):  # pragma: no cover - compiled
     return s_c + (s0 - s_c) * math.exp(-t / tau)
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def _decay_terms(t, omega_n, zeta):  # pragma: no cover - compiled
     """Return ``(E·C, E·S)``, the two scalars that make up e^{At} (Notes of second_order).
 
@@ -85,7 +86,7 @@ def _decay_terms(t, omega_n, zeta):  # pragma: no cover - compiled
     return ec, es
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def second_order_scalar(s0, sdot0, s_c, t, omega_n, zeta):  # pragma: no cover - compiled
     """Step response of Eq. 4.15 after t: ``(s(t), ṡ(t))`` for every ζ >= 0.
 
@@ -106,21 +107,30 @@ def second_order_scalar(s0, sdot0, s_c, t, omega_n, zeta):  # pragma: no cover -
 # --------------------------------------------------------------------------------------
 
 
-@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
-def _first_order_ufunc(s0, s_c, t, tau):  # pragma: no cover - compiled
+def _first_order_element(s0, s_c, t, tau):  # pragma: no cover - compiled
     return first_order_scalar(s0, s_c, t, tau)
 
 
-# A gufunc rather than @vectorize: a ufunc built by numba has one output, and s and ṡ
+# A gufunc rather than a ufunc: a ufunc built by numba has one output, and s and ṡ
 # come out of the same e^{At}, so computing them together halves the work.
-@guvectorize(
-    ["void(float64, float64, float64, float64, float64, float64, float64[:], float64[:])"],
-    "(),(),(),(),(),()->(),()",
-    nopython=True,
-    cache=True,
-)
-def _second_order_gufunc(s0, sdot0, s_c, t, omega_n, zeta, s, sdot):  # pragma: no cover
+def _second_order_element(s0, sdot0, s_c, t, omega_n, zeta, s, sdot):  # pragma: no cover
     s[0], sdot[0] = second_order_scalar(s0, sdot0, s_c, t, omega_n, zeta)
+
+
+@functools.cache
+def _ufuncs() -> tuple[Any, Any]:
+    """The NumPy-facing (g)ufuncs, built on first use: numba builds a ufunc eagerly,
+    which would cost every ``import sdql`` most of a second."""
+    first = vectorize(["float64(float64, float64, float64, float64)"], cache=True)(
+        _first_order_element
+    )
+    second = guvectorize(
+        ["void(float64, float64, float64, float64, float64, float64, float64[:], float64[:])"],
+        "(),(),(),(),(),()->(),()",
+        nopython=True,
+        cache=True,
+    )(_second_order_element)
+    return first, second
 
 
 # --------------------------------------------------------------------------------------
@@ -219,7 +229,7 @@ def first_order(s0: ArrayLike, s_c: ArrayLike, t: ArrayLike, tau: ArrayLike) -> 
         _checked("t", t, "non_negative"),
         _checked("tau", tau, "positive"),
     )
-    return _as_result(_first_order_ufunc(*args))
+    return _as_result(_ufuncs()[0](*args))
 
 
 def second_order(
@@ -315,5 +325,5 @@ def second_order(
         _checked("omega_n", omega_n, "positive"),
         _checked("zeta", zeta, "non_negative"),
     )
-    s, sdot = _second_order_gufunc(*args)
+    s, sdot = _ufuncs()[1](*args)
     return _as_result(s), _as_result(sdot)

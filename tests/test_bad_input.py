@@ -304,11 +304,11 @@ def test_advance_holds_a_sample_time_below_the_step_for_exactly_that_time():
     assert integrate.step_plan(0.015, 0.01) == (2, 0.0075)
     work = integrate.work_array(4)
     one_step = state.copy()
-    integrate.rk4_step(plant.derivative, one_step, force, plant.as_array(), 0.004, work)
+    integrate.plant_kernels(plant)["rk4_step"](one_step, force, plant.as_array(), 0.004, work)
     held = integrate.advance(plant, state, force, 0.004, h=0.01)
     assert np.array_equal(held, one_step)
     longer = state.copy()
-    integrate.rk4_step(plant.derivative, longer, force, plant.as_array(), 0.01, work)
+    integrate.plant_kernels(plant)["rk4_step"](longer, force, plant.as_array(), 0.01, work)
     assert not np.allclose(held, longer)  # a step of h would overshoot T
 
 

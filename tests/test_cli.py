@@ -27,7 +27,7 @@ import pytest
 from sdql import __version__
 from sdql.cli import main
 from sdql.experiments import config as cfg
-from sdql.learn.sdql import FORMAT_VERSION
+from sdql.learn.checkpoint import FORMAT_VERSION
 from sdql.tasks import OUTCOME_NAMES
 
 pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaExperimentalFeatureWarning")

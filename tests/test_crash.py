@@ -3,17 +3,18 @@
 ``test_cli.py`` kills one run once, after its first checkpoint, and one write midway.
 Here one pendulum run is SIGKILLed eight times in a row, at seeded-random moments
 (timed against the measured start-up and training time of an uninterrupted run) and
-at chosen events (importing, compiling, training, inside a checkpoint write, after the
-last checkpoint, inside the summary write, while the figures are saved), and resumed
+at chosen events (importing, starting before the first checkpoint, training, inside a
+checkpoint write, after the last checkpoint, inside the summary write, while the
+figures are saved), and resumed
 after each kill. It must end bit-identical to the uninterrupted run with no temporary
 file left, and after every kill whatever the folder holds must be whole. The
 uninterrupted run also records its file operations (``tests/_audit.py``) to show that
 every write goes to a temporary file fsynced before ``os.replace``, with the folder
 fsynced after. Checkpoints of another ``format_version`` are refused.
 
-Each ``python -m sdql`` process compiles the training loop (8-13 s on two cores), so
-only three kills come after the compile, and the uninterrupted run goes in parallel
-with the first attempts (about 40 s in all).
+The first ``python -m sdql`` process compiles the training loop (8-13 s on two cores)
+and the others load it from numba's cache; the uninterrupted run goes in parallel with
+the first attempts.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ from _refusal import assert_refused, nothing_written, run_cli, write_run
 from sdql import _io
 from sdql.experiments import config as cfg
 from sdql.experiments import runner, toml_out
-from sdql.learn.sdql import FORMAT_VERSION, read_checkpoint
+from sdql.learn.checkpoint import FORMAT_VERSION
+from sdql.learn.checkpoint import read as read_checkpoint
 
 PENDULUM = "pendulum-constant"
 TOTAL = 6000  # episodes: about 1 s of training and 240 checkpoints after the compile
@@ -283,12 +285,16 @@ def killed(base, reference) -> dict:
 
         return trigger
 
-    # Start-up: while importing (before config.toml), then while compiling (after it;
-    # the compile takes several times as long as the measured start-up s0).
+    # Start-up: while importing (before config.toml), then once config.toml is written
+    # and before the first checkpoint (slow fsyncs keep that window open; the loop may
+    # be compiling, or loading from the cache, or running the first episodes).
     importing = rng.uniform(0.1, 0.9) * s0
     attempt("importing", lambda w, now: now >= importing)
-    compiling = rng.uniform(0.1, 1.0) * s0
-    attempt("compiling", lambda w, now: now >= w.first.get("config.toml", np.inf) + compiling)
+    attempt(
+        "starting",
+        lambda w, now: "config.toml" in w.first,
+        SDQL_TEST_SLOW_FSYNC=str(SLOW_FSYNC),
+    )
     # Training: inside the n-th checkpoint write, then at random.
     n = rng.randint(1, 6)
     attempt(
@@ -352,8 +358,8 @@ def test_the_kills_landed_in_every_phase(killed):
     assert [a.plan for a in killed["attempts"] if a.killed_at is None] == ["final"]
     assert len(attempts) == 9  # eight kills and the final resume
     # Start-up: killed before any checkpoint.
-    assert attempts["importing"].episodes is None and attempts["compiling"].episodes is None
-    assert "config.toml" in attempts["compiling"].files
+    assert attempts["importing"].episodes is None and attempts["starting"].episodes is None
+    assert "config.toml" in attempts["starting"].files
     # Inside a checkpoint write: its temporary file was left, the checkpoint whole.
     assert ".checkpoint.npz.tmp" in attempts["inside a checkpoint write"].files
     # Mid-training: a checkpoint short of the end.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from sdql.integrate import DEFAULT_STEP, advance, advance_inplace, step_plan, work_array
+from sdql.integrate import DEFAULT_STEP, advance, hold_for, step_plan, work_array
 from sdql.systems import (
     CartPoleParams,
     HeadingRobotParams,
@@ -89,9 +89,7 @@ def test_step_plan_between_multiples_rounds_up(sample_time, h, n_expected):
 def test_advance_inplace_takes_the_planned_steps(sample_time, n_expected):
     plant = PlanarRobotParams()
     state = np.array([1.0, 2.0])
-    n = advance_inplace(
-        plant.derivative, state, np.zeros(2), plant.as_array(), sample_time, H, work_array(2)
-    )
+    n = hold_for(plant)(state, np.zeros(2), plant.as_array(), sample_time, H, work_array(2))
     assert n == n_expected == step_plan(sample_time, H)[0]
 
 

@@ -29,6 +29,7 @@ from sdql.learn import rng as _rng
 from sdql.learn.dynamics_kernels import SCRATCH_COLUMNS, dynamics_observe, implied_rate
 from sdql.learn.gym_loop import GymSDQL
 from sdql.learn.qtable import QGrid
+from sdql.learn.records import Dynamics
 from sdql.response import first_order, second_order
 from sdql.systems import (
     CartPoleParams,
@@ -613,7 +614,7 @@ def _first_order_dyn():
     """One FODL channel on the heading ψ (state 2, command 0) with two candidate τ."""
     spec = np.array([[1, 2, -1, 0, 0]], dtype=np.int64)
     candidates = np.array([[[0.2, 0.0], [0.5, 0.0]]])
-    return (
+    return Dynamics(
         spec,
         candidates,
         np.array([2], dtype=np.int64),
@@ -623,6 +624,10 @@ def _first_order_dyn():
         np.zeros((1, 4, 8)),  # transitions
         np.zeros(1, dtype=np.int64),
         _rng.new_state(np.random.SeedSequence(0)),
+        np.zeros(4),  # ε schedule
+        0.1,  # α
+        0.0,  # noise
+        np.zeros((0, 1, 2)),  # history
     )
 
 
@@ -632,8 +637,8 @@ def test_dynamics_observe_skips_a_diverged_measurement(psi):
     scratch = np.zeros((1, SCRATCH_COLUMNS))
     choice = np.zeros(1, dtype=np.int64)
     state = np.array([0.0, 0.0, psi])
-    dynamics_observe(dyn, state, np.array([0.5]), 0.05, 0.1, 0.0, True, scratch, choice)
-    local, visits, n_transitions = dyn[4], dyn[5], dyn[7]
+    dynamics_observe(dyn, state, np.array([0.5]), 0.05, True, scratch, choice)
+    local, visits, n_transitions = dyn.local, dyn.visits, dyn.n_transitions
     assert np.all(np.isfinite(local))
     measured = math.isfinite(psi)
     assert visits[0, 0] == int(measured)

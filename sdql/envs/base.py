@@ -1,7 +1,9 @@
 """One Gymnasium environment class for every built-in plant and task.
 
 The environment steps the same compiled plant, integrator and task functions as the
-training loops, so a policy learned by the compiled loop behaves identically here.
+training loops, so a policy learned by the compiled loop behaves identically here. Its
+reset and step are templates specialised (and cached) per plant and task like the
+training loop (see :mod:`sdql.compiled`), so a step is one compiled call.
 """
 
 from __future__ import annotations
@@ -13,14 +15,59 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.integrate import DEFAULT_STEP, advance_inplace, check_step, work_array
 from sdql.systems.base import Plant
-from sdql.tasks.base import OUTCOME_NAMES, RUNNING, TIMEOUT, Task, all_finite, is_success
+from sdql.tasks.base import (
+    OUTCOME_NAMES,
+    RUNNING,
+    TIMEOUT,
+    Task,
+    all_finite,
+    is_success,
+    problem_bindings,
+)
 
 # Float slack when comparing the elapsed time with the limit, so that 500 samples of
 # 0.01 s reach t_f = 5 s although their float sum is 4.999999999999.
 _TIME_SLACK = 1e-9
+
+# Bound per (plant, task) by _kernels.
+task_reset = compiled.unbound("task_reset")
+task_observe = compiled.unbound("task_observe")
+task_command = compiled.unbound("task_command")
+task_evaluate = compiled.unbound("task_evaluate")
+
+
+@compiled.template(allocates=False)
+def env_reset(uniforms, tp, state, prev_state, ctrl, sample_time, obs):
+    """A new initial state from ``uniforms`` and its observation."""  # pragma: no cover
+    task_reset(uniforms, tp, state, ctrl)
+    for i in range(state.shape[0]):
+        prev_state[i] = state[i]
+    task_observe(state, prev_state, ctrl, sample_time, tp, obs)
+
+
+@compiled.template(allocates=False)
+def env_step(action, state, prev_state, ctrl, u, params, tp, sample_time, h, work, obs):
+    """One sample: command, hold, score and (unless diverged) observe.
+
+    Returns ``(r_c, status, RK4 steps, diverged)``.
+    """  # pragma: no cover - compiled
+    task_command(action, state, ctrl, tp, u)
+    for i in range(state.shape[0]):
+        prev_state[i] = state[i]
+    rk4_steps = advance_inplace(state, u, params, sample_time, h, work)
+    reward, status = task_evaluate(state, tp)
+    diverged = not all_finite(state)
+    if not diverged:
+        task_observe(state, prev_state, ctrl, sample_time, tp, obs)
+    return reward, status, rk4_steps, diverged
+
+
+def _kernels(plant: Plant, task: Task) -> dict[str, Any]:
+    label, bindings = problem_bindings(plant, task)
+    return compiled.specialise([env_reset, env_step], bindings, label)
 
 
 class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
@@ -75,7 +122,8 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         self.task = task
         self._tp = task.as_array()
         self._params = self.plant.as_array()
-        self._reset_fn, self._observe_fn, self._command_fn, self._evaluate_fn = task.kernels
+        fns = _kernels(self.plant, task)
+        self._reset_fn, self._step_fn = fns["env_reset"], fns["env_step"]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -100,12 +148,16 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         if task is not self.task:
             self._configure(task)
         uniforms = self.np_random.random(self.task.n_uniforms)
-        self._reset_fn(uniforms, self._tp, self.state, self._ctrl)
-        self._prev_state[:] = self.state
-        self.time = 0.0
-        self._observe_fn(
-            self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
+        self._reset_fn(
+            uniforms,
+            self._tp,
+            self.state,
+            self._prev_state,
+            self._ctrl,
+            self.sample_time,
+            self._obs,
         )
+        self.time = 0.0
         return self._obs.copy(), {"time": 0.0, "sample_time": self.sample_time}
 
     def step(
@@ -122,27 +174,24 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
             raise ValueError(
                 f"action must be an integer in [0, {self.task.n_actions - 1}], got {a}"
             )
-        self._command_fn(a, self.state, self._ctrl, self._tp, self._u)
-        self._prev_state[:] = self.state
-        rk4_steps = advance_inplace(
-            self.plant.derivative,
+        reward, status, rk4_steps, diverged = self._step_fn(
+            a,
             self.state,
+            self._prev_state,
+            self._ctrl,
             self._u,
             self._params,
+            self._tp,
             self.sample_time,
             self.h,
             self._work,
+            self._obs,
         )
         self.time += self.sample_time
-        reward, status = self._evaluate_fn(self.state, self._tp)
-        diverged = not all_finite(self.state)
-        if not diverged:
-            self._observe_fn(
-                self.state, self._prev_state, self._ctrl, self.sample_time, self._tp, self._obs
-            )
-        # else the last observation stands: one of a NaN state is outside the Box, and a
-        # learner that masks the bootstrap of a terminal step by multiplying it with
-        # (1 − terminated) would still get 0·NaN = NaN. The state keeps the NaN to inspect.
+        # A diverged step leaves the last observation standing: one of a NaN state is
+        # outside the Box, and a learner that masks the bootstrap of a terminal step by
+        # multiplying it with (1 − terminated) would still get 0·NaN = NaN. The state
+        # keeps the NaN to inspect.
         terminated = status != RUNNING
         truncated = not terminated and self.time >= self.task.max_time - _TIME_SLACK
         if truncated:

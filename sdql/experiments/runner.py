@@ -30,7 +30,9 @@ from sdql.experiments.config import (
     read_toml_file,
     resolve,
 )
-from sdql.learn.sdql import FORMAT_VERSION, SDQL, read_checkpoint
+from sdql.learn.checkpoint import FORMAT_VERSION
+from sdql.learn.checkpoint import read as read_checkpoint
+from sdql.learn.sdql import SDQL
 from sdql.tasks.base import OUTCOME_NAMES
 
 CONFIG_FILE = "config.toml"
@@ -129,14 +131,7 @@ def _first_difference(a: Any, b: Any, path: str = "") -> str:
 
 
 def save_checkpoint(learner: SDQL, out: Path) -> None:
-    meta = {
-        "format_version": FORMAT_VERSION,
-        "sdql_version": __version__,
-        "params": learner.get_params(),
-    }
-    _io.atomic_savez(
-        out / CHECKPOINT_FILE, meta=np.array(json.dumps(meta)), **learner.state_arrays()
-    )
+    learner.save(out / CHECKPOINT_FILE)
 
 
 def curves_csv(learner: SDQL) -> str:
@@ -288,6 +283,8 @@ def train_or_resume(
 
 def save_figures(learner: SDQL, out: Path) -> None:
     """Save the dynamics figures as PNG under ``out/figures`` (each written atomically)."""
+    if getattr(learner, "dynamics", None) is None:
+        return  # only the dynamics have figures; matplotlib is not worth importing
     import io as _bytes
 
     import matplotlib

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from numba import njit
-
+from sdql import compiled
 from sdql.learn import rng as _rng
 
 
-@njit(cache=True)
+@compiled.kernel
 def greedy(values, n, rng):  # pragma: no cover - compiled
     """Index of the largest of ``values[:n]``, ties broken uniformly at random."""
     best = values[0]
@@ -27,7 +26,7 @@ def greedy(values, n, rng):  # pragma: no cover - compiled
     return choice
 
 
-@njit(cache=True)
+@compiled.kernel
 def epsilon_greedy(values, n, epsilon, rng):  # pragma: no cover - compiled
     """Alg. 2.2: a uniformly random index with probability ε, else :func:`greedy`."""
     if epsilon > 0.0 and _rng.uniform(rng) < epsilon:

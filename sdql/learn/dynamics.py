@@ -204,21 +204,6 @@ class DynamicsLearning:
         )
 
 
-def empty_dyn(n_states: int = 0) -> tuple[np.ndarray, ...]:
-    """A ``dyn`` tuple with no channels (for runs and rollouts that learn no dynamics)."""
-    return (
-        np.zeros((0, 5), dtype=np.int64),
-        np.zeros((0, 1, 2)),
-        np.zeros(0, dtype=np.int64),
-        np.zeros((0, 1)),
-        np.zeros((0, 1)),
-        np.zeros((0, 1), dtype=np.int64),
-        np.zeros((0, 0, 8)),
-        np.zeros(0, dtype=np.int64),
-        np.zeros(4, dtype=np.uint64),
-    )
-
-
 def results(
     learning: DynamicsLearning,
     values: np.ndarray,

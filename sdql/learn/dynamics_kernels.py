@@ -1,8 +1,7 @@
 """Compiled FODL and SODL updates (Alg. 4.1–4.4), called from the one episode loop.
 
 A run learns the dynamics of zero or more plant states ("channels"), all packed in the
-tuple ``dyn = (spec, candidates, n_candidates, values, local, visits, transitions,
-n_transitions, rng)``:
+record ``dyn`` (:class:`~sdql.learn.records.Dynamics`):
 
 ``spec[ch] = (order, state index, rate index, command index, rate source)``
     where the rate source says how SODL gets ṡ(0) (see :data:`RATE_SOURCES`).
@@ -19,6 +18,9 @@ n_transitions, rng)``:
 ``rng``
     The dynamics' own generator (candidate choices, measurement noise), apart from the
     policy's: learning the dynamics never changes what SDQL does or learns.
+``epsilon``, ``alpha``, ``noise``, ``history``
+    The candidate choice's ε schedule, the local value's step size, the σ of the
+    measurement noise, and V^π after each episode.
 
 Each sample step: choose a candidate ε-greedily on V^π, predict the state after T from
 the measured state and the held command (Eq. 4.13 or 4.40–4.43), then reward the
@@ -29,8 +31,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from sdql import compiled
 from sdql.learn import rng as _rng
 from sdql.learn.choice import epsilon_greedy
 from sdql.response import first_order_scalar, second_order_scalar
@@ -49,7 +50,7 @@ SCRATCH_COLUMNS = 6
 TRANSITION_COLUMNS = 8
 
 
-@njit(cache=True)
+@compiled.kernel
 def gaussian(rng):  # pragma: no cover - compiled
     """A standard normal draw (Box–Muller on two uniforms)."""
     u1 = 1.0 - _rng.uniform(rng)  # in (0, 1], so the log is finite
@@ -57,7 +58,7 @@ def gaussian(rng):  # pragma: no cover - compiled
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@compiled.kernel
 def _measure(state, index, noise, rng):  # pragma: no cover - compiled
     value = state[index]
     if noise > 0.0:
@@ -65,7 +66,7 @@ def _measure(state, index, noise, rng):  # pragma: no cover - compiled
     return value
 
 
-@njit(cache=True)
+@compiled.kernel
 def implied_rate(s_prev, s_now, s_c, a, b, c, d):  # pragma: no cover - compiled
     """ṡ at ``s_now`` implied by a second-order model from two measurements T apart.
 
@@ -87,7 +88,7 @@ def implied_rate(s_prev, s_now, s_c, a, b, c, d):  # pragma: no cover - compiled
     return c * e_prev
 
 
-@njit(cache=True)
+@compiled.kernel
 def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
     """Per candidate, the response over one sample T as a linear map of the error.
 
@@ -96,7 +97,7 @@ def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
     fixed within an episode, so the closed forms are evaluated once per candidate per
     episode and every sample step is plain arithmetic.
     """
-    spec, cand, n_cand, _, _, _, _, _, _ = dyn
+    spec, cand, n_cand = dyn.spec, dyn.candidates, dyn.n_candidates
     for ch in range(spec.shape[0]):
         for c in range(n_cand[ch]):
             if spec[ch, 0] == 1:
@@ -114,12 +115,12 @@ def transition_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
                 basis[ch, c, 3] = d
 
 
-@njit(cache=True)
-def dynamics_begin(dyn, state, noise, scratch):  # pragma: no cover - compiled
+@compiled.kernel
+def dynamics_begin(dyn, state, scratch):  # pragma: no cover - compiled
     """Episode start: first measurement of each channel, local values cleared."""
-    spec, _, _, _, local, visits, _, _, rng = dyn
+    spec, local, visits = dyn.spec, dyn.local, dyn.visits
     for ch in range(spec.shape[0]):
-        m = _measure(state, spec[ch, 1], noise, rng)
+        m = _measure(state, spec[ch, 1], dyn.noise, dyn.rng)
         scratch[ch, _MEAS] = m
         scratch[ch, _PREV] = m
         scratch[ch, _HAS_PREV] = 0.0
@@ -127,13 +128,13 @@ def dynamics_begin(dyn, state, noise, scratch):  # pragma: no cover - compiled
         visits[ch, :] = 0
 
 
-@njit(cache=True, inline="always")  # inlined: per-step call overhead dominates
+@compiled.kernel(inline=True)  # inlined: per-step call overhead dominates
 def dynamics_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis):
     """Before the hold: choose a candidate per channel and predict the state after T."""  # pragma: no cover
-    spec, _, n_cand, values, _, _, _, _, rng = dyn
+    spec, n_cand, values = dyn.spec, dyn.n_candidates, dyn.values
     for ch in range(spec.shape[0]):
         n = n_cand[ch]
-        c = epsilon_greedy(values[ch], n, epsilon, rng)
+        c = epsilon_greedy(values[ch], n, epsilon, dyn.rng)
         choice[ch] = c
         s0 = scratch[ch, _MEAS]
         s_c = u[spec[ch, 3]]
@@ -165,12 +166,13 @@ def dynamics_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis
             scratch[ch, _RATE_USED] = rate
 
 
-@njit(cache=True, inline="always")  # inlined: per-step call overhead dominates
-def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, scratch, choice):
+@compiled.kernel(inline=True)  # inlined: per-step call overhead dominates
+def dynamics_observe(dyn, state, u, sample_time, learn, scratch, choice):
     """After the hold: measure s′, reward the chosen candidates, record the transition."""  # pragma: no cover
-    spec, _, _, _, local, visits, transitions, n_trans, rng = dyn
+    spec, local, visits = dyn.spec, dyn.local, dyn.visits
+    transitions, n_trans, alpha = dyn.transitions, dyn.n_transitions, dyn.alpha
     for ch in range(spec.shape[0]):
-        m1 = _measure(state, spec[ch, 1], noise, rng)
+        m1 = _measure(state, spec[ch, 1], dyn.noise, dyn.rng)
         s0 = scratch[ch, _MEAS]
         if not math.isfinite(m1):
             # A diverged hold (the task ends the episode as a boundary) measures
@@ -199,10 +201,16 @@ def dynamics_observe(dyn, state, u, sample_time, alpha, noise, learn, scratch, c
         scratch[ch, _HAS_PREV] = 1.0
 
 
-@njit(cache=True)
+@compiled.kernel
 def dynamics_end(dyn):  # pragma: no cover - compiled
     """Episode end: V^π(c) += V(c) / visits(c) for every candidate visited (Alg. 4.1)."""
-    spec, _, n_cand, values, local, visits, _, _, _ = dyn
+    spec, n_cand, values, local, visits = (
+        dyn.spec,
+        dyn.n_candidates,
+        dyn.values,
+        dyn.local,
+        dyn.visits,
+    )
     for ch in range(spec.shape[0]):
         for c in range(n_cand[ch]):
             if visits[ch, c] > 0:

@@ -50,6 +50,9 @@ class Evaluation:
         first rollouts, in the plant's state order.
     state_names : tuple of str
         Names of the state columns.
+    policy_sample_time : float or None
+        T of the Q slice that acted (it differs from ``sample_time`` when a policy
+        learned at one T runs the plant at another).
     """
 
     sample_time: float
@@ -59,6 +62,7 @@ class Evaluation:
     returns: np.ndarray
     trajectories: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     state_names: tuple[str, ...] = ()
+    policy_sample_time: float | None = None
 
     @classmethod
     def concatenate(cls, parts: list[Evaluation]) -> Evaluation:
@@ -78,6 +82,7 @@ class Evaluation:
             np.concatenate([p.returns for p in parts]),
             [t for p in parts for t in p.trajectories],
             first.state_names,
+            first.policy_sample_time,
         )
 
     @property
@@ -102,6 +107,7 @@ class Evaluation:
         }
         return {
             "sample_time": self.sample_time,
+            "policy_sample_time": self.policy_sample_time,
             "episodes": self.n,
             "success_rate": self.success_rate,
             "success_ci95": [low, high],

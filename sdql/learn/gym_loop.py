@@ -39,8 +39,8 @@ GOAL (terminated, success), BOUNDARY (terminated, no success) or TIMEOUT (trunca
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Sequence
+import json
+from collections.abc import Sequence
 from typing import Any, cast
 
 import gymnasium as gym
@@ -51,24 +51,22 @@ from sdql.envs.base import SampledDataEnv
 from sdql.envs.wrappers import SampleTimeWrapper
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
+from sdql.learn.base import SampledDataLearner
 from sdql.learn.evaluation import Evaluation
-from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid, estimate, neighbours
+from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
+from sdql.learn.records import Curves
 from sdql.learn.schedules import EpsilonSchedule
-from sdql.learn.sdql import SDQL, validate_learning
 from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, TIMEOUT
 from sdql.tasks.shaping import form_code, shaped_reward, shaping_code, shaping_factor
-
-#: Called after each chunk of episodes; returning False stops :meth:`GymSDQL.learn`.
-GymCallback = Callable[["GymSDQL"], bool | None]
 
 #: Largest distance in s between a sample time and its multiple of ``inner_dt``.
 _MULTIPLE_TOLERANCE = 1e-9
 
 _OUTCOME_CODES = {name: code for code, name in OUTCOME_NAMES.items()}
 
-# Children of SeedSequence(seed): 0 is the training xoshiro stream and 1 the evaluation
-# stream, exactly as in SDQL; 2 seeds the environment's first training reset.
-_TRAIN_STREAM, _EVAL_STREAM, _ENV_STREAM = 0, 1, 2
+# Child 2 of SeedSequence(seed) seeds the environment's first training reset (children
+# 0 and 1 are the training and evaluation streams, as in SDQL).
+_ENV_STREAM = 2
 
 
 def _seed_int(sequence: np.random.SeedSequence) -> int:
@@ -87,19 +85,29 @@ def _episode_end(terminated: bool, truncated: bool, info: dict[str, Any]) -> tup
     return TIMEOUT, success
 
 
-class GymSDQL:
+def _env_spec(env: gym.Env) -> dict[str, Any] | None:
+    """``{"id", "kwargs"}`` of an environment made by ``gymnasium.make``, if JSON can hold it."""
+    spec = getattr(env, "spec", None)
+    if spec is None or not getattr(spec, "id", None):
+        return None
+    out = {"id": spec.id, "kwargs": dict(spec.kwargs or {})}
+    try:
+        json.dumps(out)
+    except (TypeError, ValueError):
+        return None
+    return out
+
+
+class GymSDQL(SampledDataLearner):
     """Learn a sample time and a policy together (Alg. 3.1) on a Gymnasium environment.
 
     Parameters
     ----------
     env : gymnasium.Env
         An environment with a ``Discrete`` action space and a 1-D ``Box`` observation.
-    grid : QGrid
-        Discretization of the observation and the k of the k-NN lookup.
-    sample_times : sequence of float
-        Candidate sample times T in s (> 0). One candidate is plain Q-learning.
-    shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time
-        As in :class:`~sdql.learn.sdql.SDQL`, with the same checks and messages.
+    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, memory_budget, record_curves
+        As in :class:`~sdql.learn.base.SampledDataLearner`, with the same checks and
+        messages as :class:`~sdql.learn.sdql.SDQL`.
     seed : int
         Root seed. The training generator is seeded exactly as SDQL's; the first
         training reset of the environment gets an integer seed from a third child
@@ -108,24 +116,19 @@ class GymSDQL:
         The wrapped environment's own step in s, for environments that are not a
         :class:`~sdql.envs.SampledDataEnv` (checked, then ignored, for one); ``None``
         reads ``env.unwrapped.dt`` or ``env.unwrapped.tau``.
-    memory_budget : int
-        Largest Q table allowed, in bytes.
 
     Attributes
     ----------
-    q_table_ : numpy.ndarray
-        ``(n_T, grid points, actions)``, one Q slice per candidate T.
-    v_sample_time_, sample_time_visits_ : numpy.ndarray
-        V_T of Eq. 3.1 and how many episodes ran at each T.
-    rng_state_ : numpy.ndarray
-        The xoshiro256** state of the learner's draws (ε-greedy choices, ties).
     counters_ : numpy.ndarray
         ``[decisions, environment steps]``; an environment step is one inner step of
         the wrapped environment (k per decision), or one sample of a SampledDataEnv.
-    curves_ : dict of numpy.ndarray
-        Per episode: ``sample_time_index``, ``average_reward``, ``steps``, ``outcome``.
     inner_steps_ : tuple of int or None
         k for each candidate T when the environment is wrapped, ``None`` otherwise.
+
+    The other fitted attributes are those of
+    :class:`~sdql.learn.base.SampledDataLearner`. :meth:`save` stores the environment's
+    generator, so a learner loaded and trained on continues exactly; :meth:`load` makes
+    the environment again from its Gymnasium id, or takes ``env=``.
     """
 
     def __init__(
@@ -143,24 +146,36 @@ class GymSDQL:
         seed: int = 0,
         inner_dt: float | None = None,
         memory_budget: int = DEFAULT_MEMORY_BUDGET,
+        record_curves: bool = True,
     ):
+        super().__init__(
+            grid,
+            sample_times,
+            shaping,
+            shaping_form,
+            alpha,
+            gamma,
+            alpha_sample_time,
+            epsilon,
+            epsilon_sample_time,
+            seed,
+            memory_budget,
+            record_curves,
+        )
         self.env = env
-        self.grid = grid
-        self.sample_times = tuple(float(t) for t in sample_times)
-        self.shaping = shaping
-        self.shaping_form = shaping_form
-        self.alpha = alpha
-        self.gamma = gamma
-        self.alpha_sample_time = alpha_sample_time
-        self.epsilon = EpsilonSchedule.parse(epsilon, "learning.epsilon")
-        self.epsilon_sample_time = EpsilonSchedule.parse(epsilon_sample_time, "sdql.epsilon")
-        self.seed = seed
         self.inner_dt = inner_dt
-        self.memory_budget = memory_budget
         self._validate()
         self.reset_learning()
 
     # ------------------------------------------------------------------ setup
+    @property
+    def n_actions(self) -> int:
+        return self._n_actions
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        return self._obs_names
+
     def _validate(self) -> None:
         env = self.env
         action_space = getattr(env, "action_space", None)
@@ -179,25 +194,14 @@ class GymSDQL:
         n_obs = int(obs_space.shape[0])
         if self._sampled_data:
             task = cast(SampledDataEnv, env.unwrapped).task
-            obs_names = tuple(task.obs_names)
+            self._obs_names = tuple(task.obs_names)
             self._n_uniforms = int(task.n_uniforms)
         else:
-            obs_names = tuple(f"obs[{i}]" for i in range(n_obs))
+            self._obs_names = tuple(f"obs[{i}]" for i in range(n_obs))
             self._n_uniforms = 0
         # The sample times, shaping, step sizes, grid dimensions and memory budget get
         # SDQL's own checks (and messages), applied to this learner's settings.
-        validate_learning(
-            self.sample_times,
-            self.shaping,
-            self.shaping_form,
-            self.alpha,
-            self.gamma,
-            self.alpha_sample_time,
-            self.grid,
-            obs_names,
-            self._n_actions,
-            self.memory_budget,
-        )
+        self._validate_common()
         if self.inner_dt is not None:
             _validate.positive("inner_dt", self.inner_dt)
         if self._sampled_data:
@@ -235,22 +239,8 @@ class GymSDQL:
         return int(k)
 
     def reset_learning(self) -> None:
-        """Forget everything learned: Q = 0, V_T = 0, fresh generators, no episodes."""
-        n_t = len(self.sample_times)
-        self.q_table_ = np.zeros((n_t, self.grid.n_cells, self._n_actions))
-        self.v_sample_time_ = np.zeros(n_t)
-        self.sample_time_visits_ = np.zeros(n_t, dtype=np.int64)
-        streams = np.random.SeedSequence(self.seed).spawn(3)
-        self.rng_state_ = _rng.new_state(streams[_TRAIN_STREAM])  # == SDQL's
-        self._env_seed: int | None = _seed_int(streams[_ENV_STREAM])
-        self.counters_ = np.zeros(2, dtype=np.int64)  # decisions, environment steps
-        self.curves_ = {
-            "sample_time_index": np.zeros(0, dtype=np.int64),
-            "average_reward": np.zeros(0),
-            "steps": np.zeros(0, dtype=np.int64),
-            "outcome": np.zeros(0, dtype=np.int64),
-        }
-        self.wall_time_s_ = 0.0
+        super().reset_learning()
+        self._env_seed: int | None = _seed_int(self._stream(_ENV_STREAM))
 
     def _reset_options(self, sample_time: float, name: str) -> dict[str, Any]:
         if self._sampled_data:
@@ -274,11 +264,11 @@ class GymSDQL:
 
         Returns ``(steps, total shaped reward, outcome, success, environment steps)``.
         """
-        grid = self.grid
-        lookup = grid.arrays()  # low, spacing, sigma, bins, strides
-        k = grid.k
-        n_actions = self._n_actions
-        ndim = grid.ndim
+        fns = kernels.gym_kernels()
+        act, observe, learn_step = fns["gym_act"], fns["gym_observe"], fns["gym_learn"]
+        lookup = self.lookup()
+        k = lookup.k
+        ndim = self.grid.ndim
         idx = np.zeros(k, dtype=np.int64)
         idx_next = np.zeros(k, dtype=np.int64)
         # dist, pos, nearest, odo: the lookup's scratch arrays.
@@ -288,8 +278,8 @@ class GymSDQL:
             np.zeros(ndim, dtype=np.int64),
             np.zeros(ndim, dtype=np.int64),
         )
-        q_now = np.zeros(n_actions)
-        q_next = np.zeros(n_actions)
+        q_now = np.zeros(self._n_actions)
+        q_next = np.zeros(self._n_actions)
         factor = shaping_factor(shaping_code(self.shaping), sample_time)
         form = form_code(self.shaping_form)
         alpha = float(self.alpha)
@@ -304,15 +294,14 @@ class GymSDQL:
         if self._n_uniforms:
             _rng.fill_uniform(rng, np.empty(self._n_uniforms))
         obs, info = self._runner.reset(seed=seed, options=options)
-        neighbours(self._as_obs(obs), *lookup, k, idx, *scratch)
+        observe(lookup, self._as_obs(obs), idx, scratch)
 
         steps = 0
         env_steps = 0
         total = 0.0
         terminated = truncated = False
         while not (terminated or truncated):
-            estimate(q_slice, idx, k, n_actions, q_now)
-            action = int(kernels.epsilon_greedy(q_now, n_actions, epsilon, rng))
+            action = int(act(lookup, q_slice, idx, epsilon, rng, q_now))
             if trajectory is not None and actions is not None:
                 trajectory.append(self._snapshot(base, obs))
                 actions.append(action + start)
@@ -323,13 +312,22 @@ class GymSDQL:
             env_steps += int(info.get("inner_steps", 1))
             reward = shaped_reward(float(r_c), factor, form)
             total += reward
-            neighbours(self._as_obs(obs), *lookup, k, idx_next, *scratch)
+            observe(lookup, self._as_obs(obs), idx_next, scratch)
             if learn:
-                target = reward
-                if not terminated:  # a truncation (timeout) bootstraps, a termination not
-                    estimate(q_slice, idx_next, k, n_actions, q_next)
-                    target += gamma * q_next.max()
-                kernels.td_update(q_slice, idx, k, action, alpha * (target - q_now[action]))
+                # A truncation (timeout) bootstraps, a termination does not.
+                learn_step(
+                    q_slice,
+                    idx,
+                    idx_next,
+                    k,
+                    action,
+                    reward,
+                    not terminated,
+                    alpha,
+                    gamma,
+                    q_now,
+                    q_next,
+                )
             idx, idx_next = idx_next, idx
         if trajectory is not None:
             trajectory.append(self._snapshot(base, obs))
@@ -353,151 +351,60 @@ class GymSDQL:
         return np.array(obs, dtype=np.float64)
 
     # --------------------------------------------------------------- learning
-    @property
-    def episodes_(self) -> int:
-        """Episodes learned so far."""
-        return int(self.curves_["steps"].shape[0])
-
-    def learn(
-        self, episodes: int, callback: GymCallback | None = None, chunk: int = 250
-    ) -> GymSDQL:
-        """Run ``episodes`` more episodes of Alg. 3.1, calling ``callback(self)`` every ``chunk``.
-
-        Per episode, as :func:`kernels.train_episodes`: T by ε-greedy on V_T (only with
+    def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
+        """Per episode, as :func:`kernels.train_episodes`: T by ε-greedy on V_T (only with
         more than one candidate), the episode with ε-greedy actions and Q updates, then
         V_T(T) ← V_T(T) + α_T (R − V_T(T)) with R the average shaped reward per decision.
-        The result does not depend on ``chunk`` or on evaluations in between.
         """
-        _validate.positive_int("learning.episodes", episodes, minimum=0)
-        _validate.positive_int("chunk", chunk)
-        start = self.episodes_
-        stop = start + episodes
-        curves = {}
-        for name, arr in self.curves_.items():
-            curves[name] = np.zeros(stop, dtype=arr.dtype)
-            curves[name][:start] = arr
+        choose = kernels.gym_kernels()["gym_choose"]
         n_t = len(self.sample_times)
         alpha_t = float(self.alpha if self.alpha_sample_time is None else self.alpha_sample_time)
         rng = self.rng_state_
-        done = start
-        began = time.perf_counter()
-        try:
-            for episode in range(start, stop):
-                eps_a = self.epsilon(episode)
-                eps_t = self.epsilon_sample_time(episode)
-                i_t = (
-                    int(kernels.epsilon_greedy(self.v_sample_time_, n_t, eps_t, rng))
-                    if n_t > 1
-                    else 0
-                )
-                sample_time = self.sample_times[i_t]
-                options = self._reset_options(sample_time, f"sdql.sample_times[{i_t}]")
-                seed, self._env_seed = self._env_seed, None
-                steps, total, outcome, _, env_steps = self._episode(
-                    self.q_table_[i_t],
-                    sample_time,
-                    options,
-                    seed,
-                    eps_a,
-                    True,
-                    rng,
-                )
-                average = total / steps
-                self.v_sample_time_[i_t] += alpha_t * (average - self.v_sample_time_[i_t])
-                self.sample_time_visits_[i_t] += 1
-                curves["sample_time_index"][episode] = i_t
-                curves["average_reward"][episode] = average
-                curves["steps"][episode] = steps
-                curves["outcome"][episode] = outcome
-                self.counters_[0] += steps
-                self.counters_[1] += env_steps
-                done = episode + 1
-                if callback is not None and ((done - start) % chunk == 0 or done == stop):
-                    # The callback sees the episodes run so far in episodes_ and curves_.
-                    self.curves_ = {name: arr[:done] for name, arr in curves.items()}
-                    self.wall_time_s_ += time.perf_counter() - began
-                    stopped = callback(self) is False
-                    began = time.perf_counter()
-                    if stopped:
-                        break
-        finally:
-            # Also after an exception from the environment: the curves list exactly the
-            # completed episodes (an interrupted episode's Q updates stay in q_table_).
-            self.wall_time_s_ += time.perf_counter() - began
-            self.curves_ = {name: arr[:done] for name, arr in curves.items()}
-        return self
-
-    @property
-    def best_sample_time_(self) -> float:
-        """argmax V_T (the lowest T among equal values)."""
-        return self.sample_times[int(np.argmax(self.v_sample_time_))]
-
-    @property
-    def decisions_(self) -> int:
-        return int(self.counters_[0])
+        n_rows = curves.steps.shape[0]
+        for episode in range(start, stop):
+            eps_a = self.epsilon(episode)
+            eps_t = self.epsilon_sample_time(episode)
+            if candidate >= 0:
+                i_t = candidate
+            elif n_t > 1:
+                i_t = int(choose(self.v_sample_time_, n_t, eps_t, rng))
+            else:
+                i_t = 0
+            sample_time = self.sample_times[i_t]
+            options = self._reset_options(sample_time, f"sdql.sample_times[{i_t}]")
+            seed, self._env_seed = self._env_seed, None
+            steps, total, outcome, _, env_steps = self._episode(
+                self.q_table_[i_t], sample_time, options, seed, eps_a, True, rng
+            )
+            average = total / steps
+            self.v_sample_time_[i_t] += alpha_t * (average - self.v_sample_time_[i_t])
+            self.sample_time_visits_[i_t] += 1
+            row = episode % n_rows
+            curves.sample_time_index[row] = i_t
+            curves.average_reward[row] = average
+            curves.steps[row] = steps
+            curves.outcome[row] = outcome
+            self.counters_[0] += steps
+            self.counters_[1] += env_steps
+            # An environment that raises mid-chunk leaves exactly the episodes done.
+            self._episodes_done = episode + 1
 
     @property
     def env_steps_(self) -> int:
         return int(self.counters_[1])
 
-    def sample_time_index(self, sample_time: float | None) -> int:
-        """Index of a candidate T (the best one when ``None``)."""
-        return SDQL.sample_time_index(cast(SDQL, self), sample_time)
-
     # ------------------------------------------------------------- evaluating
-    def evaluate(
-        self,
-        episodes: int = 100,
-        sample_time: float | None = None,
-        seed: int | None = None,
-        policy_sample_time: float | None = None,
-        keep: int = 10,
+    def _rollouts(
+        self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int, backend: Any
     ) -> Evaluation:
-        """Greedy (ε = 0, no learning) rollouts, as :meth:`SDQL.evaluate`.
-
-        Parameters
-        ----------
-        sample_time : float or None
-            T at which the environment is sampled; the learned best T by default. Any
-            T > 0 on a SampledDataEnv, a whole multiple of ``inner_dt`` otherwise.
-        seed : int or None
-            Seeds the tie-breaking stream (as SDQL's evaluation stream) and, through a
-            child of it, the environment's first reset; by default a stream independent
-            of training. The environment's generator is restored afterwards, so
-            evaluating between calls of :meth:`learn` does not change the training.
-        policy_sample_time : float or None
-            Which Q slice acts; by default that of ``sample_time`` if it is a candidate,
-            else the best T's.
-        keep : int
-            Rollouts whose trajectories are kept: the plant state of a SampledDataEnv
-            (as SDQL records it), else the observation, before each step and at the end.
-
-        Success follows the rule of the module docstring.
-        """
-        _validate.positive_int("episodes", episodes)
-        _validate.positive_int("keep", keep, minimum=0)
-        run_t = (
-            self.best_sample_time_
-            if sample_time is None
-            else _validate.positive("sample_time", sample_time)
-        )
-        if policy_sample_time is None:
-            candidates = np.isclose(self.sample_times, run_t, rtol=0, atol=1e-12)
-            i_t = (
-                int(np.flatnonzero(candidates)[0])
-                if candidates.any()
-                else self.sample_time_index(None)
-            )
-        else:
-            i_t = self.sample_time_index(policy_sample_time)
+        # One pass in this process (the environment is not shared out). The stream
+        # seeds the tie-breaking and, through a child, the environment's first reset;
+        # the environment's generator is restored afterwards, so evaluating between
+        # calls of learn does not change the training. ``sample_time`` must be a whole
+        # multiple of inner_dt when the environment is wrapped.
         options = self._reset_options(run_t, "sample_time")
-        sequence = (
-            np.random.SeedSequence(self.seed).spawn(2)[_EVAL_STREAM]
-            if seed is None
-            else np.random.SeedSequence(seed)
-        )
-        rng = _rng.new_state(sequence)
-        env_seed: int | None = _seed_int(sequence)
+        rng = _rng.new_state(stream)
+        env_seed: int | None = _seed_int(stream)
         keep = min(keep, episodes)
         outcomes = np.zeros(episodes, dtype=np.int64)
         successes = np.zeros(episodes, dtype=bool)
@@ -511,15 +418,7 @@ class GymSDQL:
                 states: list[np.ndarray] | None = [] if i < keep else None
                 acts: list[int] | None = [] if i < keep else None
                 n, total, outcome, success, _ = self._episode(
-                    self.q_table_[i_t],
-                    run_t,
-                    options,
-                    env_seed,
-                    0.0,
-                    False,
-                    rng,
-                    states,
-                    acts,
+                    self.q_table_[i_t], run_t, options, env_seed, 0.0, False, rng, states, acts
                 )
                 env_seed = None
                 outcomes[i], successes[i], steps[i], returns[i] = outcome, success, n, total
@@ -536,6 +435,48 @@ class GymSDQL:
     def predict(self, observation: Any, sample_time: float | None = None) -> int:
         """Greedy action (lowest among ties) for one observation under the Q slice of
         ``sample_time`` (the best T by default), as an action of ``env.action_space``."""
-        q_slice = self.q_table_[self.sample_time_index(sample_time)]
-        idx = self.grid.lookup(self._as_obs(observation))
-        return self._action_start + int(np.argmax(q_slice[idx].mean(axis=0)))
+        return self._action_start + super().predict(self._as_obs(observation), sample_time)
+
+    # ---------------------------------------------------------- persistence
+    def get_params(self) -> dict[str, Any]:
+        return {
+            **super().get_params(),
+            "inner_dt": self.inner_dt,
+            "env": _env_spec(self.env),
+        }
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any], env: gym.Env | None = None) -> GymSDQL:
+        p = dict(params)
+        spec = p.pop("env", None)
+        if env is None:
+            if spec is None:
+                raise ValueError(
+                    "this GymSDQL was saved with an environment gymnasium.make cannot "
+                    "rebuild; pass env= to load"
+                )
+            env = gym.make(spec["id"], **spec["kwargs"])
+        return cls(env=env, grid=cls._grid_from_params(p.pop("grid")), **p)
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        arrays = super().state_arrays()
+        # The environment's generator, so a loaded learner resets exactly as this one
+        # would next (its episodes start from reset, which draws only from np_random).
+        generator = getattr(self.env.unwrapped, "_np_random", None)
+        state = None if generator is None else generator.bit_generator.state
+        arrays["env_generator"] = np.array(
+            json.dumps({"first_seed": self._env_seed, "bit_generator": state})
+        )
+        return arrays
+
+    def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        super().set_state_arrays(arrays)
+        if "env_generator" in arrays:
+            saved = json.loads(str(arrays["env_generator"]))
+            self._env_seed = saved["first_seed"]
+            if saved["bit_generator"] is not None:
+                generator = np.random.Generator(
+                    getattr(np.random, saved["bit_generator"]["bit_generator"])()
+                )
+                generator.bit_generator.state = saved["bit_generator"]
+                self.env.unwrapped.np_random = generator

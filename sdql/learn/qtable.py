@@ -24,15 +24,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 
 #: Default memory budget of a Q table (float64 entries over all sample times), in bytes.
 DEFAULT_MEMORY_BUDGET = 2 * 1024**3
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def _insert(idx, dist, count, k, cand, d):  # pragma: no cover - compiled
     """Insert candidate (d, cand) into the sorted best-k lists; return the new count."""
     if count == k and (d > dist[k - 1] or (d == dist[k - 1] and cand > idx[k - 1])):
@@ -48,13 +47,41 @@ def _insert(idx, dist, count, k, cand, d):  # pragma: no cover - compiled
     return min(count + 1, k)
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True, inline=True)
+def nearest_point(obs, low, spacing, bins, strides):  # pragma: no cover - compiled
+    """Flat index of the grid point nearest ``obs`` (k = 1), as :func:`neighbours` finds it.
+
+    Inlined: the loop looks a state up at every decision, and the general search is
+    too large to inline.
+    """
+    flat = 0
+    for c in range(bins.shape[0]):
+        p = (obs[c] - low[c]) / spacing[c]
+        if not math.isfinite(p):
+            p = 0.0
+        n = math.ceil(p - 0.5)  # halves round down: ties go to the lower index
+        n = min(max(n, 0), bins[c] - 1)
+        flat += n * strides[c]
+    return flat
+
+
+@compiled.kernel(cache=True)
 def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo):
     """Write the flat indices of the k grid points nearest ``obs`` into ``idx[:k]``.
 
     ``pos``, ``nearest`` and ``odo`` are scratch arrays of the grid's dimension.
-    ``sigma[c] = spacing[c] / w[c]`` converts grid cells to scaled distance.
+    ``sigma[c] = spacing[c] / w[c]`` converts grid cells to scaled distance. The
+    training loop calls :func:`nearest_point` itself for k = 1.
     """  # pragma: no cover - compiled
+    if k == 1:
+        idx[0] = nearest_point(obs, low, spacing, bins, strides)
+    else:
+        _block_search(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo)
+
+
+@compiled.kernel(cache=True)
+def _block_search(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo):
+    """The exact k-NN search (see the module docstring)."""  # pragma: no cover - compiled
     ndim = bins.shape[0]
     flat = 0
     for c in range(ndim):
@@ -66,9 +93,6 @@ def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, neare
         n = min(max(n, 0), bins[c] - 1)
         nearest[c] = n
         flat += n * strides[c]
-    if k == 1:
-        idx[0] = flat
-        return
     radius = 1
     while True:
         count = 0
@@ -113,7 +137,7 @@ def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, neare
         radius += 1
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def estimate(q_slice, idx, k, n_actions, out):  # pragma: no cover - compiled
     """Write the k-NN average Q(s, ·) over the neighbours ``idx[:k]`` into ``out``."""
     inv_k = 1.0 / k

@@ -9,17 +9,19 @@ killed and resumed run bit-identical to an uninterrupted one.
 from __future__ import annotations
 
 import numpy as np
-from numba import int64, njit, uint64
+from numba import int64, uint64
+
+from sdql import compiled
 
 _SHIFT_53 = 1.0 / 9007199254740992.0  # 2**-53
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def _rotl(x, k):  # pragma: no cover - compiled
     return (x << uint64(k)) | (x >> uint64(64 - k))
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def next_u64(state):  # pragma: no cover - compiled
     """Advance ``state`` in place and return the next 64 random bits."""
     result = _rotl(state[1] * uint64(5), 7) * uint64(9)
@@ -33,20 +35,20 @@ def next_u64(state):  # pragma: no cover - compiled
     return result
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def uniform(state):  # pragma: no cover - compiled
     """A float64 uniform on [0, 1) with 53 random bits."""
     return float(next_u64(state) >> uint64(11)) * _SHIFT_53
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def integer(state, n):  # pragma: no cover - compiled
     """An integer uniform on [0, n) (n >= 1); the modulo bias is below 2**-40 for n < 2**24."""
     # int64 explicitly: numba would unify a uint64 with int64 indices as float64.
     return int64(next_u64(state) % uint64(n))
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def fill_uniform(state, out):  # pragma: no cover - compiled
     """Fill ``out`` with uniforms on [0, 1)."""
     for i in range(out.shape[0]):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems import SpeedHeadingRobotParams
 
 #: Commanded heading changes of the robots' action set, in rad (Eq. 3.55).
@@ -87,6 +87,7 @@ def simulate(
     state[3] = math.radians(initial[2])
     params = plant.as_array()
     work = work_array(n_states)
+    hold = hold_for(plant)
     u = np.zeros(2)
     psi_command = state[3]
     steps = math.floor(time_limit / sample_time + 1e-9)
@@ -106,7 +107,7 @@ def simulate(
             u[0] = plant.max_speed
         u[1] = psi_command
         commands.append(u.copy())
-        advance_inplace(plant.derivative, state, u, params, sample_time, h, work)
+        hold(state, u, params, sample_time, h, work)
         t = (k + 1) * sample_time
         times.append(t)
         states.append(state.copy())

@@ -18,7 +18,7 @@ Timeline of agent *i* with ``n_i = T_i / tick`` ticks per sample:
   therefore multiples of T_i, and a mission agent and a single-agent episode with the
   same plant, start, T and policy arrive at the same instant.
 - Each tick is one RK4 step of ``tick`` of the plant's compiled derivative through
-  :func:`sdql.integrate.advance_inplace`; holding a command for T_i is therefore the
+  :func:`sdql.integrate.hold_for`; holding a command for T_i is therefore the
   single-agent hold ``advance(plant, state, u, T_i, h=tick)``.
 
 Commands (the speed-and-heading task of §4.3.3 and Chapter 5): an action is a commanded
@@ -67,7 +67,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sdql import _validate
-from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems.speed_heading_robot import SpeedHeadingRobotParams
 from sdql.tasks.base import BOUNDARY, GOAL
 from sdql.tasks.navigation import (
@@ -343,8 +343,7 @@ class MultiRobotWorld(ParallelEnv[str, np.ndarray, np.integer]):
                     )
                 else:
                     u[0] = 0.0  # arrived or idle: commanded to stop, heading command held
-            advance_inplace(
-                self.specs[name].plant.derivative,
+            hold_for(self.specs[name].plant)(
                 self._states[name],
                 u,
                 self._params[name],

@@ -7,12 +7,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def cartpole_derivative(state, u, params, out):  # pragma: no cover - compiled
     """Eq. 3.39: state (x, ẋ, θ, θ̇), input (F,), params (M, m, L, g)."""
     cart_mass = params[0]

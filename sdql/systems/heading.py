@@ -9,20 +9,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 
 HEADING_ORDERS = (1, 2)
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def first_order_rate(psi, psi_command, tau):  # pragma: no cover - compiled
     """Eq. 3.54: ψ̇ = (ψ_c − ψ)/τ_ψ."""
     return (psi_command - psi) / tau
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def second_order_accel(psi, psi_dot, psi_command, omega_n, zeta):  # pragma: no cover
     """Eq. 4.51: ψ̈ = −2ζω_n ψ̇ + ω_n² (ψ_c − ψ)."""
     return -2.0 * zeta * omega_n * psi_dot + omega_n * omega_n * (psi_command - psi)

@@ -6,9 +6,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.systems.heading import (
     first_order_rate,
     heading_rate,
@@ -17,7 +16,7 @@ from sdql.systems.heading import (
 )
 
 
-@njit(cache=True)
+@compiled.kernel
 def heading_robot_1_derivative(state, u, params, out):  # pragma: no cover - compiled
     """Eq. 3.52–3.54: state (x, y, ψ), input (ψ_c,), params (V, τ_ψ, ω_n, ζ)."""
     speed = params[0]
@@ -27,7 +26,7 @@ def heading_robot_1_derivative(state, u, params, out):  # pragma: no cover - com
     out[2] = first_order_rate(psi, u[0], params[1])
 
 
-@njit(cache=True)
+@compiled.kernel
 def heading_robot_2_derivative(state, u, params, out):  # pragma: no cover - compiled
     """Eq. 3.52–3.53 with 4.51: state (x, y, ψ, ψ̇), input (ψ_c,), params (V, τ_ψ, ω_n, ζ)."""
     speed = params[0]

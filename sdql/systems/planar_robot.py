@@ -6,12 +6,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def planar_robot_derivative(state, u, params, out):  # pragma: no cover - compiled
     """Eq. 2.9: state (x, y), input (x_c, y_c), params (τ,)."""
     inv_tau = 1.0 / params[0]

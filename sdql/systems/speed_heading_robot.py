@@ -6,9 +6,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.systems.heading import (
     first_order_rate,
     heading_rate,
@@ -17,14 +16,14 @@ from sdql.systems.heading import (
 )
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def _speed_rate(speed, speed_command, max_speed, tau_speed):  # pragma: no cover
     # The commanded speed is limited to [0, V_max]: V_max is the agent's known top speed.
     command = min(max(speed_command, 0.0), max_speed)
     return (command - speed) / tau_speed
 
 
-@njit(cache=True)
+@compiled.kernel
 def speed_heading_robot_1_derivative(state, u, params, out):  # pragma: no cover
     """Eq. 5.5–5.8: state (x, y, V, ψ), input (V_c, ψ_c), params (V_max, τ_V, τ_ψ, ω_n, ζ)."""
     speed = state[2]
@@ -35,7 +34,7 @@ def speed_heading_robot_1_derivative(state, u, params, out):  # pragma: no cover
     out[3] = first_order_rate(psi, u[1], params[2])
 
 
-@njit(cache=True)
+@compiled.kernel
 def speed_heading_robot_2_derivative(state, u, params, out):  # pragma: no cover
     """Eq. 4.60–4.63: state (x, y, V, ψ, ψ̇), input (V_c, ψ_c), params (V_max, τ_V, τ_ψ, ω_n, ζ)."""
     speed = state[2]

@@ -6,9 +6,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.tasks.base import BOUNDARY, RUNNING, all_finite
 
 # Layout of the task array: thresholds (rad, rad/s), rewards, initial ranges, forces.
@@ -19,7 +18,7 @@ _N_FORCES = 10
 _FORCES = 11
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def balance_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
     """Cart at rest at x = 0; θ₀ and θ̇₀ uniform in their configured ranges."""
     state[0] = 0.0
@@ -29,7 +28,7 @@ def balance_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
     ctrl[0] = 0.0
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def balance_observe(state, prev_state, ctrl, sample_time, tp, obs):  # pragma: no cover
     """Eq. 3.41 without T: (ẍ_est, θ, θ̇), with ẍ_est = (ẋ_t − ẋ_{t−1})/T (Eq. 3.40)."""
     obs[0] = (state[1] - prev_state[1]) / sample_time
@@ -37,14 +36,14 @@ def balance_observe(state, prev_state, ctrl, sample_time, tp, obs):  # pragma: n
     obs[2] = state[3]
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def balance_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     """The action indexes the force list (Eq. 3.42)."""
     u[0] = tp[_FORCES + action]
     ctrl[0] = u[0]
 
 
-@njit(cache=True)
+@compiled.kernel
 def balance_evaluate(state, tp):  # pragma: no cover - compiled
     """Eq. 3.43; only |θ| beyond its limit ends the episode (§3.4.1)."""
     # A diverged integration is a boundary violation, never a silent value: a long

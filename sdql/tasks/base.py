@@ -27,7 +27,8 @@ import math
 from typing import Any, Protocol
 
 import numpy as np
-from numba import njit
+
+from sdql import compiled
 
 #: The episode goes on.
 RUNNING = 0
@@ -41,7 +42,7 @@ TIMEOUT = 3
 OUTCOME_NAMES = {RUNNING: "running", GOAL: "goal", BOUNDARY: "boundary", TIMEOUT: "timeout"}
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def all_finite(values):  # pragma: no cover - compiled
     """Whether every entry of ``values`` is finite.
 
@@ -93,6 +94,23 @@ class Task(Protocol):
         ...
 
     def as_array(self) -> np.ndarray: ...
+
+
+def problem_bindings(plant: Any, task: Task) -> tuple[str, dict[str, Any]]:
+    """A label and the compiled functions that specialise the loop for ``plant`` and ``task``.
+
+    The names are the placeholders of the templates (:mod:`sdql.compiled`): the plant's
+    ``derivative`` and the task's four kernels.
+    """
+    reset, observe, command, evaluate = task.kernels
+    bindings = {
+        "derivative": plant.derivative,
+        "task_reset": reset,
+        "task_observe": observe,
+        "task_command": command,
+        "task_evaluate": evaluate,
+    }
+    return f"{type(plant).__name__}_{type(task).__name__}", bindings
 
 
 def is_success(task: Task, status: int) -> bool:

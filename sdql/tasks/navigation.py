@@ -14,9 +14,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
-from sdql import _validate
+from sdql import _validate, compiled
 from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, all_finite
 
 _GX, _GY, _TOL, _ARENA = 0, 1, 2, 3
@@ -29,18 +28,18 @@ _ACTIONS = 18
 HEADING_REFERENCES = ("heading", "command")
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def wrap_angle(angle):  # pragma: no cover - compiled
     """Angle wrapped to [−π, π)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True, inline="always")
+@compiled.kernel(cache=True, inline=True)
 def _in_goal(x, y, tp):  # pragma: no cover - compiled
     return abs(x - tp[_GX]) <= tp[_TOL] and abs(y - tp[_GY]) <= tp[_TOL]
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True, allocates=True)  # the strips array; once per episode
 def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
     """Position uniform over the start rectangle minus the goal box; uniform heading; at rest.
 
@@ -91,7 +90,7 @@ def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
         ctrl[1] = math.floor(y / step + 0.5) * step
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def goal_observe(state, prev_state, ctrl, sample_time, tp, obs):  # pragma: no cover
     """(x, y) for the planar robot, (x, y, ψ wrapped to [−π, π)) for the heading robots."""
     obs[0] = state[0]
@@ -101,7 +100,7 @@ def goal_observe(state, prev_state, ctrl, sample_time, tp, obs):  # pragma: no c
         obs[2] = wrap_angle(state[psi_index])
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def planar_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     """Eq. 2.16–2.19: actions (+y, −y, +x, −x, stay) move the commanded position."""
     step = tp[_ACTIONS]
@@ -117,7 +116,7 @@ def planar_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     u[1] = ctrl[1]
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def heading_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     """Eq. 3.55: a commanded change of heading from the heading or from the last command."""
     if tp[_HEADING_REF] == 0.0:
@@ -132,7 +131,7 @@ def heading_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
         u[0] = ctrl[0]
 
 
-@njit(cache=True)
+@compiled.kernel
 def goal_evaluate(state, tp):  # pragma: no cover - compiled
     """Goal box first, then the arena boundary; a non-finite state is a boundary."""
     if not all_finite(state):

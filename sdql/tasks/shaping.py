@@ -6,7 +6,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
+
+from sdql import compiled
 
 #: Names of f(T), in the order of their compiled codes.
 SHAPINGS = ("none", "linear", "square", "cube", "exp", "quadratic")
@@ -17,7 +18,7 @@ SHAPING_FORMS = ("multiplicative", "additive")
 LARGEST_FACTOR = 1e300
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def shaping_factor(code, sample_time):  # pragma: no cover - compiled
     """f(T) for the shaping with index ``code`` in :data:`SHAPINGS`."""
     t = sample_time
@@ -35,7 +36,7 @@ def shaping_factor(code, sample_time):  # pragma: no cover - compiled
     return math.sqrt(t) if t < 1.0 else t * t
 
 
-@njit(cache=True)
+@compiled.kernel(cache=True)
 def shaped_reward(r_c, factor, form):  # pragma: no cover - compiled
     """Shaped reward from the constant reward r_c and f(T) (form 0 multiplicative)."""
     if form == 0:

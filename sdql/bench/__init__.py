@@ -1,23 +1,37 @@
 """``sdql bench``: throughput of the compiled SDQL loop on the pendulum.
 
-Two interpreter baselines: ``python_loop_*`` is :class:`~sdql.learn.GymSDQL`, the
-same algorithm as a Python loop over the Gymnasium environment (which itself steps
-the compiled plant), on the same episodes; ``plain_python_*`` is
-:mod:`sdql.reference_loop`, the algorithm as plain Python with a Python RK4.
+Baselines, each measured in the same run and reported as a ratio:
 
-Every figure is measured in the same process and reported beside its baseline, as a
-ratio; nothing is asserted, because shared machines are noisy. Compilation is done
-by a warm-up call and kept out of the timings.
+* ``ceiling_*``: Eq. 3.39 integrated by a scalar RK4 with no arrays and no learning
+  (:mod:`sdql.bench.profile`), the fastest any loop could take its RK4 steps;
+  ``train_to_ceiling`` is the training loop's RK4 steps per second over it, and
+  ``breakdown_ns`` times each part of one decision.
+* ``rk4_only_*``: the loop's own array-based hold of T, with no learning.
+* ``python_loop_*``: :class:`~sdql.learn.GymSDQL`, the same algorithm as a Python
+  loop over the Gymnasium environment (which itself steps the compiled plant), on the
+  same episodes; ``plain_python_*``: :mod:`sdql.bench.reference_loop`, the algorithm
+  as plain Python with a Python RK4.
+* ``compile_time_s``: a fresh process's compile of the loop with an empty numba cache
+  (``cold``) and again with the cache it left (``warm``), with each process's wall time.
+
+Nothing is asserted, because shared machines are noisy. Compilation is done by a
+warm-up call and kept out of the timings.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
-from sdql.integrate import DEFAULT_STEP, advance_inplace, work_array
+from sdql.bench import profile
+from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems import CartPoleParams
 
 #: The workload: the dissertation's pendulum SDQL (Table 3.3's config).
@@ -31,10 +45,44 @@ def _rk4_only(steps: int) -> float:
     u = np.array([0.0])
     params = plant.as_array()
     work = work_array(4)
-    advance_inplace(plant.derivative, state, u, params, 10 * DEFAULT_STEP, DEFAULT_STEP, work)
+    hold = hold_for(plant)
+    hold(state, u, params, 10 * DEFAULT_STEP, DEFAULT_STEP, work)
     began = time.perf_counter()
-    advance_inplace(plant.derivative, state, u, params, steps * DEFAULT_STEP, DEFAULT_STEP, work)
+    hold(state, u, params, steps * DEFAULT_STEP, DEFAULT_STEP, work)
     return steps / (time.perf_counter() - began)
+
+
+_COMPILE_CHILD = """
+import json, time
+began = time.perf_counter()
+from sdql.experiments import config as cfg
+learner = cfg.build_learner(cfg.load({config!r}))
+learner.learn(1)
+learner.evaluate(1)
+print(json.dumps({{"compile_time_s": learner.compile_time_s_,
+                   "process_s": time.perf_counter() - began}}))
+"""
+
+
+def compile_times(config: str = CONFIG) -> dict[str, Any]:
+    """A fresh process's compile time with an empty numba cache, then with the one it left.
+
+    ``compile_time_s`` is the learner's own measure (the first call of the loop);
+    ``process_s`` is the process from its first import to one episode and one rollout.
+    """
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "warm"):
+            done = subprocess.run(
+                [sys.executable, "-c", _COMPILE_CHILD.format(config=config)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            out[label] = json.loads(done.stdout.strip().splitlines()[-1])
+    return out
 
 
 def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
@@ -55,7 +103,15 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     learner.learn(episodes)
     train_s = time.perf_counter() - began
 
-    rk4_only = _rk4_only(2_000_000 if quick else 10_000_000)
+    rk4_steps = 2_000_000 if quick else 10_000_000
+    rk4_only = _rk4_only(rk4_steps)
+    ceiling = profile.ceiling(learner.plant.as_array(), rk4_steps)
+    parts = profile.breakdown(learner, 100_000 if quick else 300_000)
+    train_rate = learner.rk4_steps_ / train_s
+    per_decision = 1e9 * train_s / learner.decisions_
+    # What the loop spends beyond its measured parts: bookkeeping, episode starts, the
+    # choice of T, and the parts' interplay (caches, branches) in the real loop.
+    parts["rest"] = per_decision - sum(parts.values())
 
     def python_learner() -> GymSDQL:
         env = gym.make("sdql/CartPole-v0", params=learner.plant, task=learner.task, h=learner.h)
@@ -87,7 +143,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         same.learn(python_episodes)
         same_s = min(same_s, time.perf_counter() - began)
     compiled_rate = same.decisions_ / same_s
-    from sdql.reference_loop import pendulum_sdql
+    from sdql.bench.reference_loop import pendulum_sdql
 
     plain = pendulum_sdql(learner, python_episodes, seed=config["run"]["seed"])
     python_rate = python_decisions / python_s
@@ -96,10 +152,16 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "episodes": episodes,
         "episodes_per_s": episodes / train_s,
         "decisions_per_s": learner.decisions_ / train_s,
-        "train_rk4_steps_per_s": learner.rk4_steps_ / train_s,
+        "train_rk4_steps_per_s": train_rate,
+        "ceiling_rk4_steps_per_s": ceiling,
+        "train_to_ceiling": train_rate / ceiling,
         "rk4_only_steps_per_s": rk4_only,
-        "train_to_rk4_only": (learner.rk4_steps_ / train_s) / rk4_only,
+        "rk4_only_to_ceiling": rk4_only / ceiling,
+        "train_to_rk4_only": train_rate / rk4_only,
         "rk4_steps_per_decision": learner.rk4_steps_ / learner.decisions_,
+        "ns_per_decision": per_decision,
+        "breakdown_ns": parts,
+        "compile_time_s": compile_times(),
         "train_wall_time_s": train_s,
         "python_loop_episodes": python_episodes,
         "python_loop_decisions_per_s": python_rate,
@@ -147,8 +209,19 @@ def dynamics_overhead(quick: bool = False) -> dict[str, Any]:
     return out
 
 
+def _flat(result: dict[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    rows: list[tuple[str, Any]] = []
+    for key, value in result.items():
+        if isinstance(value, dict):
+            rows.extend(_flat(value, f"{prefix}{key}."))
+        elif value is not None:
+            rows.append((f"{prefix}{key}", value))
+    return rows
+
+
 def format_table(result: dict[str, Any]) -> str:
-    rows = [(k, v) for k, v in result.items() if v is not None and not isinstance(v, dict)]
+    """The figures as aligned ``name  value`` lines (nested ones as ``a.b``)."""
+    rows = _flat({k: v for k, v in result.items() if k != "dynamics_overhead"})
     width = max(len(k) for k, _ in rows)
     return "\n".join(
         f"{k:<{width}}  {v:,.3f}" if isinstance(v, float) else f"{k:<{width}}  {v}" for k, v in rows

@@ -1,0 +1,455 @@
+"""What every SDQL learner shares, whatever runs its episodes.
+
+:class:`SampledDataLearner` holds the hyper-parameters of Alg. 3.1 and their checks,
+the fitted attributes, the choice of T, greedy prediction, Monte Carlo evaluation,
+``learn`` (its chunks, callbacks and per-episode records) and persistence. A subclass
+says only how episodes run: :class:`~sdql.learn.sdql.SDQL` in the compiled loop,
+:class:`~sdql.learn.gym_loop.GymSDQL` through a Gymnasium environment's API.
+
+State layout: T is appended to the RL state (Eq. 3.3) as a separate Q slice per
+candidate sample time, ``q_table_[i_T, grid point, action]``. T never changes within
+an episode, so a slice per T is exactly a state dimension that no action can move,
+and it keeps the k-NN search from mixing policies of different sample times.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from sdql import _validate
+from sdql.learn import checkpoint
+from sdql.learn import rng as _rng
+from sdql.learn.evaluation import Evaluation
+from sdql.learn.qtable import QGrid
+from sdql.learn.records import Curves, Hyper, Learned, Lookup
+from sdql.learn.schedules import EpsilonSchedule
+from sdql.tasks.shaping import check_sample_times, form_code, shaping_code
+
+#: Called after each chunk of episodes; returning False stops ``learn``.
+Callback = Callable[[Any], bool | None]
+
+#: Children of ``SeedSequence(seed)``: the training and the evaluation streams.
+TRAIN_STREAM, EVAL_STREAM = 0, 1
+
+_CURVES = (
+    ("sample_time_index", np.int64),
+    ("average_reward", np.float64),
+    ("steps", np.int64),
+    ("outcome", np.int64),
+)
+
+
+def with_room(rows: np.ndarray, stop: int) -> np.ndarray:
+    """``rows`` extended with zeroed rows to ``stop``, its first rows unchanged.
+
+    The per-episode records are leading slices of a buffer that at least doubles when it
+    grows, so a run learned in many short calls (a checkpoint every few hundred
+    episodes) does not copy its whole history at every call.
+    """
+    buffer = rows.base
+    if (
+        isinstance(buffer, np.ndarray)
+        and buffer.shape[0] >= stop
+        and buffer.shape[1:] == rows.shape[1:]
+        and buffer.dtype == rows.dtype
+        and buffer.flags.c_contiguous
+        and rows.ctypes.data == buffer.ctypes.data
+    ):
+        buffer[rows.shape[0] : stop] = 0
+        return buffer[:stop]
+    grown = np.zeros((max(stop, 2 * rows.shape[0]), *rows.shape[1:]), dtype=rows.dtype)
+    grown[: rows.shape[0]] = rows
+    return grown[:stop]
+
+
+class SampledDataLearner:
+    """Alg. 3.1's hyper-parameters, learned state, choice of T, evaluation and persistence.
+
+    Parameters
+    ----------
+    grid : QGrid
+        Discretization of the observation and the k of the k-NN lookup.
+    sample_times : sequence of float
+        Candidate sample times T in s (> 0). One candidate is plain Q-learning.
+    shaping : str
+        f(T): ``none``, ``linear``, ``square``, ``cube``, ``exp`` or ``quadratic``.
+    shaping_form : str
+        ``multiplicative`` (r = r_c f(T), Eq. 3.27) or ``additive`` (r = r_c + f(T)).
+    alpha : float
+        Q-learning step size α in (0, 1].
+    gamma : float
+        Discount γ in [0, 1).
+    alpha_sample_time : float or None
+        Step size of the V_T update (Eq. 3.1); ``None`` uses ``alpha`` as Alg. 3.1 does.
+    epsilon : EpsilonSchedule or float
+        ε for actions.
+    epsilon_sample_time : EpsilonSchedule or float
+        ε for the choice of T at the start of each episode (0.7 in §3.4.1).
+    seed : int
+        Root seed; training and evaluation draw from independent child streams.
+    memory_budget : int
+        Largest Q table allowed, in bytes.
+    record_curves : bool
+        Keep one row of learning curves per episode (``curves_``, 32 bytes an episode).
+        ``False`` keeps memory flat over runs of millions of episodes; everything
+        learned, and the run's result, is the same either way.
+
+    Attributes
+    ----------
+    q_table_ : numpy.ndarray
+        ``(n_T, grid points, actions)``, one Q slice per candidate T.
+    v_sample_time_ : numpy.ndarray
+        V_T of Eq. 3.1 per candidate.
+    sample_time_visits_ : numpy.ndarray
+        Training episodes run at each candidate.
+    rng_state_ : numpy.ndarray
+        The xoshiro256** state of the training draws.
+    counters_ : numpy.ndarray
+        ``[decisions, plant steps]`` (RK4 steps, or environment steps).
+    curves_ : dict of numpy.ndarray
+        Per episode: ``sample_time_index``, ``average_reward``, ``steps``, ``outcome``.
+    """
+
+    #: Arrays a subclass adds to the checkpoint, restored by ``set_state_arrays``.
+    _extra_state: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(
+        self,
+        grid: QGrid,
+        sample_times: Sequence[float],
+        shaping: str,
+        shaping_form: str,
+        alpha: float,
+        gamma: float,
+        alpha_sample_time: float | None,
+        epsilon: EpsilonSchedule | float,
+        epsilon_sample_time: EpsilonSchedule | float,
+        seed: int,
+        memory_budget: int,
+        record_curves: bool,
+    ):
+        self.grid = grid
+        self.sample_times = tuple(float(t) for t in sample_times)
+        self.shaping = shaping
+        self.shaping_form = shaping_form
+        self.alpha = alpha
+        self.gamma = gamma
+        self.alpha_sample_time = alpha_sample_time
+        self.epsilon = EpsilonSchedule.parse(epsilon, "learning.epsilon")
+        self.epsilon_sample_time = EpsilonSchedule.parse(epsilon_sample_time, "sdql.epsilon")
+        self.seed = seed
+        self.memory_budget = memory_budget
+        self.record_curves = record_curves
+
+    # ------------------------------------------------------------ subclass hooks
+    @property
+    def n_actions(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
+        """Train episodes ``start`` to ``stop`` (see ``train_episodes``) into ``curves``."""
+        raise NotImplementedError
+
+    def _rollouts(
+        self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int, backend: Any
+    ) -> Evaluation:
+        """Greedy rollouts of Q slice ``i_t`` with the plant sampled at ``run_t``."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ setup
+    def _validate_common(self) -> None:
+        """The checks every learner applies, compiled loop or Gymnasium loop alike."""
+        if not self.sample_times:
+            raise ValueError("sdql.sample_times must list at least one sample time, got []")
+        for i, t in enumerate(self.sample_times):
+            _validate.positive(f"sdql.sample_times[{i}]", t)
+        check_sample_times(self.shaping, self.sample_times)  # f(T) must not overflow
+        form_code(self.shaping_form)
+        _validate.in_range("learning.alpha", self.alpha, 0.0, 1.0, low_open=True)
+        _validate.in_range("learning.gamma", self.gamma, 0.0, 1.0, high_open=True)
+        if self.alpha_sample_time is not None:
+            _validate.in_range("sdql.alpha", self.alpha_sample_time, 0.0, 1.0, low_open=True)
+        names = self.obs_names
+        if self.grid.ndim != len(names):
+            raise ValueError(
+                f"learning.grid must have {len(names)} dimensions "
+                f"({', '.join(names)}), got {self.grid.ndim}"
+            )
+        self.grid.check_budget(len(self.sample_times), self.n_actions, self.memory_budget)
+        if not isinstance(self.record_curves, bool):
+            raise ValueError(
+                f"learning.record_curves must be true or false, got {self.record_curves!r}"
+            )
+
+    def reset_learning(self) -> None:
+        """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
+        n_t = len(self.sample_times)
+        self.q_table_ = np.zeros((n_t, self.grid.n_cells, self.n_actions))
+        self.v_sample_time_ = np.zeros(n_t)
+        self.sample_time_visits_ = np.zeros(n_t, dtype=np.int64)
+        self.rng_state_ = _rng.new_state(self._stream(TRAIN_STREAM))
+        self.counters_ = np.zeros(2, dtype=np.int64)
+        self.curves_ = {name: np.zeros(0, dtype=dtype) for name, dtype in _CURVES}
+        self.wall_time_s_ = 0.0
+        self.compile_time_s_ = 0.0
+        self._episodes_done = 0
+
+    def _stream(self, child: int) -> np.random.SeedSequence:
+        """Child ``child`` of ``SeedSequence(seed)``: each consumer draws from its own."""
+        return np.random.SeedSequence(self.seed).spawn(child + 1)[child]
+
+    # ---------------------------------------------------------------- records
+    def hyper(self) -> Hyper:
+        """The hyper-parameters as the compiled loop reads them."""
+        return Hyper(
+            np.asarray(self.sample_times, dtype=np.float64),
+            float(self.alpha),
+            float(self.gamma),
+            float(self.alpha if self.alpha_sample_time is None else self.alpha_sample_time),
+            self.epsilon.as_array(),
+            self.epsilon_sample_time.as_array(),
+            shaping_code(self.shaping),
+            form_code(self.shaping_form),
+            self._learns_policy(),
+        )
+
+    def _learns_policy(self) -> bool:
+        return True
+
+    def lookup(self) -> Lookup:
+        return Lookup(*self.grid.arrays(), self.grid.k)
+
+    def learned(self) -> Learned:
+        return Learned(
+            self.q_table_,
+            self.v_sample_time_,
+            self.sample_time_visits_,
+            self.rng_state_,
+            self.counters_,
+        )
+
+    # --------------------------------------------------------------- learning
+    @property
+    def episodes_(self) -> int:
+        """Episodes learned so far (also inside a ``learn`` callback)."""
+        return self._episodes_done
+
+    @property
+    def decisions_(self) -> int:
+        return int(self.counters_[0])
+
+    def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> Any:
+        """Run ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
+
+        The result does not depend on ``chunk``: the loop keeps all its state in arrays.
+        """
+        _validate.positive_int("learning.episodes", episodes, minimum=0)
+        _validate.positive_int("chunk", chunk)
+        start = self.episodes_
+        stop = start + episodes
+        if self.record_curves:
+            for name in self.curves_:
+                self.curves_[name] = with_room(self.curves_[name], stop)
+            self._grow_records(start, stop)
+            rows = self.curves_
+        else:
+            # The loop writes episode e's row at e mod the length: a chunk-sized ring
+            # that is thrown away.
+            ring = max(1, min(chunk, episodes))
+            rows = {name: np.zeros(ring, dtype=dtype) for name, dtype in _CURVES}
+        curves = Curves(**rows)
+        # An empty range compiles the loop (on a process's first call) and changes
+        # nothing, so wall_time_s_ measures learning and compile_time_s_ the compiler.
+        began = time.perf_counter()
+        self._run_episodes(start, start, curves, -1)
+        self.compile_time_s_ += time.perf_counter() - began
+        try:
+            while self.episodes_ < stop:
+                upto = min(self.episodes_ + chunk, stop)
+                began = time.perf_counter()
+                try:
+                    self._run_episodes(self.episodes_, upto, curves, -1)
+                    self._episodes_done = upto
+                finally:
+                    self.wall_time_s_ += time.perf_counter() - began
+                if callback is not None and callback(self) is False:
+                    break
+        finally:
+            # The records list exactly the episodes run, also after a callback stopped
+            # early or an environment raised.
+            if self.record_curves:
+                for name in self.curves_:
+                    self.curves_[name] = self.curves_[name][: self.episodes_]
+                self._trim_records(self.episodes_)
+        return self
+
+    def _grow_records(self, start: int, stop: int) -> None:
+        """Room for more per-episode records beyond the curves (dynamics history)."""
+
+    def _trim_records(self, done: int) -> None:
+        """Cut the per-episode records beyond the curves to ``done`` episodes."""
+
+    # ------------------------------------------------------------ choosing T
+    @property
+    def best_sample_time_(self) -> float:
+        """argmax V_T (the lowest T among equal values)."""
+        return self.sample_times[int(np.argmax(self.v_sample_time_))]
+
+    def sample_time_index(self, sample_time: float | None) -> int:
+        """Index of a candidate T (the best one when ``None``)."""
+        if sample_time is None:
+            return self.sample_times.index(self.best_sample_time_)
+        matches = np.flatnonzero(np.isclose(self.sample_times, sample_time, rtol=0, atol=1e-12))
+        if matches.size == 0:
+            listed = ", ".join(f"{t:g}" for t in self.sample_times)
+            raise ValueError(
+                f"sample_time must be one of the candidates {listed}, got {sample_time!r}"
+            )
+        return int(matches[0])
+
+    # ------------------------------------------------------------- evaluating
+    def evaluate(
+        self,
+        episodes: int = 100,
+        sample_time: float | None = None,
+        policy_sample_time: float | None = None,
+        seed: int | None = None,
+        keep: int = 10,
+        backend: Any = None,
+    ) -> Evaluation:
+        """Monte Carlo greedy (ε = 0, no learning) rollouts from sampled initial states.
+
+        Parameters
+        ----------
+        episodes : int
+            Rollouts.
+        sample_time : float or None
+            T at which the plant is sampled; the learned best T by default. Any T > 0
+            works on a built-in plant, e.g. to run a policy learned at 0.05 s at 0.08 s
+            (§3.4.2).
+        policy_sample_time : float or None
+            Which learned Q slice acts; by default the one of ``sample_time`` if it is a
+            candidate, else the best T's (``Evaluation.policy_sample_time`` says which).
+        seed : int or None
+            Seed of the rollouts; by default a stream independent of training.
+        keep : int
+            Number of rollouts whose trajectories are kept.
+        backend : sdql.distribute.Backend or None
+            Shares blocks of rollouts out, e.g. ``sdql.distribute.PoolBackend()``, where
+            the learner supports it; the result is the same either way.
+        """
+        _validate.positive_int("episodes", episodes)
+        _validate.positive_int("keep", keep, minimum=0)
+        run_t = (
+            self.best_sample_time_
+            if sample_time is None
+            else _validate.positive("sample_time", sample_time)
+        )
+        if policy_sample_time is None:
+            candidates = np.isclose(self.sample_times, run_t, rtol=0, atol=1e-12)
+            i_t = (
+                int(np.flatnonzero(candidates)[0])
+                if candidates.any()
+                else self.sample_time_index(None)
+            )
+        else:
+            i_t = self.sample_time_index(policy_sample_time)
+        stream = self._stream(EVAL_STREAM) if seed is None else np.random.SeedSequence(seed)
+        evaluation = self._rollouts(i_t, run_t, episodes, stream, keep, backend)
+        evaluation.policy_sample_time = self.sample_times[i_t]
+        return evaluation
+
+    def predict(self, observation: Any, sample_time: float | None = None) -> int:
+        """Greedy action (lowest among ties) for one observation under the Q slice of
+        ``sample_time`` (the best T by default)."""
+        q_slice = self.q_table_[self.sample_time_index(sample_time)]
+        idx = self.grid.lookup(np.asarray(observation, dtype=np.float64))
+        return int(np.argmax(q_slice[idx].mean(axis=0)))
+
+    # ---------------------------------------------------------- persistence
+    def get_params(self) -> dict[str, Any]:
+        """Hyper-parameters, JSON-ready, enough to rebuild an identical learner."""
+        return {
+            "grid": {
+                "low": list(self.grid.low),
+                "high": list(self.grid.high),
+                "bins": list(self.grid.bins),
+                "k": self.grid.k,
+                "widths": None if self.grid.widths is None else list(self.grid.widths),
+            },
+            "sample_times": list(self.sample_times),
+            "shaping": self.shaping,
+            "shaping_form": self.shaping_form,
+            "alpha": self.alpha,
+            "gamma": self.gamma,
+            "alpha_sample_time": self.alpha_sample_time,
+            "epsilon": self.epsilon.to_config(),
+            "epsilon_sample_time": self.epsilon_sample_time.to_config(),
+            "seed": self.seed,
+            "memory_budget": self.memory_budget,
+            "record_curves": self.record_curves,
+        }
+
+    @staticmethod
+    def _grid_from_params(grid: dict[str, Any]) -> QGrid:
+        return QGrid(
+            tuple(grid["low"]),
+            tuple(grid["high"]),
+            tuple(grid["bins"]),
+            grid["k"],
+            None if grid["widths"] is None else tuple(grid["widths"]),
+        )
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Everything learned, as arrays (what a checkpoint holds)."""
+        arrays = {
+            "q_table": self.q_table_,
+            "v_sample_time": self.v_sample_time_,
+            "sample_time_visits": self.sample_time_visits_,
+            "rng_state": self.rng_state_,
+            "counters": self.counters_,
+            "wall_time_s": np.array(self.wall_time_s_),
+            "episodes": np.array(self._episodes_done),
+        }
+        arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
+        return arrays
+
+    def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`state_arrays` returned; shapes must match."""
+        expected = self.q_table_.shape
+        if arrays["q_table"].shape != expected:
+            raise ValueError(
+                f"checkpoint Q table has shape {arrays['q_table'].shape}, the config gives {expected}"
+            )
+        self.q_table_ = np.array(arrays["q_table"], dtype=np.float64)
+        self.v_sample_time_ = np.array(arrays["v_sample_time"], dtype=np.float64)
+        self.sample_time_visits_ = np.array(arrays["sample_time_visits"], dtype=np.int64)
+        self.rng_state_ = np.array(arrays["rng_state"], dtype=np.uint64)
+        self.counters_ = np.array(arrays["counters"], dtype=np.int64)
+        self.wall_time_s_ = float(arrays["wall_time_s"])
+        self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
+        # Checkpoints before record_curves counted episodes by their curves.
+        self._episodes_done = int(arrays.get("episodes", self.curves_["steps"].shape[0]))
+
+    def save(self, path: str | Path) -> None:
+        """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""
+        checkpoint.write(path, self)
+
+    @classmethod
+    def load(cls, path: str | Path, **context: Any) -> Any:
+        """Rebuild a learner saved by :meth:`save` (of this class or a subclass)."""
+        learner = checkpoint.load(path, **context)
+        if not isinstance(learner, cls):
+            raise ValueError(
+                f"checkpoint {path} holds a {type(learner).__name__}, not a {cls.__name__}"
+            )
+        return learner

@@ -1,0 +1,133 @@
+"""The records the compiled loop reads and writes, in place of long argument lists.
+
+Each is a :class:`typing.NamedTuple` of arrays and scalars, which numba passes as one
+typed value and caches like any other argument type. Arrays in a record are shared
+with the learner that built it, so what the loop writes lands in the learner's state.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Problem(NamedTuple):
+    """The plant and the task as the loop sees them."""
+
+    params: np.ndarray  # the plant's parameters (its ``as_array``)
+    task: np.ndarray  # the task's parameters (its ``as_array``)
+    n_states: int
+    n_inputs: int
+    n_ctrl: int
+    n_obs: int
+    n_uniforms: int
+    h: float  # largest RK4 step, s
+    max_time: float  # episode time limit, s
+    rounded_hold: bool  # round(T/h) whole steps of h instead of the exact hold
+
+
+class Lookup(NamedTuple):
+    """A :class:`~sdql.learn.qtable.QGrid` as arrays for the k-NN search."""
+
+    low: np.ndarray
+    spacing: np.ndarray
+    sigma: np.ndarray  # spacing / width: grid cells to scaled distance
+    bins: np.ndarray
+    strides: np.ndarray
+    k: int
+
+
+class Hyper(NamedTuple):
+    """The candidate sample times, step sizes, discount, ε schedules and shaping of Alg. 3.1."""
+
+    sample_times: np.ndarray  # candidate T in s
+    alpha: float  # Q-learning step size
+    gamma: float  # discount
+    alpha_t: float  # step size of the V_T update (Eq. 3.1)
+    epsilon: np.ndarray  # actions: [kind, start, end, span] (see schedules)
+    epsilon_t: np.ndarray  # the sample time, same layout
+    shaping: int  # f(T), an index of tasks.shaping.SHAPINGS
+    form: int  # multiplicative (0) or additive (1)
+    learn_q: bool  # False freezes Q and V_T (dynamics learning under a fixed policy)
+
+
+class Learned(NamedTuple):
+    """Everything Alg. 3.1 learns, and the generator that continues it."""
+
+    q: np.ndarray  # (n_T, grid points, actions)
+    v_t: np.ndarray  # V_T per candidate
+    visits: np.ndarray  # episodes per candidate
+    rng: np.ndarray  # xoshiro256** state
+    counters: np.ndarray  # [decisions, RK4 steps]
+
+
+class Curves(NamedTuple):
+    """One row per episode (a ring of rows when the learner keeps no curves)."""
+
+    sample_time_index: np.ndarray
+    average_reward: np.ndarray
+    steps: np.ndarray
+    outcome: np.ndarray
+
+
+class Dynamics(NamedTuple):
+    """The FODL/SODL channels (see :mod:`sdql.learn.dynamics_kernels`)."""
+
+    spec: np.ndarray  # (channels, 5): order, state, rate, command index, rate source
+    candidates: np.ndarray  # (channels, candidates, 2): (τ, 0) or (ω_n, ζ)
+    n_candidates: np.ndarray
+    values: np.ndarray  # V^π
+    local: np.ndarray  # this episode's local V
+    visits: np.ndarray  # this episode's visits
+    transitions: np.ndarray  # recorded transitions (least squares)
+    n_transitions: np.ndarray
+    rng: np.ndarray  # the dynamics' own generator
+    epsilon: np.ndarray  # candidate choice: [kind, start, end, span]
+    alpha: float
+    noise: float  # σ of the measurement noise
+    history: np.ndarray  # V^π after each episode, while it has room
+
+
+class Episode(NamedTuple):
+    """What one episode runs with (built per episode inside the loop)."""
+
+    sample_time: float
+    factor: float  # f(T)
+    form: int
+    alpha: float
+    gamma: float
+    epsilon: float
+    learn: bool
+    dyn_epsilon: float
+    learn_dyn: bool
+
+
+class Rollouts(NamedTuple):
+    """Outcomes of greedy rollouts, and the kept trajectories."""
+
+    outcomes: np.ndarray
+    steps: np.ndarray
+    returns: np.ndarray  # total shaped reward
+    traj_states: np.ndarray  # (kept, samples + 1, states)
+    traj_actions: np.ndarray  # (kept, samples)
+    traj_len: np.ndarray
+
+
+def no_dynamics() -> Dynamics:
+    """Zero channels: the loop then skips every dynamics step."""
+    return Dynamics(
+        np.zeros((0, 5), dtype=np.int64),
+        np.zeros((0, 1, 2)),
+        np.zeros(0, dtype=np.int64),
+        np.zeros((0, 1)),
+        np.zeros((0, 1)),
+        np.zeros((0, 1), dtype=np.int64),
+        np.zeros((0, 0, 8)),
+        np.zeros(0, dtype=np.int64),
+        np.ones(4, dtype=np.uint64),
+        np.zeros(4),
+        0.0,
+        0.0,
+        np.zeros((0, 0, 1)),
+    )

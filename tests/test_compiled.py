@@ -1,0 +1,226 @@
+"""Compiled specialisations cached on disk (``sdql.compiled``).
+
+Covers: a second process loads each (plant, task) loop from numba's cache and both
+plants give their own right results; the cache key follows edits to compiled code in
+other files (a user plant's module here), so stale code cannot load; every function
+that keeps numba's own ``cache=True`` reaches no compiled code outside its module; and
+the template machinery's errors.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import pkgutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from numba.core.registry import CPUDispatcher
+
+import sdql
+from sdql import compiled
+
+# One process: train a few episodes of each named plant and report the cache counters
+# and a checksum of what was learned.
+CHILD = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np
+    from sdql import compiled
+    from sdql.learn import SDQL, QGrid, kernels
+    from sdql.systems import CartPoleParams, PlanarRobotParams
+    from sdql.tasks import BalanceTask, PlanarGoalTask
+
+    cases = {
+        "cartpole": lambda: SDQL(
+            CartPoleParams(), BalanceTask(),
+            QGrid((-10.0, -0.21, -0.5), (10.0, 0.21, 0.5), (3, 7, 7)),
+            sample_times=(0.02, 0.05), seed=1,
+        ),
+        "planar": lambda: SDQL(
+            PlanarRobotParams(tau=0.01), PlanarGoalTask(step=5.0),
+            QGrid((-10.0, -10.0), (10.0, 10.0), (5, 5)), sample_times=(0.05,), seed=1,
+        ),
+    }
+    out = {}
+    for name in sys.argv[1:]:
+        learner = cases[name]().learn(40)
+        fns = kernels.loop_for(learner.plant, learner.task).values()
+        out[name] = {
+            **compiled.cache_stats(fns),
+            "q": float(np.abs(learner.q_table_).sum()),
+            "decisions": learner.decisions_,
+        }
+    print(json.dumps(out))
+    """
+)
+
+
+def run_child(cache: Path, *names: str, path: Path | None = None) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    if path is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(path), env.get("PYTHONPATH", "")])
+    code = CHILD if path is None else USER_CHILD
+    done = subprocess.run(
+        [sys.executable, "-c", code, *names], env=env, capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_a_second_process_loads_each_plant_from_the_cache(tmp_path):
+    cache = tmp_path / "cache"
+    first = run_child(cache, "cartpole")
+    assert first["cartpole"]["hits"] == 0 and first["cartpole"]["misses"] >= 1
+    second = run_child(cache, "cartpole", "planar")
+    # The cart-pole comes from the cache; the planar robot, new here, is compiled.
+    assert second["cartpole"]["hits"] >= 1 and second["cartpole"]["misses"] == 0
+    assert second["planar"]["hits"] == 0 and second["planar"]["misses"] >= 1
+    # The cached code is the cart-pole's, not the planar robot's: the same result.
+    assert second["cartpole"]["q"] == first["cartpole"]["q"]
+    assert second["cartpole"]["decisions"] == first["cartpole"]["decisions"]
+    assert second["planar"]["q"] != second["cartpole"]["q"]
+    third = run_child(cache, "planar")
+    assert third["planar"]["hits"] >= 1 and third["planar"]["misses"] == 0
+    assert third["planar"]["q"] == second["planar"]["q"]
+
+
+# A plant of the user's own, in a module outside sdql: ẋ = GAIN (u − x) on two axes,
+# under the planar robot's goal task.
+USER_PLANT = textwrap.dedent(
+    """
+    from dataclasses import dataclass
+    from typing import ClassVar
+    import numpy as np
+    from numba import njit
+
+    GAIN = {gain}
+
+    @njit
+    def derivative(state, u, params, out):
+        out[0] = GAIN * (u[0] - state[0])
+        out[1] = GAIN * (u[1] - state[1])
+
+    @dataclass(frozen=True)
+    class Follower:
+        state_names: ClassVar[tuple] = ("x", "y")
+        input_names: ClassVar[tuple] = ("x_command", "y_command")
+
+        @property
+        def derivative(self):
+            return derivative
+
+        def as_array(self):
+            return np.zeros(1)
+    """
+)
+USER_CHILD = textwrap.dedent(
+    """
+    import json
+    import numpy as np
+    from myplant import Follower
+    from sdql import compiled
+    from sdql.learn import SDQL, QGrid, kernels
+    from sdql.tasks import PlanarGoalTask
+
+    learner = SDQL(
+        Follower(), PlanarGoalTask(step=5.0), QGrid((-10.0, -10.0), (10.0, 10.0), (5, 5)),
+        sample_times=(0.05,), seed=1,
+    ).learn(30)
+    fns = kernels.loop_for(learner.plant, learner.task).values()
+    print(json.dumps({**compiled.cache_stats(fns), "q": float(np.abs(learner.q_table_).sum())}))
+    """
+)
+
+
+def test_an_edit_to_a_compiled_callee_in_another_file_misses_the_cache(tmp_path):
+    cache, code = tmp_path / "cache", tmp_path / "code"
+    code.mkdir()
+    module = code / "myplant.py"
+    module.write_text(USER_PLANT.format(gain=100.0), "utf-8")
+    fast = run_child(cache, path=code)
+    assert fast["misses"] >= 1
+    again = run_child(cache, path=code)
+    assert again["hits"] >= 1 and again["misses"] == 0 and again["q"] == fast["q"]
+    # The loop's own file is untouched; only the plant's module changes.
+    module.write_text(USER_PLANT.format(gain=1.0), "utf-8")
+    slow = run_child(cache, path=code)
+    assert slow["hits"] == 0 and slow["misses"] >= 1
+    assert slow["q"] != fast["q"]  # the new derivative ran, not the cached one
+
+
+def test_the_key_covers_every_file_the_loop_reaches():
+    from sdql.learn import kernels
+    from sdql.systems import CartPoleParams
+    from sdql.tasks import BalanceTask
+    from sdql.tasks.base import problem_bindings
+
+    _, bindings = problem_bindings(CartPoleParams(), BalanceTask())
+    files = {
+        p.name for p in compiled.reachable_sources([kernels.train_episodes, *bindings.values()])
+    }
+    # The loop, the integrator, the lookup, the generator, the choice, the dynamics
+    # kernels and their closed forms, the plant and the task with its helpers.
+    assert {
+        "kernels.py",
+        "integrate.py",
+        "qtable.py",
+        "rng.py",
+        "choice.py",
+        "dynamics_kernels.py",
+        "response.py",
+        "cartpole.py",
+        "balance.py",
+        "base.py",
+        "shaping.py",
+    } <= files
+
+
+def _cached_dispatchers():
+    for info in pkgutil.walk_packages(sdql.__path__, "sdql."):
+        if info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if (
+                isinstance(obj, CPUDispatcher)
+                and obj.__module__ == module.__name__
+                and type(obj._cache).__name__ != "NullCache"
+            ):
+                yield f"{module.__name__}.{name}", obj
+
+
+def test_functions_cached_by_numba_itself_reach_no_other_module():
+    # numba checks only the stamp of a cached function's own file: one that calls
+    # compiled code in another file would load stale code after that file changed.
+    offenders = {}
+    for name, fn in _cached_dispatchers():
+        own = Path(fn.py_func.__code__.co_filename).resolve()
+        others = [p.name for p in compiled.reachable_sources([fn]) if p != own]
+        if others:
+            offenders[name] = others
+    assert offenders == {}
+    assert len(dict(_cached_dispatchers())) > 10  # the check looked at something
+
+
+def test_specialise_refuses_a_missing_binding_and_a_plain_function():
+    from sdql.learn import kernels
+
+    with pytest.raises(
+        ValueError,
+        match="run_episode calls task_command, task_evaluate, task_observe, task_reset, which",
+    ):
+        compiled.specialise([kernels.run_episode], {"derivative": object()}, "x")
+    with pytest.raises(TypeError, match=r"not marked with sdql\.compiled\.template"):
+        compiled.specialise([len], {}, "x")  # type: ignore[list-item]
+
+
+def test_a_template_called_unspecialised_says_how_to_call_it():
+    from sdql import integrate
+
+    with pytest.raises(RuntimeError, match=r"bound per plant and task by sdql\.compiled"):
+        integrate.derivative(None, None, None, None)
