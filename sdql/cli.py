@@ -153,6 +153,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--no-figures", action="store_true", help="skip each run's figures")
 
+    rng = sub.add_parser(
+        "range",
+        help="the ground truth for T: fixed-T Q-learning at each candidate, over seeds",
+    )
+    _add_config_arguments(rng, "override a config value in every run")
+    rng.add_argument(
+        "--sample-times",
+        metavar="T1,T2,...",
+        help="candidate sample times in s (default: the config's own)",
+    )
+    rng.add_argument("--seeds", type=int, default=3, help="seeds per candidate (default 3)")
+    rng.add_argument(
+        "--episodes", type=int, help="training episodes per run (default learning.episodes)"
+    )
+    rng.add_argument(
+        "--target",
+        type=float,
+        default=0.95,
+        help="greedy success that makes a T workable (default 0.95)",
+    )
+    _add_backend_arguments(rng)
+    rng.add_argument("--out", type=Path, help="study folder (default runs/range-NAME)")
+    rng.add_argument("--json", action="store_true", help="print the result as JSON")
+
     bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
     bench.add_argument("--quick", action="store_true", help="fewer episodes")
     bench.add_argument("--json", action="store_true", help="print JSON")
@@ -174,13 +198,27 @@ def _cmd_train(args: argparse.Namespace) -> int:
     config = cfg.load(args.config, overrides)
     out = args.out or runner.default_out(config)
     summary = runner.train(config, out, resume=args.resume, evaluate=not args.no_eval)
+    selection = summary["selection"]
+    if selection["rule"] == "workable":
+        workable = selection["largest_workable"]
+        rule = (
+            f"largest workable T = {workable:g} s"
+            if workable is not None
+            else f"no workable T (reporting {summary['best_sample_time']:g} s)"
+        )
+        if not selection["finished"]:
+            rule += ", search unfinished"
+    else:
+        rule = f"best T (argmax V_T) = {summary['best_sample_time']:g} s"
     line = (
-        f"{config['name']}: {summary['episodes']} episodes, best T = "
-        f"{summary['best_sample_time']:g} s, {summary['wall_time_s']:.1f} s"
+        f"{config['name']}: {summary['episodes']} episodes in {summary['wall_time_s']:.1f} s "
+        f"of training, {rule}"
     )
     if "evaluation" in summary:
         best = summary["evaluation"]["best"]
-        line += f", success {100 * best['success_rate']:.1f}% at T = {best['sample_time']:g} s"
+        line += (
+            f", greedy success {100 * best['success_rate']:.1f}% at T = {best['sample_time']:g} s"
+        )
     print(line)
     print(f"run folder: {out}")
     return 0
@@ -399,6 +437,41 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_range(args: argparse.Namespace) -> int:
+    from sdql.experiments import range_study as rs
+
+    times = None if args.sample_times is None else rs.parse_sample_times(args.sample_times)
+    out = args.out or Path("runs") / f"range-{Path(args.config).stem}"
+    bar = _RunBar()
+    try:
+        study = rs.range_study(
+            args.config,
+            times,
+            seeds=args.seeds,
+            episodes=args.episodes,
+            target=args.target,
+            overrides=list(args.overrides),
+            out=out,
+            address=args.address,
+            workers=args.workers,
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    if args.json:
+        keys = ("sample_times", "success", "largest_workable", "target")
+        print(json.dumps({k: study.to_dict()[k] for k in keys}, indent=2))
+        return 0
+    print(study.table())
+    workable = study.largest_workable
+    print(
+        f"largest workable T = {'none' if workable is None else f'{workable:g} s'} "
+        f"(median success over {study.seeds} seeds >= {study.target:g})"
+    )
+    print(f"study folder: {out} ({rs.RANGE_CSV}, {rs.RANGE_PNG})")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sdql import bench
 
@@ -424,6 +497,7 @@ _COMMANDS: dict[str, Any] = {
     "allocate": _cmd_allocate,
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
+    "range": _cmd_range,
 }
 
 

@@ -158,7 +158,10 @@ def trained_run(tmp_path_factory) -> tuple[Path, str]:
 def test_train_writes_the_run_folder(trained_run):
     out, stdout = trained_run
     assert {p.name for p in out.iterdir()} == RUN_FILES  # and no temporary file
-    assert stdout.splitlines()[0].startswith(f"{COARSE}: 300 episodes, best T = 0.05 s")
+    first = stdout.splitlines()[0]
+    assert first.startswith(f"{COARSE}: 300 episodes in ")
+    # Every figure says what it is: the training time, the rule's T, the success.
+    assert " s of training, best T (argmax V_T) = 0.05 s, greedy success " in first
     assert stdout.splitlines()[1] == f"run folder: {out}"
     # config.toml is the resolved config: it resolves to itself.
     written = cfg.resolve(tomllib.loads((out / "config.toml").read_text("utf-8")))

@@ -26,7 +26,7 @@ from numba import njit
 from sdql import compiled
 from sdql.integrate import advance_inplace
 from sdql.learn import rng as _rng
-from sdql.learn.choice import epsilon_greedy
+from sdql.learn.choice import epsilon_greedy, largest
 from sdql.learn.kernels import td_update
 from sdql.learn.qtable import estimate, neighbours
 from sdql.tasks.base import problem_bindings
@@ -156,7 +156,7 @@ def _update_part(q_slice, k, n):
             idx_next[j] = (i * 104729 + j) % q_slice.shape[0]
         estimate(q_slice, idx_next, k, n_actions, q_next)
         a = i % n_actions
-        target = 1.0 + 0.9 * np.max(q_next)
+        target = 1.0 + 0.9 * largest(q_next)
         td_update(q_slice, idx, k, a, 1e-9 * (target - q_slice[idx[0], a]))
 
 

@@ -21,6 +21,7 @@ from sdql.learn.dynamics import DynamicsLearning
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
+from sdql.learn.selection import SELECTIONS, Workable
 from sdql.systems import (
     CartPoleParams,
     HeadingRobotParams,
@@ -85,7 +86,24 @@ _SDQL_DEFAULTS: dict[str, Any] = {
     "shaping_form": "multiplicative",
     "epsilon": 0.7,
     "alpha": None,
+    # Which T is reported: "value" (Alg. 3.1, argmax V_T) or "workable" (the largest
+    # candidate whose greedy success reaches success_target; see sdql.learn.selection).
+    # Under "workable", learning.episodes is what each candidate may train.
+    "selection": "value",
+    "success_target": 0.95,
+    "check_every": 250,
+    "check_episodes": 100,
+    "confirm_episodes": 500,
 }
+#: ``[system]`` of ``kind = "gymnasium"``: any registered Gymnasium environment.
+_GYMNASIUM_SYSTEM: dict[str, Any] = {
+    "kind": "gymnasium",
+    "id": None,
+    "kwargs": {},
+    "inner_dt": None,
+}
+#: ``[task]`` of a Gymnasium system: what counts as a success (see GymSDQL).
+_GYMNASIUM_TASK: dict[str, Any] = {"success": "auto"}
 _RUN_DEFAULTS: dict[str, Any] = {"seed": 0, "checkpoint_every": 500}
 #: Most candidate sample times a config may list (each is a whole Q-table slice).
 MAX_SAMPLE_TIMES = 100_000
@@ -109,6 +127,68 @@ def _fields(cls: type) -> dict[str, Any]:
 
 def _to_python(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
+
+
+def _plant_sections(system_raw: dict[str, Any], task_raw: Any) -> tuple[dict, dict]:
+    """``[system]`` and ``[task]`` of a built-in plant, with every default filled in."""
+    system_raw = dict(system_raw)
+    kind = system_raw.pop("kind", None)
+    if not isinstance(kind, str) or kind not in SYSTEMS:
+        kinds = ", ".join([*SYSTEMS, "gymnasium"])
+        raise ConfigError(f"system.kind must be one of {kinds}, got {kind!r}")
+    plant_cls, task_cls = SYSTEMS[kind]
+    plant_fields = _fields(plant_cls)
+    # Keys are checked against this kind's plant, so the message lists only its keys.
+    _check_keys("system", system_raw, {"kind", *plant_fields})
+    system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
+
+    task_fields = {k: v for k, v in _fields(task_cls).items() if k not in _DERIVED_TASK_FIELDS}
+    task_raw = _check_keys("task", task_raw, task_fields)
+    for key, value in task_raw.items():
+        default = task_fields[key]
+        if isinstance(default, tuple) and not isinstance(value, list):
+            raise ConfigError(f"task.{key} must be a list like {list(default)}, got {value!r}")
+    task = {**{k: _to_python(v) for k, v in task_fields.items()}, **task_raw}
+    return system, task
+
+
+def _gymnasium_sections(system_raw: dict[str, Any], task_raw: Any) -> tuple[dict, dict]:
+    """``[system]`` (id, kwargs, inner_dt) and ``[task]`` (success) of a Gymnasium env."""
+    from sdql.learn.gym_loop import SUCCESS_RULES
+
+    system = {**_GYMNASIUM_SYSTEM, **_check_keys("system", system_raw, _GYMNASIUM_SYSTEM)}
+    if not isinstance(system["id"], str) or not system["id"]:
+        raise ConfigError(
+            f'system.id must name a registered Gymnasium environment, e.g. "CartPole-v1", '
+            f"got {system['id']!r}"
+        )
+    if not isinstance(system["kwargs"], dict):
+        raise ConfigError(
+            f"system.kwargs must be a table of gymnasium.make arguments, got {system['kwargs']!r}"
+        )
+    if system["inner_dt"] is not None:
+        _validate.positive("system.inner_dt", system["inner_dt"])
+    task = {**_GYMNASIUM_TASK, **_check_keys("task", task_raw, _GYMNASIUM_TASK)}
+    _validate.one_of("task.success", task["success"], SUCCESS_RULES)
+    return system, task
+
+
+def is_gymnasium(config: dict[str, Any]) -> bool:
+    """Whether a resolved config runs a Gymnasium environment (``GymSDQL``)."""
+    return bool(config["system"]["kind"] == "gymnasium")
+
+
+def make_env(config: dict[str, Any]) -> Any:
+    """The Gymnasium environment of a resolved ``kind = "gymnasium"`` config."""
+    import gymnasium as gym
+
+    system = config["system"]
+    try:
+        return gym.make(system["id"], **system["kwargs"])
+    except gym.error.Error as error:
+        raise ConfigError(f"system.id {system['id']!r}: {error}") from None
+    except TypeError as error:
+        raise ConfigError(f"system.kwargs do not fit {system['id']}: {error}") from None
 
 
 def expand_sample_times(value: Any) -> list[float]:
@@ -175,23 +255,10 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     system_raw = raw.get("system", {})
     if not isinstance(system_raw, dict):
         raise ConfigError(f"[system] must be a table, got {system_raw!r}")
-    system_raw = dict(system_raw)
-    kind = system_raw.pop("kind", None)
-    if not isinstance(kind, str) or kind not in SYSTEMS:
-        raise ConfigError(f"system.kind must be one of {', '.join(SYSTEMS)}, got {kind!r}")
-    plant_cls, task_cls = SYSTEMS[kind]
-    plant_fields = _fields(plant_cls)
-    # Keys are checked against this kind's plant, so the message lists only its keys.
-    _check_keys("system", system_raw, {"kind", *plant_fields})
-    system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
-
-    task_fields = {k: v for k, v in _fields(task_cls).items() if k not in _DERIVED_TASK_FIELDS}
-    task_raw = _check_keys("task", raw.get("task", {}), task_fields)
-    for key, value in task_raw.items():
-        default = task_fields[key]
-        if isinstance(default, tuple) and not isinstance(value, list):
-            raise ConfigError(f"task.{key} must be a list like {list(default)}, got {value!r}")
-    task = {**{k: _to_python(v) for k, v in task_fields.items()}, **task_raw}
+    if system_raw.get("kind") == "gymnasium":
+        system, task = _gymnasium_sections(system_raw, raw.get("task", {}))
+    else:
+        system, task = _plant_sections(system_raw, raw.get("task", {}))
 
     learning = {
         **_LEARNING_DEFAULTS,
@@ -209,6 +276,8 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     _validate.positive_int("learning.memory_budget_mb", learning["memory_budget_mb"])
     _validate.one_of("sdql.shaping", sdql["shaping"], SHAPINGS)
     _validate.one_of("sdql.shaping_form", sdql["shaping_form"], SHAPING_FORMS)
+    _validate.one_of("sdql.selection", sdql["selection"], SELECTIONS)
+    _workable(sdql, learning)  # checks the search settings under either rule
     if not isinstance(run["seed"], int) or isinstance(run["seed"], bool) or run["seed"] < 0:
         raise ConfigError(f"run.seed must be an integer >= 0, got {run['seed']!r}")
     _validate.positive_int("run.checkpoint_every", run["checkpoint_every"])
@@ -258,13 +327,19 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
                 f'dynamics.policy must be a run folder path or "", got {dynamics["policy"]!r}'
             )
         resolved["dynamics"] = dynamics
-    _, task_obj = build_plant_task(resolved)
-    names = task_obj.obs_names
-    sizes = [len(grid[key]) for key in ("low", "high", "bins")]
-    if sizes != [len(names)] * 3:
+    if not is_gymnasium(resolved):
+        _, task_obj = build_plant_task(resolved)
+        names = task_obj.obs_names
+        sizes = [len(grid[key]) for key in ("low", "high", "bins")]
+        if sizes != [len(names)] * 3:
+            raise ConfigError(
+                f"learning.grid low, high and bins must each have {len(names)} entries, one per "
+                f"observation dimension ({', '.join(names)}), got {sizes[0]}, {sizes[1]} and {sizes[2]}"
+            )
+    elif "dynamics" in resolved:
         raise ConfigError(
-            f"learning.grid low, high and bins must each have {len(names)} entries, one per "
-            f"observation dimension ({', '.join(names)}), got {sizes[0]}, {sizes[1]} and {sizes[2]}"
+            "[dynamics] needs a built-in plant (FODL/SODL read its states); "
+            "a gymnasium system learns T and the policy only"
         )
     build_learner(resolved)  # constructs and so validates every remaining value
     return resolved
@@ -286,19 +361,60 @@ def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
     return plant, task
 
 
-def build_learner(config: dict[str, Any]) -> SDQL:
-    """An untrained :class:`~sdql.learn.SDQL` from a resolved config."""
-    plant, task = build_plant_task(config)
+def _workable(sdql: dict[str, Any], learning: dict[str, Any]) -> Workable:
+    """The workable search's settings of a config: each candidate may train
+    ``learning.episodes``, the episodes of one fixed-T run."""
+    return Workable(
+        target=sdql["success_target"],
+        probe_episodes=learning["episodes"],
+        check_every=sdql["check_every"],
+        check_episodes=sdql["check_episodes"],
+        confirm_episodes=sdql["confirm_episodes"],
+    )
+
+
+def _learner_options(config: dict[str, Any]) -> dict[str, Any]:
+    """The hyper-parameters every learner takes, from a resolved config."""
     learning, sdql = config["learning"], config["sdql"]
     grid_cfg = learning["grid"]
     widths = learning["knn_widths"]
-    grid = QGrid(
-        tuple(grid_cfg["low"]),
-        tuple(grid_cfg["high"]),
-        tuple(grid_cfg["bins"]),
-        learning["k"],
-        None if widths is None else tuple(widths),
-    )
+    return {
+        "grid": QGrid(
+            tuple(grid_cfg["low"]),
+            tuple(grid_cfg["high"]),
+            tuple(grid_cfg["bins"]),
+            learning["k"],
+            None if widths is None else tuple(widths),
+        ),
+        "sample_times": sdql["sample_times"],
+        "shaping": sdql["shaping"],
+        "shaping_form": sdql["shaping_form"],
+        "alpha": learning["alpha"],
+        "gamma": learning["gamma"],
+        "alpha_sample_time": sdql["alpha"],
+        "epsilon": EpsilonSchedule.parse(learning["epsilon"], "learning.epsilon"),
+        "epsilon_sample_time": EpsilonSchedule.parse(sdql["epsilon"], "sdql.epsilon"),
+        "seed": config["run"]["seed"],
+        "memory_budget": learning["memory_budget_mb"] * 1024**2,
+        "record_curves": learning["record_curves"],
+        "selection": "value" if sdql["selection"] == "value" else _workable(sdql, learning),
+    }
+
+
+def build_learner(config: dict[str, Any]) -> Any:
+    """An untrained learner from a resolved config: :class:`~sdql.learn.SDQL` for a
+    built-in plant, :class:`~sdql.learn.GymSDQL` for ``system.kind = "gymnasium"``."""
+    if is_gymnasium(config):
+        from sdql.learn.gym_loop import GymSDQL
+
+        return GymSDQL(
+            make_env(config),
+            inner_dt=config["system"]["inner_dt"],
+            success=config["task"]["success"],
+            **_learner_options(config),
+        )
+    plant, task = build_plant_task(config)
+    learning = config["learning"]
     dynamics = None
     policy = ""
     if "dynamics" in config:
@@ -307,22 +423,11 @@ def build_learner(config: dict[str, Any]) -> SDQL:
     learner = SDQL(
         plant,
         task,
-        grid,
-        sample_times=sdql["sample_times"],
-        shaping=sdql["shaping"],
-        shaping_form=sdql["shaping_form"],
-        alpha=learning["alpha"],
-        gamma=learning["gamma"],
-        alpha_sample_time=sdql["alpha"],
-        epsilon=EpsilonSchedule.parse(learning["epsilon"], "learning.epsilon"),
-        epsilon_sample_time=EpsilonSchedule.parse(sdql["epsilon"], "sdql.epsilon"),
         h=learning["h"],
-        seed=config["run"]["seed"],
-        memory_budget=learning["memory_budget_mb"] * 1024**2,
         dynamics=dynamics,
         learn_policy=not policy,
         hold=learning["hold"],
-        record_curves=learning["record_curves"],
+        **_learner_options(config),
     )
     if policy:
         learner = _with_frozen_policy(learner, Path(policy))
@@ -345,6 +450,8 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
         trained, _ = load_run(run_dir)
     except ValueError as error:
         raise ConfigError(f"dynamics.policy {run_dir}: {error}") from None
+    if not isinstance(trained, SDQL):
+        raise ConfigError(f"dynamics.policy {run_dir} is not a run of a built-in plant")
     if trained.grid != learner.grid or trained.task.n_actions != learner.task.n_actions:
         raise ConfigError(
             f"dynamics.policy {run_dir} was trained on another grid or action set than learning.grid"

@@ -30,6 +30,7 @@ from sdql.experiments.config import (
     read_toml_file,
     resolve,
 )
+from sdql.learn.base import SampledDataLearner
 from sdql.learn.checkpoint import FORMAT_VERSION
 from sdql.learn.checkpoint import read as read_checkpoint
 from sdql.learn.sdql import SDQL
@@ -79,7 +80,7 @@ def check_out_dir(out: Path, resume: bool) -> None:
         )
 
 
-def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
+def prepare(config: dict[str, Any], out: Path, resume: bool) -> SampledDataLearner:
     """Validate ``out`` and return the learner, restored from its checkpoint on resume."""
     check_out_dir(out, resume)
     learner = build_learner(config)
@@ -103,7 +104,7 @@ def prepare(config: dict[str, Any], out: Path, resume: bool) -> SDQL:
                 raise ConfigError(
                     f"--resume: checkpoint {out / CHECKPOINT_FILE} does not fit ({error})"
                 ) from None
-            if learner.episodes_ > config["learning"]["episodes"]:
+            if learner.search_ is None and learner.episodes_ > config["learning"]["episodes"]:
                 raise ConfigError(
                     f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
                     f"got {config['learning']['episodes']}"
@@ -130,11 +131,11 @@ def _first_difference(a: Any, b: Any, path: str = "") -> str:
     return f"{path} ({a!r} in the checkpoint, {b!r} now)"
 
 
-def save_checkpoint(learner: SDQL, out: Path) -> None:
+def save_checkpoint(learner: SampledDataLearner, out: Path) -> None:
     learner.save(out / CHECKPOINT_FILE)
 
 
-def curves_csv(learner: SDQL) -> str:
+def curves_csv(learner: SampledDataLearner) -> str:
     c = learner.curves_
     times = np.asarray(learner.sample_times)[c["sample_time_index"]]
     buffer = io.StringIO()
@@ -148,9 +149,13 @@ def curves_csv(learner: SDQL) -> str:
 
 
 class _Progress:
-    """A progress bar on a terminal (episodes/s, current best T); silent otherwise."""
+    """A progress bar on a terminal (episodes/s, current best T); silent otherwise.
 
-    def __init__(self, total: int, initial: int, enabled: bool):
+    A workable search has no total known in advance (it ends when it decides), so its
+    bar counts episodes and shows the candidate being tried.
+    """
+
+    def __init__(self, total: int | None, initial: int, enabled: bool):
         self.bar = None
         if enabled:
             from tqdm import tqdm
@@ -159,10 +164,17 @@ class _Progress:
                 total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr
             )
 
-    def update(self, learner: SDQL) -> None:
+    def update(self, learner: Any) -> None:
         if self.bar is not None:
             self.bar.update(learner.episodes_ - self.bar.n)
-            self.bar.set_postfix(best_T=f"{learner.best_sample_time_:g}")
+            search = learner.search_
+            if search is not None and not search.finished:
+                self.bar.set_postfix(
+                    trying_T=f"{learner.sample_times[search.current]:g}",
+                    workable_T=f"{learner.best_sample_time_:g}",
+                )
+            else:
+                self.bar.set_postfix(best_T=f"{learner.best_sample_time_:g}")
 
     def close(self) -> None:
         if self.bar is not None:
@@ -190,7 +202,7 @@ def train(
 
 
 def _train(
-    learner: SDQL,
+    learner: SampledDataLearner,
     config: dict[str, Any],
     out: Path,
     progress: bool | None,
@@ -200,11 +212,15 @@ def _train(
     _io.atomic_write_text(out / CONFIG_FILE, toml_out.dumps(config))
     total = config["learning"]["episodes"]
     every = config["run"]["checkpoint_every"]
-    bar = _Progress(total, learner.episodes_, sys.stderr.isatty() if progress is None else progress)
+    bar = _Progress(
+        None if learner.search_ is not None else total,
+        learner.episodes_,
+        sys.stderr.isatty() if progress is None else progress,
+    )
     try:
-        while learner.episodes_ < total:
+        while (left := learner.episodes_left(total)) > 0:
             # Checkpoints fall on multiples of checkpoint_every, whatever the resume point.
-            upto = min((learner.episodes_ // every + 1) * every, total)
+            upto = min((learner.episodes_ // every + 1) * every, learner.episodes_ + left)
             learner.learn(upto - learner.episodes_, callback=bar.update, chunk=min(every, 200))
             save_checkpoint(learner, out)
     finally:
@@ -252,7 +268,8 @@ def finished_summary(config: dict[str, Any], out: Path) -> dict[str, Any] | None
     """The summary of a finished run of ``config`` in ``out``, or None.
 
     Finished means a readable summary of this format version for the episodes asked
-    for; anything else (none, torn, older, fewer episodes) is a run still to finish.
+    for (under the workable search: a search that decided, with that budget per
+    candidate); anything else (none, torn, older, fewer episodes) is a run still to finish.
     """
     try:
         summary = json.loads((out / SUMMARY_FILE).read_text("utf-8"))
@@ -260,7 +277,12 @@ def finished_summary(config: dict[str, Any], out: Path) -> dict[str, Any] | None
         return None
     if not isinstance(summary, dict) or summary.get("format_version") != FORMAT_VERSION:
         return None
-    return summary if summary.get("episodes") == config["learning"]["episodes"] else None
+    episodes = config["learning"]["episodes"]
+    selection = summary.get("selection")
+    if isinstance(selection, dict) and selection.get("rule") == "workable":
+        done = selection.get("finished") is True and selection.get("probe_episodes") == episodes
+        return summary if done else None
+    return summary if summary.get("episodes") == episodes else None
 
 
 def train_or_resume(
@@ -281,7 +303,7 @@ def train_or_resume(
     return train(config, out, resume=started, progress=progress, **kwargs)
 
 
-def save_figures(learner: SDQL, out: Path) -> None:
+def save_figures(learner: SampledDataLearner, out: Path) -> None:
     """Save the dynamics figures as PNG under ``out/figures`` (each written atomically)."""
     if getattr(learner, "dynamics", None) is None:
         return  # only the dynamics have figures; matplotlib is not worth importing
@@ -306,7 +328,7 @@ def save_figures(learner: SDQL, out: Path) -> None:
         _io.atomic_write_bytes(folder / f"{stem}.png", buffer.getvalue())
 
 
-def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
+def summarize(learner: SampledDataLearner, config: dict[str, Any]) -> dict[str, Any]:
     return {
         "format_version": FORMAT_VERSION,
         "sdql_version": __version__,
@@ -321,17 +343,23 @@ def summarize(learner: SDQL, config: dict[str, Any]) -> dict[str, Any]:
             f"{t:g}": int(v)
             for t, v in zip(learner.sample_times, learner.sample_time_visits_, strict=True)
         },
+        "selection": learner.selection_summary(),
         "episodes": learner.episodes_,
         "decisions": learner.decisions_,
-        "rk4_steps": learner.rk4_steps_,
+        # A plant step is an RK4 step in the compiled loop, an environment step in Gymnasium.
+        ("rk4_steps" if isinstance(learner, SDQL) else "env_steps"): int(learner.counters_[1]),
         "wall_time_s": learner.wall_time_s_,
         "compile_time_s": learner.compile_time_s_,
-        **({"dynamics": learner.dynamics_results()} if learner.dynamics is not None else {}),
+        **(
+            {"dynamics": learner.dynamics_results()}
+            if isinstance(learner, SDQL) and learner.dynamics is not None
+            else {}
+        ),
     }
 
 
 def evaluate_learner(
-    learner: SDQL,
+    learner: SampledDataLearner,
     config: dict[str, Any],
     episodes: int | None = None,
     sample_times: list[float] | None = None,
@@ -348,7 +376,7 @@ def evaluate_learner(
     return result
 
 
-def load_run(run_dir: Path) -> tuple[SDQL, dict[str, Any]]:
+def load_run(run_dir: Path) -> tuple[SampledDataLearner, dict[str, Any]]:
     """The learner and resolved config of a run folder."""
     config_path = run_dir / CONFIG_FILE
     try:

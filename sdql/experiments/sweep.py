@@ -197,7 +197,12 @@ def check_folders(specs: list[RunSpec]) -> None:
             done = json.loads((folder / runner.SUMMARY_FILE).read_text("utf-8"))["episodes"]
         except (OSError, ValueError, KeyError, TypeError):
             continue  # no finished run yet: the checkpoint, if any, is checked on resume
-        if done > spec.config["learning"]["episodes"]:
+        # A workable search may use several times learning.episodes (its budget per
+        # candidate); only a fixed budget can be below what was run.
+        if (
+            spec.config["sdql"]["selection"] == "value"
+            and done > spec.config["learning"]["episodes"]
+        ):
             raise ConfigError(
                 f"{folder} has run {done} episodes; learning.episodes must be >= {done}"
             )
@@ -218,6 +223,7 @@ def figures_of(summary: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {
         "episodes": summary["episodes"],
         "best_sample_time": best,
+        "selection": summary.get("selection", {}).get("rule", "value"),
         "best_value": summary["sample_time_values"].get(f"{best:g}"),
     }
     evaluation = summary.get("evaluation", {}).get("best")

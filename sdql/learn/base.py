@@ -28,6 +28,8 @@ from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import QGrid
 from sdql.learn.records import Curves, Hyper, Learned, Lookup
 from sdql.learn.schedules import EpsilonSchedule
+from sdql.learn.selection import Search, Workable
+from sdql.learn.selection import parse as parse_selection
 from sdql.tasks.shaping import check_sample_times, form_code, shaping_code
 
 #: Called after each chunk of episodes; returning False stops ``learn``.
@@ -98,6 +100,15 @@ class SampledDataLearner:
         Keep one row of learning curves per episode (``curves_``, 32 bytes an episode).
         ``False`` keeps memory flat over runs of millions of episodes; everything
         learned, and the run's result, is the same either way.
+    selection : str or Workable
+        Which T the learner reports, and so how it trains (:mod:`sdql.learn.selection`):
+        ``"value"``, Alg. 3.1's argmax of V_T = f(T) × the average reward per
+        decision, which is not the largest T that still works (it undershoots where
+        the average reward falls with T while control holds, as on the pendulum, and
+        overshoots where fewer decisions raise it, as with constant per-step rewards or
+        negative rewards under multiplicative shaping); or ``"workable"`` (or a
+        :class:`~sdql.learn.selection.Workable` with its settings), the largest
+        candidate whose greedy success reaches the target, found in one run.
 
     Attributes
     ----------
@@ -113,6 +124,8 @@ class SampledDataLearner:
         ``[decisions, plant steps]`` (RK4 steps, or environment steps).
     curves_ : dict of numpy.ndarray
         Per episode: ``sample_time_index``, ``average_reward``, ``steps``, ``outcome``.
+    search_ : Search or None
+        The workable search's state (``selection = "workable"``).
     """
 
     #: Arrays a subclass adds to the checkpoint, restored by ``set_state_arrays``.
@@ -132,6 +145,7 @@ class SampledDataLearner:
         seed: int,
         memory_budget: int,
         record_curves: bool,
+        selection: str | Workable = "value",
     ):
         self.grid = grid
         self.sample_times = tuple(float(t) for t in sample_times)
@@ -145,6 +159,7 @@ class SampledDataLearner:
         self.seed = seed
         self.memory_budget = memory_budget
         self.record_curves = record_curves
+        self.selection = selection
 
     # ------------------------------------------------------------ subclass hooks
     @property
@@ -189,6 +204,7 @@ class SampledDataLearner:
             raise ValueError(
                 f"learning.record_curves must be true or false, got {self.record_curves!r}"
             )
+        self._workable = parse_selection(self.selection)
 
     def reset_learning(self) -> None:
         """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
@@ -202,6 +218,9 @@ class SampledDataLearner:
         self.wall_time_s_ = 0.0
         self.compile_time_s_ = 0.0
         self._episodes_done = 0
+        self.search_: Search | None = (
+            None if self._workable is None else Search(self._workable, self.sample_times)
+        )
 
     def _stream(self, child: int) -> np.random.SeedSequence:
         """Child ``child`` of ``SeedSequence(seed)``: each consumer draws from its own."""
@@ -248,8 +267,10 @@ class SampledDataLearner:
         return int(self.counters_[0])
 
     def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> Any:
-        """Run ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
+        """Run up to ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
 
+        With ``selection = "workable"`` the episodes go to one candidate at a time and
+        learning stops early once the search has decided (see :attr:`search_finished_`).
         The result does not depend on ``chunk``: the loop keeps all its state in arrays.
         """
         _validate.positive_int("learning.episodes", episodes, minimum=0)
@@ -272,13 +293,21 @@ class SampledDataLearner:
         began = time.perf_counter()
         self._run_episodes(start, start, curves, -1)
         self.compile_time_s_ += time.perf_counter() - began
+        search = self.search_
         try:
-            while self.episodes_ < stop:
-                upto = min(self.episodes_ + chunk, stop)
+            while self.episodes_ < stop and not self.search_finished_:
+                first = self.episodes_
+                if search is None:  # Alg. 3.1: every episode chooses its T
+                    upto, candidate = min(first + chunk, stop), -1
+                else:
+                    upto = first + search.next_segment(self, first, stop, chunk)
+                    candidate = search.current
                 began = time.perf_counter()
                 try:
-                    self._run_episodes(self.episodes_, upto, curves, -1)
+                    self._run_episodes(first, upto, curves, candidate)
                     self._episodes_done = upto
+                    if search is not None:
+                        search.after_segment(self)
                 finally:
                     self.wall_time_s_ += time.perf_counter() - began
                 if callback is not None and callback(self) is False:
@@ -292,6 +321,22 @@ class SampledDataLearner:
                 self._trim_records(self.episodes_)
         return self
 
+    @property
+    def search_finished_(self) -> bool:
+        """Whether the workable search has decided (always False under the value rule)."""
+        return self.search_ is not None and self.search_.finished
+
+    def episodes_left(self, budget: int) -> int:
+        """Episodes a run of ``budget`` episodes still has to learn.
+
+        The value rule learns ``budget`` episodes in all. The workable search gives
+        each candidate at most ``probe_episodes`` and ends on its own, so it has
+        episodes left until it has decided, whatever ``budget`` says.
+        """
+        if self.search_ is not None:
+            return self.search_.remaining_bound(self)
+        return max(budget - self.episodes_, 0)
+
     def _grow_records(self, start: int, stop: int) -> None:
         """Room for more per-episode records beyond the curves (dynamics history)."""
 
@@ -301,8 +346,19 @@ class SampledDataLearner:
     # ------------------------------------------------------------ choosing T
     @property
     def best_sample_time_(self) -> float:
-        """argmax V_T (the lowest T among equal values)."""
+        """The chosen T: argmax V_T (the lowest T among equal values) under the value
+        rule; the largest workable T under the workable search (with none found, the
+        candidate measured best)."""
+        if self.search_ is not None:
+            return self.sample_times[self.search_.reported_index()]
         return self.sample_times[int(np.argmax(self.v_sample_time_))]
+
+    def selection_summary(self) -> dict[str, Any]:
+        """``summary.json["selection"]``: the rule and, for the workable search, its
+        outcome and each candidate's measured success and training episodes."""
+        if self.search_ is None:
+            return {"rule": "value"}
+        return self.search_.summary(self)
 
     def sample_time_index(self, sample_time: float | None) -> int:
         """Index of a candidate T (the best one when ``None``)."""
@@ -397,6 +453,7 @@ class SampledDataLearner:
             "seed": self.seed,
             "memory_budget": self.memory_budget,
             "record_curves": self.record_curves,
+            "selection": "value" if self._workable is None else self._workable.to_config(),
         }
 
     @staticmethod
@@ -421,6 +478,8 @@ class SampledDataLearner:
             "episodes": np.array(self._episodes_done),
         }
         arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
+        if self.search_ is not None:
+            arrays.update(self.search_.arrays())
         return arrays
 
     def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -439,6 +498,10 @@ class SampledDataLearner:
         self.curves_ = {name: np.array(arrays[f"curve_{name}"]) for name in self.curves_}
         # Checkpoints before record_curves counted episodes by their curves.
         self._episodes_done = int(arrays.get("episodes", self.curves_["steps"].shape[0]))
+        if self.search_ is not None:
+            if "search_meta" not in arrays:
+                raise ValueError("checkpoint holds no workable search, the config asks for one")
+            self.search_.restore(arrays)
 
     def save(self, path: str | Path) -> None:
         """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""

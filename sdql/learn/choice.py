@@ -2,8 +2,25 @@
 
 from __future__ import annotations
 
+import math
+
 from sdql import compiled
 from sdql.learn import rng as _rng
+
+
+@compiled.kernel(cache=True)
+def largest(values):  # pragma: no cover - compiled
+    """``np.max(values)`` (NaN if any entry is NaN) without creating an iterator."""
+    best = values[0]
+    if math.isnan(best):
+        return best
+    for i in range(1, values.shape[0]):
+        v = values[i]
+        if math.isnan(v):
+            return v
+        if v > best:
+            best = v
+    return best
 
 
 @compiled.kernel

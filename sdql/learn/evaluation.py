@@ -113,6 +113,7 @@ class Evaluation:
             "success_ci95": [low, high],
             "outcomes": counts,
             "mean_steps": float(self.steps.mean()) if self.n else 0.0,
+            "mean_return": float(self.returns.mean()) if self.n else 0.0,
         }
 
     def plot(self, max_paths: int = 8) -> Any:

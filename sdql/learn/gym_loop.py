@@ -27,12 +27,14 @@ The environment must end its episodes (terminate or truncate, e.g. through the
 ``TimeLimit`` of ``gymnasium.make``). A terminated transition does not bootstrap, a
 truncated one does, as in the compiled loop (goal and boundary versus timeout).
 
-Success, for :meth:`GymSDQL.evaluate` and the ``outcome`` curve: an episode succeeds if
-the last step's ``info["success"]`` says so (a :class:`~sdql.envs.SampledDataEnv` always
-reports it, following its task). Without that key it succeeds when it was truncated
-rather than terminated, i.e. it survived to the time limit, the right reading for
-balancing tasks such as ``CartPole-v1``; an environment whose termination means reaching
-a goal should report ``info["success"]``. Outcome codes are those of
+Success, for :meth:`GymSDQL.evaluate`, the ``outcome`` curve and the workable search, by
+the ``success`` rule: ``"auto"`` (the default) takes the last step's ``info["success"]``
+when the environment reports it (a :class:`~sdql.envs.SampledDataEnv` always does,
+following its task), else counts an episode truncated rather than terminated, i.e. one
+that survived to the time limit, the right reading for balancing tasks such as
+``CartPole-v1``. ``"truncated"`` and ``"info"`` force one of those readings;
+``"terminated"`` counts an episode the environment ended itself, for goal tasks such as
+``MountainCar-v0`` whose termination means the goal was reached. Outcome codes are those of
 :mod:`sdql.tasks.base`: ``info["outcome"]`` when the environment names one, else
 GOAL (terminated, success), BOUNDARY (terminated, no success) or TIMEOUT (truncated).
 """
@@ -56,6 +58,7 @@ from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.records import Curves
 from sdql.learn.schedules import EpsilonSchedule
+from sdql.learn.selection import Workable
 from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, TIMEOUT
 from sdql.tasks.shaping import form_code, shaped_reward, shaping_code, shaping_factor
 
@@ -74,9 +77,22 @@ def _seed_int(sequence: np.random.SeedSequence) -> int:
     return int(sequence.spawn(1)[0].generate_state(1, np.uint32)[0])
 
 
-def _episode_end(terminated: bool, truncated: bool, info: dict[str, Any]) -> tuple[int, bool]:
+#: What makes an episode a success (``GymSDQL(success=...)``, ``[task] success``).
+SUCCESS_RULES = ("auto", "truncated", "terminated", "info")
+
+
+def _episode_end(
+    terminated: bool, truncated: bool, info: dict[str, Any], rule: str = "auto"
+) -> tuple[int, bool]:
     """Outcome code and success of an episode from its last step (see the module doc)."""
-    success = bool(info["success"]) if "success" in info else (truncated and not terminated)
+    if rule == "truncated":  # survived to the time limit (balancing)
+        success = truncated and not terminated
+    elif rule == "terminated":  # ended by the task itself (reaching a goal)
+        success = terminated
+    elif rule == "info":
+        success = bool(info.get("success", False))
+    else:
+        success = bool(info["success"]) if "success" in info else (truncated and not terminated)
     outcome = info.get("outcome")
     if isinstance(outcome, str) and outcome in _OUTCOME_CODES and outcome != "running":
         return _OUTCOME_CODES[outcome], success
@@ -105,7 +121,7 @@ class GymSDQL(SampledDataLearner):
     ----------
     env : gymnasium.Env
         An environment with a ``Discrete`` action space and a 1-D ``Box`` observation.
-    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, memory_budget, record_curves
+    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, memory_budget, record_curves, selection
         As in :class:`~sdql.learn.base.SampledDataLearner`, with the same checks and
         messages as :class:`~sdql.learn.sdql.SDQL`.
     seed : int
@@ -116,6 +132,9 @@ class GymSDQL(SampledDataLearner):
         The wrapped environment's own step in s, for environments that are not a
         :class:`~sdql.envs.SampledDataEnv` (checked, then ignored, for one); ``None``
         reads ``env.unwrapped.dt`` or ``env.unwrapped.tau``.
+    success : str
+        What makes an episode a success: ``auto``, ``truncated``, ``terminated`` or
+        ``info`` (see the module docstring).
 
     Attributes
     ----------
@@ -145,8 +164,10 @@ class GymSDQL(SampledDataLearner):
         epsilon_sample_time: EpsilonSchedule | float = 0.7,
         seed: int = 0,
         inner_dt: float | None = None,
+        success: str = "auto",
         memory_budget: int = DEFAULT_MEMORY_BUDGET,
         record_curves: bool = True,
+        selection: str | Workable = "value",
     ):
         super().__init__(
             grid,
@@ -161,9 +182,11 @@ class GymSDQL(SampledDataLearner):
             seed,
             memory_budget,
             record_curves,
+            selection,
         )
         self.env = env
         self.inner_dt = inner_dt
+        self.success = success
         self._validate()
         self.reset_learning()
 
@@ -204,6 +227,7 @@ class GymSDQL(SampledDataLearner):
         self._validate_common()
         if self.inner_dt is not None:
             _validate.positive("inner_dt", self.inner_dt)
+        _validate.one_of("success", self.success, SUCCESS_RULES)
         if self._sampled_data:
             self.inner_steps_: tuple[int, ...] | None = None
             self._runner: gym.Env = env
@@ -331,7 +355,7 @@ class GymSDQL(SampledDataLearner):
             idx, idx_next = idx_next, idx
         if trajectory is not None:
             trajectory.append(self._snapshot(base, obs))
-        outcome, success = _episode_end(terminated, truncated, info)
+        outcome, success = _episode_end(terminated, truncated, info, self.success)
         return steps, total, outcome, success, env_steps
 
     def _as_obs(self, obs: Any) -> np.ndarray:
@@ -442,6 +466,7 @@ class GymSDQL(SampledDataLearner):
         return {
             **super().get_params(),
             "inner_dt": self.inner_dt,
+            "success": self.success,
             "env": _env_spec(self.env),
         }
 

@@ -22,7 +22,7 @@ import numpy as np
 from sdql import compiled
 from sdql.integrate import advance_inplace, advance_rounded_inplace
 from sdql.learn import rng as _rng
-from sdql.learn.choice import epsilon_greedy
+from sdql.learn.choice import epsilon_greedy, largest
 from sdql.learn.dynamics_kernels import (
     SCRATCH_COLUMNS,
     dynamics_begin,
@@ -177,7 +177,7 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
             target = reward
             if status != GOAL and status != BOUNDARY:
                 estimate(q_slice, idx_next, k, n_actions, q_next)
-                target += ep.gamma * np.max(q_next)
+                target += ep.gamma * largest(q_next)
             td_update(q_slice, idx, k, action, ep.alpha * (target - q_now[action]))
         idx, idx_next = idx_next, idx
     if steps < traj_states.shape[0]:
@@ -318,7 +318,7 @@ def gym_learn(q_slice, idx, idx_next, k, action, reward, bootstrap, alpha, gamma
     target = reward
     if bootstrap:
         estimate(q_slice, idx_next, k, q_slice.shape[1], q_next)
-        target += gamma * np.max(q_next)
+        target += gamma * largest(q_next)
     td_update(q_slice, idx, k, action, alpha * (target - q_now[action]))
 
 

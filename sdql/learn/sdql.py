@@ -24,6 +24,7 @@ from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.records import Curves, Dynamics, Episode, Problem, Rollouts, no_dynamics
 from sdql.learn.schedules import EpsilonSchedule
+from sdql.learn.selection import Workable
 from sdql.tasks import is_success
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
@@ -45,7 +46,7 @@ class SDQL(SampledDataLearner):
     plant, task
         A plant dataclass of :mod:`sdql.systems` and a task of :mod:`sdql.tasks` (or
         your own, see :mod:`sdql.systems.base` and :mod:`sdql.tasks.base`).
-    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, seed, memory_budget, record_curves
+    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, seed, memory_budget, record_curves, selection
         As in :class:`~sdql.learn.base.SampledDataLearner`.
     h : float
         Largest RK4 step in s.
@@ -90,6 +91,7 @@ class SDQL(SampledDataLearner):
         learn_policy: bool = True,
         hold: str = "exact",
         record_curves: bool = True,
+        selection: str | Workable = "value",
     ):
         super().__init__(
             grid,
@@ -104,6 +106,7 @@ class SDQL(SampledDataLearner):
             seed,
             memory_budget,
             record_curves,
+            selection,
         )
         self.plant = plant
         self.task = task
@@ -128,6 +131,11 @@ class SDQL(SampledDataLearner):
         _validate.positive("learning.h", self.h)
         _validate.one_of("learning.hold", self.hold, HOLDS)
         check_step(self.plant, self.sample_times, self.h, self.hold)
+        if self._workable is not None and not self.learn_policy:
+            raise ValueError(
+                "sdql.selection = 'workable' needs a policy that learns; a frozen policy "
+                "(dynamics.policy) keeps its own T: use sdql.selection = 'value'"
+            )
 
     def reset_learning(self) -> None:
         super().reset_learning()

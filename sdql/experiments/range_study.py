@@ -1,0 +1,258 @@
+"""``sdql range``: the ground truth for a choice of sample time.
+
+Fixed-T Q-learning at each candidate T, over seeds, each run evaluated by Monte Carlo:
+the success of the best policy that T allows (within the episodes given). The largest
+*workable* T is the largest candidate whose median success over the seeds reaches the
+target. This is what ``sdql.selection = "workable"`` should find in one run, and what
+the value rule of Alg. 3.1 is judged against.
+
+The runs are one sweep (:mod:`sdql.experiments.sweep`) over ``sdql.sample_times = [T]``
+× seeds, so they run on the local pool or on Ray, resume when interrupted, and keep
+their run folders under ``OUT/runs``. The study writes ``range.csv`` (a row per T and
+seed), ``range.json`` and ``range.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql import _io, _validate
+from sdql.errors import RunsFailed
+from sdql.experiments import config as cfg
+from sdql.experiments import runner
+from sdql.experiments.config import ConfigError
+from sdql.experiments.sweep import RunSpec, check_folders, plan, run
+
+RANGE_CSV = "range.csv"
+RANGE_JSON = "range.json"
+RANGE_PNG = "range.png"
+DEFAULT_TARGET = 0.95
+DEFAULT_SEEDS = 3
+_COLUMNS = (
+    "sample_time",
+    "seed",
+    "run_seed",
+    "success",
+    "success_ci95_low",
+    "success_ci95_high",
+    "mean_return",
+    "decisions_per_episode",
+)
+
+
+@dataclass
+class RangeStudy:
+    """Success by candidate T and seed, and the largest workable T.
+
+    ``success[i][j]`` is the greedy success of seed ``j`` at ``sample_times[i]``; the
+    other per-run figures are in ``rows`` (one per T and seed, :data:`_COLUMNS`).
+    """
+
+    config: str
+    sample_times: list[float]
+    seeds: int
+    target: float
+    episodes: int
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def success(self) -> list[list[float]]:
+        return [
+            [r["success"] for r in self.rows if r["sample_time"] == t] for t in self.sample_times
+        ]
+
+    @property
+    def median_success(self) -> list[float]:
+        return [float(np.median(s)) for s in self.success]
+
+    @property
+    def largest_workable(self) -> float | None:
+        """The largest candidate whose median success over seeds is >= the target."""
+        workable = [
+            t
+            for t, m in zip(self.sample_times, self.median_success, strict=True)
+            if m >= self.target
+        ]
+        return max(workable) if workable else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "config": self.config,
+            "sample_times": self.sample_times,
+            "success": self.success,
+            "median_success": self.median_success,
+            "largest_workable": self.largest_workable,
+            "target": self.target,
+            "seeds": self.seeds,
+            "episodes": self.episodes,
+            "runs": self.rows,
+        }
+
+    def table(self) -> str:
+        """An aligned text table: T, median success, success per seed."""
+        lines = [f"{'T [s]':>8}  {'median':>7}  per seed"]
+        for t, median, per_seed in zip(
+            self.sample_times, self.median_success, self.success, strict=True
+        ):
+            mark = " <- largest workable" if t == self.largest_workable else ""
+            seeds = " ".join(f"{100 * s:5.1f}" for s in per_seed)
+            lines.append(f"{t:>8g}  {100 * median:6.1f}%  {seeds}{mark}")
+        return "\n".join(lines)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Success with its Wilson interval against T: a line per seed, the median, the target."""
+        import matplotlib
+
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig = None
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        times = np.asarray(self.sample_times)
+        for seed in range(self.seeds):
+            rows = [
+                next(r for r in self.rows if r["sample_time"] == t and r["seed"] == seed)
+                for t in self.sample_times
+            ]
+            rate = np.array([r["success"] for r in rows])
+            low = rate - np.array([r["success_ci95_low"] for r in rows])
+            high = np.array([r["success_ci95_high"] for r in rows]) - rate
+            ax.errorbar(
+                times, rate, yerr=[low, high], lw=0.8, alpha=0.6, capsize=2, label=f"seed {seed}"
+            )
+        ax.plot(times, self.median_success, "k-o", lw=2, label="median")
+        ax.axhline(self.target, color="tab:red", ls="--", lw=1, label=f"target {self.target:g}")
+        if self.largest_workable is not None:
+            ax.axvline(self.largest_workable, color="tab:green", ls=":", lw=1.5)
+        if times.max() / times.min() > 10:
+            ax.set_xscale("log")
+        if len(times) <= 12:  # label the candidates themselves, in seconds
+            ax.set_xticks(times)
+            ax.set_xticklabels([f"{t:g}" for t in times], fontsize=8)
+            ax.minorticks_off()
+        ax.set_xlabel("sample time T [s]")
+        ax.set_ylabel("greedy success")
+        ax.set_ylim(-0.02, 1.02)
+        workable = "none" if self.largest_workable is None else f"{self.largest_workable:g} s"
+        ax.set_title(f"{self.config}: fixed-T Q-learning, largest workable T = {workable}")
+        ax.legend(fontsize=7, loc="lower left")
+        return fig if fig is not None else ax.figure
+
+
+def parse_sample_times(text: str) -> list[float]:
+    """``0.02,0.04,...`` as a list of distinct sample times in s (> 0)."""
+    parts = [p.strip() for p in text.split(",")]
+    if not text.strip() or any(not p for p in parts):
+        raise ConfigError(f"--sample-times takes a list like 0.02,0.05,0.1, got {text!r}")
+    times = []
+    for p in parts:
+        try:
+            value = float(p)
+        except ValueError:
+            raise ConfigError(f"--sample-times entries must be numbers in s, got {p!r}") from None
+        times.append(_validate.positive("--sample-times", value))
+    if len(set(times)) != len(times):
+        raise ConfigError(f"--sample-times must not repeat a value, got {text}")
+    return sorted(times)
+
+
+def plan_range(
+    source: str,
+    sample_times: Sequence[float] | None,
+    seeds: int,
+    episodes: int | None,
+    overrides: list[str],
+    out: Path,
+) -> tuple[list[RunSpec], list[float]]:
+    """The fixed-T runs of a range study, and its candidates (the config's by default)."""
+    base_overrides = list(overrides)
+    if episodes is not None:
+        _validate.positive_int("--episodes", episodes)
+        base_overrides.append(f"learning.episodes={episodes}")
+    # One candidate per run is fixed-T Q-learning whatever the config's rule.
+    base_overrides.append("sdql.selection=value")
+    base = cfg.load(source, base_overrides)
+    times = sorted(base["sdql"]["sample_times"]) if sample_times is None else list(sample_times)
+    grid = [("sdql.sample_times", [[t] for t in times])]
+    specs = plan(source, grid, seeds, base_overrides, out, "runs/", figures=False)
+    return specs, times
+
+
+def range_study(
+    source: str,
+    sample_times: Sequence[float] | None = None,
+    seeds: int = DEFAULT_SEEDS,
+    episodes: int | None = None,
+    target: float = DEFAULT_TARGET,
+    overrides: list[str] | None = None,
+    out: Path = Path("runs/range"),
+    address: str | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> RangeStudy:
+    """Run (or finish) a range study into ``out`` and write its table and figure."""
+    from sdql.distribute import make_backend
+
+    _validate.in_range("--target", target, 0.0, 1.0, low_open=True)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder path")
+    specs, times = plan_range(source, sample_times, seeds, episodes, list(overrides or []), out)
+    check_folders(specs)
+    with make_backend(address, workers) as backend:
+        rows = run(specs, out, backend, progress, {"study": "range", "target": target})
+    failed = [row for row in rows if row["status"] != "ok"]
+    if failed:
+        first = f"{failed[0]['run']}: {failed[0]['error']}"
+        raise RunsFailed(len(failed), len(rows), first, str(out / "sweep.csv"))
+    study = RangeStudy(
+        specs[0].config["name"],
+        times,
+        seeds,
+        target,
+        specs[0].config["learning"]["episodes"],
+    )
+    for spec in specs:
+        summary = runner.finished_summary(spec.config, spec.folder)
+        assert summary is not None  # every run finished (failures raised above)
+        best = summary["evaluation"]["best"]
+        study.rows.append(
+            {
+                "sample_time": spec.config["sdql"]["sample_times"][0],
+                "seed": spec.labels["seed"],
+                "run_seed": spec.config["run"]["seed"],
+                "success": best["success_rate"],
+                "success_ci95_low": best["success_ci95"][0],
+                "success_ci95_high": best["success_ci95"][1],
+                "mean_return": best.get("mean_return", math.nan),
+                "decisions_per_episode": best["mean_steps"],
+            }
+        )
+    write(study, out)
+    return study
+
+
+def write(study: RangeStudy, out: Path) -> None:
+    """``range.csv``, ``range.json`` and ``range.png`` into ``out``, atomically."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, _COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for row in study.rows:
+        writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+    _io.atomic_write_text(out / RANGE_CSV, buffer.getvalue())
+    _io.atomic_write_json(out / RANGE_JSON, study.to_dict())
+    fig = study.plot()
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    _io.atomic_write_bytes(out / RANGE_PNG, png.getvalue())
