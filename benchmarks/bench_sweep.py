@@ -5,9 +5,9 @@ twice through :func:`sdql.experiments.sweep.run`, once on the in-process backend
 once on a pool of ``--workers`` processes, in fresh folders; the ratio of the two wall
 times is the speedup (target ≥ 1.8× on 2 cores for ≥ 8 runs).
 
-numba's compile cost is kept out of both: the kernels are compiled in this process
-before either timing (:func:`sdql.experiments.sweep.warm_up`), and the pool's workers
-are forked from it, so they start compiled. The two sweeps must give the same table,
+numba's compile cost is kept out of both: the loops are compiled (or loaded) in this
+process before either timing (:func:`sdql.experiments.sweep.compile_ahead`), and the
+pool's workers find them in numba's disk cache. The two sweeps must give the same table,
 and the script checks that they do.
 
 Usage::
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     scratch = Path(tempfile.mkdtemp(prefix="sdql-bench-sweep-"))
     try:
         warm = time.perf_counter()
-        sweep.warm_up(specs_for(scratch / "warm")[0].config)
+        sweep.compile_ahead([specs_for(scratch / "warm")[0].config])
         compile_s = time.perf_counter() - warm
         serial_s, serial_rows = timed_sweep(specs_for, SerialBackend(), scratch / "serial")
         with PoolBackend(args.workers) as pool:

@@ -123,16 +123,24 @@ class SerialBackend(Backend):
 class PoolBackend(Backend):
     """A pool of ``workers`` local processes (default: one per core).
 
-    On Linux the workers are forked, so they start with the parent's imports and
-    whatever numba has already compiled in it (see :func:`sdql.experiments.sweep.warm_up`).
+    On Linux the workers are forked, so they start with the parent's imports; the
+    compiled loops they need come from numba's disk cache, which the sweep fills once
+    before it fans out (:func:`sdql.experiments.sweep.compile_ahead`), so a spawned
+    worker or a Ray worker on this machine loads them too instead of compiling.
     At most ``workers`` tasks are in flight, so when a worker dies the runs that were
     in flight are exactly the ones to retry.
     """
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, start_method: str | None = None):
         self.workers = max(1, workers or os.cpu_count() or 1)
         methods = multiprocessing.get_all_start_methods()
-        self._context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        if start_method is None:
+            start_method = "fork" if "fork" in methods else "spawn"
+        if start_method not in methods:
+            raise ConfigError(
+                f"start_method must be one of {', '.join(methods)}, got {start_method!r}"
+            )
+        self._context = multiprocessing.get_context(start_method)
 
     def describe(self) -> str:
         return f"local pool ({self.workers} workers)"

@@ -53,7 +53,8 @@ OVERRIDES = [
 ]
 TRAIN_ARGS = ["train", PENDULUM, "--no-eval", *(a for o in OVERRIDES for a in ("--set", o))]
 RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}
-TIMING_FIELDS = {"wall_time_s", "compile_time_s"}  # the only summary fields a kill may change
+# The only summary fields a kill may change: timings, and whether the loop was compiled.
+TIMING_FIELDS = {"wall_time_s", "compile_time_s", "compile_cache"}
 SEED = 8  # of the random kill moments
 AUDIT_SCRIPT = Path(__file__).with_name("_audit.py")
 SLOW_FSYNC = 0.05  # s added to each fsync when a kill must land inside a write
@@ -312,7 +313,7 @@ def killed(base, reference) -> dict:
         SDQL_TEST_SLOW_FSYNC=str(SLOW_FSYNC),
         SDQL_TEST_SLOW_AFTER="curves.csv",
     )
-    finishing = rng.uniform(0.2, 1.5) * s0  # it lives about s0 + 1 s
+    finishing = rng.uniform(0.2, 1.0) * s0  # it lives a little over s0 (no compile, no training)
     attempt("finishing", lambda w, now: now >= finishing)
     attempt(
         "inside the summary write",

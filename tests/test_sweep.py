@@ -159,6 +159,19 @@ def test_a_local_ray_instance_gives_the_same_table(local_sweep, tmp_path):
         ray.shutdown()
     assert rows == tables(local_sweep)[1]
     assert tables(out) == tables(local_sweep)
+    # The Ray workers loaded the loop the sweep compiled ahead; none compiled it again.
+    caches = [json.loads(p.read_text())["compile_cache"] for p in out.glob("*/summary.json")]
+    assert len(caches) == 8 and all(c["misses"] == 0 for c in caches), caches
+
+
+def test_spawned_workers_load_the_compiled_loop_from_the_cache(tmp_path):
+    # Not forked, so nothing compiled is inherited: each worker starts a fresh process.
+    backend = distribute.PoolBackend(workers=2, start_method="spawn")
+    out = tmp_path / "spawned"
+    rows = sw.sweep("pendulum-constant", [], 2, TINY, out, backend=backend, figures=False)
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    caches = [json.loads(p.read_text())["compile_cache"] for p in out.glob("*/summary.json")]
+    assert all(c["hits"] >= 1 and c["misses"] == 0 for c in caches), caches
 
 
 def test_an_interrupted_sweep_resumes_to_the_same_table(tmp_path):

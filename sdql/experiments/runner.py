@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from sdql import _io
+from sdql import _io, compiled
 from sdql._version import __version__
 from sdql.experiments import toml_out
 from sdql.experiments.config import (
@@ -210,6 +210,7 @@ def _train(
     figures: bool,
 ) -> dict[str, Any]:
     _io.atomic_write_text(out / CONFIG_FILE, toml_out.dumps(config))
+    cache_before = compiled.cache_stats(learner.compiled_functions())
     total = config["learning"]["episodes"]
     every = config["run"]["checkpoint_every"]
     bar = _Progress(
@@ -232,6 +233,10 @@ def _train(
     summary = summarize(learner, config)
     if evaluate:
         summary["evaluation"] = evaluate_learner(learner, config)
+    # How this process got its compiled loop: loaded from numba's disk cache (hits),
+    # compiled (misses), or neither (already in memory, e.g. a forked worker).
+    cache_after = compiled.cache_stats(learner.compiled_functions())
+    summary["compile_cache"] = {k: cache_after[k] - cache_before[k] for k in cache_after}
     _io.atomic_write_json(out / SUMMARY_FILE, summary)
     if figures:
         save_figures(learner, out)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _io
-from sdql.distribute import Backend, PoolBackend, SerialBackend, make_backend, spawn_seeds
+from sdql.distribute import Backend, SerialBackend, make_backend, spawn_seeds
 from sdql.experiments import config as cfg
 from sdql.experiments import runner, toml_out
 from sdql.experiments.config import ConfigError
@@ -239,15 +239,22 @@ def figures_of(summary: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def warm_up(config: dict[str, Any]) -> None:
-    """Compile the kernels a config needs, in this process, without writing anything.
+def compile_ahead(configs: list[dict[str, Any]]) -> None:
+    """Compile (or load) the loops these configs need, once each, in this process.
 
-    A forked pool then starts with them compiled, instead of every worker compiling
-    the same code (numba cannot cache loops that take functions as arguments).
+    The compiled loops land in numba's disk cache (see :mod:`sdql.compiled`), so the
+    workers, forked, spawned or Ray's on this machine, load them instead of each
+    compiling the same code at the same time. Nothing is written besides the cache.
     """
-    learner = cfg.build_learner(config)
-    learner.learn(1)
-    learner.evaluate(1)
+    done: set[int] = set()
+    for config in configs:
+        learner = cfg.build_learner(config)
+        functions = learner.compiled_functions()
+        if id(functions[0]) in done:
+            continue
+        done.add(id(functions[0]))
+        learner.learn(0)
+        learner.evaluate(1)
 
 
 def run(
@@ -274,8 +281,8 @@ def run(
     skipped = len(specs) - len(todo)
     if progress:
         progress(skipped, len(specs))
-    if isinstance(backend, PoolBackend) and len(todo) > 1:
-        warm_up(todo[0].config)
+    if not isinstance(backend, SerialBackend) and len(todo) > 1:
+        compile_ahead([spec.config for spec in todo])
 
     def step(done: int, _total: int) -> None:
         if progress:

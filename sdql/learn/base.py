@@ -180,6 +180,10 @@ class SampledDataLearner:
         """Greedy rollouts of Q slice ``i_t`` with the plant sampled at ``run_t``."""
         raise NotImplementedError
 
+    def compiled_functions(self) -> list[Any]:
+        """The compiled entry points this learner runs (for cache statistics)."""
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ setup
     def _validate_common(self) -> None:
         """The checks every learner applies, compiled loop or Gymnasium loop alike."""

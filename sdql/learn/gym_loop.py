@@ -413,6 +413,9 @@ class GymSDQL(SampledDataLearner):
             # An environment that raises mid-chunk leaves exactly the episodes done.
             self._episodes_done = episode + 1
 
+    def compiled_functions(self) -> list[Any]:
+        return list(kernels.gym_kernels().values())
+
     @property
     def env_steps_(self) -> int:
         return int(self.counters_[1])

@@ -200,6 +200,9 @@ class SDQL(SampledDataLearner):
     def _loop(self) -> dict[str, Any]:
         return kernels.loop_for(self.plant, self.task)
 
+    def compiled_functions(self) -> list[Any]:
+        return list(self._loop().values())
+
     # --------------------------------------------------------------- learning
     def _grow_records(self, start: int, stop: int) -> None:
         self.dynamics_history_ = with_room(self.dynamics_history_[:start], stop)
