@@ -1,4 +1,5 @@
-"""Atomic file writes: a temporary file in the same folder, fsync, then ``os.replace``.
+"""Files: atomic writes (a temporary file in the same folder, fsync, then
+``os.replace``) and the one TOML reader of configs and scenarios.
 
 A reader (or a resumed run) therefore sees either the old file or the new one, never
 a torn one, and a crash leaves no temporary file that a later write would not replace.
@@ -10,10 +11,33 @@ import io
 import json
 import math
 import os
+import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sdql.errors import ConfigError
+
+
+def parse_text(text: str, origin: str) -> dict[str, Any]:
+    """TOML text as a table; malformed TOML is a :class:`ConfigError` naming ``origin``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{origin} is not valid TOML: {error}") from None
+
+
+def read_toml_file(path: Path, what: str) -> dict[str, Any]:
+    """Parse a TOML file; an unreadable or malformed one is a :class:`ConfigError`."""
+    try:
+        text = path.read_text("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {path} is not UTF-8 text; a TOML file must be UTF-8") from None
+    except OSError as error:
+        reason = error.strerror or error.__class__.__name__
+        raise ConfigError(f"{what} {path} cannot be read ({reason})") from None
+    return parse_text(text, str(path))
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

@@ -254,10 +254,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(_: argparse.Namespace) -> int:
+    from sdql._io import parse_text
     from sdql.experiments import config as cfg
 
     for name in cfg.builtin_names():
-        raw = cfg.parse_text(cfg.builtin_text(name), name)
+        raw = parse_text(cfg.builtin_text(name), name)
         print(f"{name:24s} {raw.get('description', '')}")
     return 0
 
@@ -275,7 +276,7 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
     import dataclasses
 
     from sdql import _io
-    from sdql.experiments.config import ConfigError
+    from sdql.errors import ConfigError
     from sdql.multiagent import profiles as prof
     from sdql.multiagent import scenario as scen
     from sdql.multiagent.supervisor import allocate

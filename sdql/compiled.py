@@ -16,10 +16,13 @@ and checks only the modification stamp of the file that defines it: two clones o
 template would share a file, and an edit to a function in another file (the plant's
 derivative, a task kernel, a callee of a callee) would leave a stale entry that still
 loads. So each clone's qualified name carries the plant and task it is for and a hash
-of the source of every file whose compiled code it reaches (found by walking the
-globals the code names, user modules included) and of the names it binds. An edit to
-any of them changes the name, misses the cache and compiles afresh; stale code cannot
-load. Entries of older hashes stay on disk, unused.
+of everything its machine code depends on: the bytecode of every function it reaches
+(found by walking the globals the code names, user modules included) as the process
+loaded it, the constants they read from their globals (numba freezes them in), and
+which function each placeholder names. An edit to any of them changes the name,
+misses the cache and compiles afresh; stale code cannot load, and a file edited while
+a process runs cannot put that process's older code under the newer key. Entries of
+older hashes stay on disk, unused.
 
 Functions outside this machinery that keep ``cache=True`` must reach no compiled code
 in another module (their own file's stamp then covers them); a test checks it.
@@ -135,46 +138,94 @@ def _python_function(obj: Any) -> Any:
     return None
 
 
-def reachable_sources(functions: Iterable[Any]) -> list[Path]:
-    """Source files of every compiled function the given ones can reach.
+def reachable(functions: Iterable[Any]) -> list[Any]:
+    """Every Python function (compiled or template) the given ones can reach.
 
     A global a function names is followed when it is a compiled function or a template;
     a module it names is searched for the other names the function uses (``_rng.uniform``
-    names ``_rng`` and ``uniform``). Over-reaching is harmless: it only adds files to
-    the hash.
+    names ``_rng`` and ``uniform``). Over-reaching is harmless: it only adds to the key.
     """
-    seen: set[int] = set()
-    files: set[Path] = set()
+    seen: dict[int, Any] = {}
     todo = [f for f in (_python_function(obj) for obj in functions) if f is not None]
     while todo:
         fn = todo.pop()
         if id(fn) in seen:
             continue
-        seen.add(id(fn))
-        files.add(Path(fn.__code__.co_filename).resolve())
+        seen[id(fn)] = fn
         names = _names(fn.__code__)
         for name in names:
             value = fn.__globals__.get(name)
             if isinstance(value, types.ModuleType):
                 for attribute in names:
-                    target = _python_function(getattr(value, attribute, None))
-                    if target is not None and _is_compiled_or_template(getattr(value, attribute)):
-                        todo.append(target)
+                    target = getattr(value, attribute, None)
+                    if _is_compiled_or_template(target):
+                        todo.append(_python_function(target))
             elif _is_compiled_or_template(value):
                 todo.append(_python_function(value))
-    return sorted(files)
+    return sorted(
+        seen.values(),
+        key=lambda f: (f.__module__, f.__qualname__, f.__code__.co_firstlineno),
+    )
+
+
+def reachable_sources(functions: Iterable[Any]) -> list[Path]:
+    """Source files of every compiled function the given ones can reach."""
+    return sorted({Path(f.__code__.co_filename).resolve() for f in reachable(functions)})
 
 
 def _is_compiled_or_template(obj: Any) -> bool:
     return isinstance(obj, CPUDispatcher) or is_template(obj)
 
 
-def _hash(files: Sequence[Path], bound: Mapping[str, Any]) -> str:
+_CONSTANT = (int, float, bool, complex, str, bytes, tuple, frozenset, type(None))
+
+
+def _code_key(code: types.CodeType, digest: Any) -> None:
+    """The bytecode, constants and names of ``code`` and its nested code, into ``digest``.
+
+    Line numbers and file names are left out: moving a function or editing a comment
+    keeps its cache entry.
+    """
+    digest.update(code.co_code)
+    digest.update(repr(code.co_names).encode())
+    digest.update(repr(code.co_varnames).encode())
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _code_key(const, digest)
+        else:
+            digest.update(_stable_repr(const).encode())
+
+
+def _stable_repr(value: Any) -> str:
+    """``repr`` that does not depend on the process (a frozenset's order does)."""
+    if isinstance(value, frozenset):
+        return "frozenset(" + repr(sorted(_stable_repr(v) for v in value)) + ")"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_stable_repr(v) for v in value) + ",)"
+    return repr(value)
+
+
+def _key(functions: Sequence[Any], bound: Mapping[str, Any]) -> str:
+    """What the clones' compiled code depends on, hashed: numba's version, the code of
+    every function they reach as this process loaded it (an edit made to a file after
+    its import does not change what runs, so it must not change the key either), the
+    constants those functions read from their globals, which numba freezes into the
+    machine code, and which function each placeholder names."""
     digest = hashlib.sha256()
     digest.update(numba.__version__.encode())
-    for path in files:
-        digest.update(str(path.name).encode())
-        digest.update(path.read_bytes())
+    for fn in reachable([*functions, *bound.values()]):
+        digest.update(f"{fn.__module__}.{fn.__qualname__}".encode())
+        _code_key(fn.__code__, digest)
+        names = _names(fn.__code__)
+        for name in sorted(names):
+            value = fn.__globals__.get(name)
+            if isinstance(value, _CONSTANT):
+                digest.update(f"{name}={_stable_repr(value)}".encode())
+            elif isinstance(value, types.ModuleType):
+                for attribute in sorted(names):
+                    constant = getattr(value, attribute, None)
+                    if isinstance(constant, _CONSTANT) and not attribute.startswith("__"):
+                        digest.update(f"{name}.{attribute}={_stable_repr(constant)}".encode())
     for name in sorted(bound):
         fn = _python_function(bound[name])
         digest.update(f"{name}={fn.__module__}.{fn.__qualname__}".encode())
@@ -222,7 +273,7 @@ def specialise(
                 raise ValueError(
                     f"{fn.__qualname__} calls {', '.join(missing)}, which no binding gives"
                 )
-        digest = _hash(reachable_sources([*templates, *bindings.values()]), bindings)
+        digest = _key(templates, bindings)
         safe_label = "".join(c if c.isalnum() else "_" for c in label)
         entry_ids = {id(e) for e in entries}
         clones: dict[int, Any] = {}

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from sdql.experiments.config import ConfigError
+from sdql.errors import ConfigError
 
 #: How many times a task may run when its worker is lost (the first run and one retry).
 MAX_ATTEMPTS = 2

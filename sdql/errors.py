@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 
+class ConfigError(ValueError):
+    """A config problem; its message names the key and the allowed values."""
+
+
 class RunsFailed(RuntimeError):
     """Some runs of a sweep failed; the sweep table records each one's error."""
 

@@ -515,6 +515,10 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
             rows,
         )
 
+    # ---------------- Beyond the dissertation: the choice of T against ground truth
+    if "workable-range" in results:
+        _workable_section(doc, results["workable-range"], out)
+
     # The summary goes first: what reproduces and what does not, from the checklist.
     held = [r[0] for r in checks.rows if r[2] == "holds"]
     not_held = [r for r in checks.rows if r[2] != "holds"]
@@ -532,6 +536,71 @@ def build(results: dict[str, Any], out: Path) -> _Doc:
         ["claim", "seeds agreeing", "verdict", "diagnosis where it does not hold"], checks.rows
     )
     return doc
+
+
+def _workable_section(doc: _Doc, systems: dict[str, Any], out: Path) -> None:
+    """Range study, value rule and workable rule side by side, per system."""
+    from sdql.experiments.workable_study import plot
+
+    doc.h(2, "Beyond the dissertation: the workable range of T")
+    doc.p(
+        "Alg. 3.1 reports argmax V_T, f(T) times the average reward per decision, which is not "
+        "the largest T that still controls the system. Here the ground truth is fixed-T "
+        "Q-learning at each candidate (its greedy success per seed; the largest T whose median "
+        "reaches 0.95 is the largest workable one), beside the T the value rule (Alg. 3.1) and "
+        "sdql's workable rule (sdql.selection = 'workable') pick on the same seeds; a pick "
+        "meets the target when its greedy success is at least 0.95 less its interval's "
+        "half-width."
+    )
+    for system, r in systems.items():
+        largest = r["largest_workable"]
+        doc.h(3, f"{system}")
+        median = r["range"]["median_success"]
+        doc.table(
+            ["T (s)", "fixed-T success, median [min, max]", "workable"],
+            [
+                [t, _spread(per_seed), "yes" if m >= r["target"] else ""]
+                for t, per_seed, m in zip(
+                    r["sample_times"], r["range"]["success"], median, strict=True
+                )
+            ],
+        )
+        rows = []
+        for rule in ("value", "workable"):
+            picks = r["rules"][rule]
+            rows.append(
+                [
+                    rule,
+                    [p["chosen"] for p in picks["seeds"]],
+                    _spread([p["success"] for p in picks["seeds"]]),
+                    f"{picks['at_or_next_to_largest_workable']}/{len(picks['seeds'])}",
+                    f"{picks['both']}/{len(picks['seeds'])}",
+                    f"{picks['mean_episodes']:,.0f}",
+                ]
+            )
+        doc.table(
+            [
+                "rule",
+                "T chosen per seed",
+                "success at it",
+                "at or next to the largest workable T",
+                "and meeting the target",
+                "training episodes per seed",
+            ],
+            rows,
+        )
+        doc.p(
+            f"Largest workable T: {'none' if largest is None else f'{largest:g} s'}; the range "
+            f"study used {r['range_episodes'] // max(1, r['range']['seeds']):,} episodes per seed."
+        )
+        fig = plot(r)
+        png = _png(fig)
+        _io.atomic_write_bytes(out / f"{system}-workable-range.png", png)
+        doc.image(
+            f"{system}-workable-range.png",
+            png,
+            f"{system}: success against T, and each rule's pick",
+        )
 
 
 def write(results: dict[str, Any], out: Path) -> dict[str, Path]:

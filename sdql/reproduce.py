@@ -7,6 +7,7 @@ values are read only by the report, from the copy shipped in ``sdql/data``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -14,9 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from sdql.distribute import Backend, make_backend
-from sdql.errors import RunsFailed
+from sdql.errors import ConfigError, RunsFailed
 from sdql.experiments import config as cfg
-from sdql.experiments.config import ConfigError
 from sdql.experiments.sweep import Grid, RunSpec, check_folders, plan, run
 
 #: Experiments by chapter, in report order.
@@ -38,7 +38,13 @@ CHAPTER_4 = [
     "sodl-sample-times",
 ]
 SCENARIOS = [f"{k}-sim{i}" for k in ("homogeneous", "heterogeneous") for i in range(1, 5)]
-EXPERIMENTS = CHAPTER_2 + CHAPTER_3 + CHAPTER_4 + SCENARIOS
+#: Beyond the dissertation: the value rule and the workable rule against the ground truth.
+WORKABLE_RANGE = "workable-range"
+WORKABLE_SYSTEMS = {
+    "pendulum-constant": [0.02, 0.04, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.3],
+    "robot-sdql": [0.05, 0.1, 0.2, 0.3, 0.5, 0.8, 1.2, 2.0],
+}
+EXPERIMENTS = CHAPTER_2 + CHAPTER_3 + CHAPTER_4 + SCENARIOS + [WORKABLE_RANGE]
 
 SHAPINGS = ["none", "linear", "square", "cube", "exp"]
 FODL_TABLES = {
@@ -69,6 +75,9 @@ def plan_jobs(experiments: list[str], seeds: int, quick: bool, out: Path) -> lis
     seed_grid: tuple[str, list[Any]] = ("run.seed", list(range(seeds)))
     for name in experiments:
         if name in SCENARIOS:
+            continue
+        if name == WORKABLE_RANGE:
+            specs += _workable_jobs(seeds, quick, out)
             continue
         overrides = _episodes(name, quick)
         extra = {"experiment": name}
@@ -109,6 +118,20 @@ def plan_jobs(experiments: list[str], seeds: int, quick: bool, out: Path) -> lis
     return specs
 
 
+def _workable_jobs(seeds: int, quick: bool, out: Path) -> list[RunSpec]:
+    """The range study and both rules for each system of the workable-range section."""
+    from sdql.experiments.workable_study import plan_study
+
+    specs: list[RunSpec] = []
+    for system, times in WORKABLE_SYSTEMS.items():
+        folder = out / "runs" / WORKABLE_RANGE / system
+        range_specs, rule_specs = plan_study(system, times, seeds, folder, _episodes(system, quick))
+        for part, part_specs in (("range", range_specs), ("rules", rule_specs)):
+            extra = {"experiment": WORKABLE_RANGE, "system": system, "part": part}
+            specs += [dataclasses.replace(s, extra={**s.extra, **extra}) for s in part_specs]
+    return specs
+
+
 def _summary(folder: Path) -> dict[str, Any]:
     return json.loads((folder / "summary.json").read_text())
 
@@ -123,7 +146,28 @@ def collect(
 ) -> dict[str, Any]:
     """Gather the figures of every run into one JSON-ready structure."""
     results: dict[str, Any] = {}
+    workable_jobs = [job for job in jobs if job.extra["experiment"] == WORKABLE_RANGE]
+    if workable_jobs:
+        from sdql.experiments.workable_study import collect as collect_workable
+
+        results[WORKABLE_RANGE] = {
+            system: collect_workable(
+                [
+                    j
+                    for j in workable_jobs
+                    if j.extra["system"] == system and j.extra["part"] == "range"
+                ],
+                [
+                    j
+                    for j in workable_jobs
+                    if j.extra["system"] == system and j.extra["part"] == "rules"
+                ],
+            )
+            for system in WORKABLE_SYSTEMS
+        }
     for job in jobs:
+        if job.extra["experiment"] == WORKABLE_RANGE:
+            continue
         s = _summary(job.folder)
         name = job.extra["experiment"]
         seed = job.labels["run.seed"]

@@ -210,7 +210,7 @@ BAD_CONFIGS: dict[str, tuple[str | bytes, tuple[str, ...]]] = {
         ("sdql.sample_times.step", "> 0"),
     ),
     "sample-time-range-backwards": (
-        pendulum("stop = 1.0", "stop = 0.001"),
+        pendulum("stop = 0.1", "stop = 0.001"),
         ("sdql.sample_times.stop", ">= start"),
     ),
     "bins-zero": (coarse("bins = [5, 5]", "bins = [0, 5]"), ("learning.grid.bins[0]", ">= 2")),
@@ -257,8 +257,8 @@ BAD_CONFIGS: dict[str, tuple[str | bytes, tuple[str, ...]]] = {
     # ---- Q tables over the memory budget
     # 10^6 points x 100 sample times x 5 actions x 8 B = 3815 MiB > the default 2048 MiB.
     "grid-over-the-default-budget": (
-        pendulum("bins = [5, 25, 31]", "bins = [100, 100, 100]"),
-        ("learning.grid", "3815 MiB", "2048 MiB budget", "fewer bins"),
+        pendulum("bins = [5, 25, 31]", "bins = [300, 300, 100]"),
+        ("learning.grid", "3433 MiB", "2048 MiB budget", "fewer bins"),
     ),
     "grid-over-a-set-budget": (
         coarse("bins = [5, 5] }", "bins = [200, 200] }\nmemory_budget_mb = 1"),

@@ -48,6 +48,8 @@ NAMES = [
     "robot-multistate",
     "fodl-sample-times",
     "sodl-sample-times",
+    # Beyond the dissertation: a Gymnasium environment sdql did not write
+    "cartpole-v1",
 ]
 COARSE = "planar-robot-coarse"
 RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}

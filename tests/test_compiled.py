@@ -153,6 +153,29 @@ def test_an_edit_to_a_compiled_callee_in_another_file_misses_the_cache(tmp_path)
     assert slow["q"] != fast["q"]  # the new derivative ran, not the cached one
 
 
+def test_the_key_follows_the_loaded_code_not_the_file_on_disk(tmp_path, monkeypatch):
+    from sdql.learn import kernels
+    from sdql.tasks import PlanarGoalTask
+    from sdql.tasks.base import problem_bindings
+
+    module = tmp_path / "keyplant.py"
+    module.write_text(USER_PLANT.format(gain=100.0), "utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    keyplant = importlib.import_module("keyplant")
+    _, bindings = problem_bindings(keyplant.Follower(), PlanarGoalTask(step=5.0))
+    entries = [kernels.train_episodes]
+    before = compiled._key(compiled._templates_reached(entries), bindings)
+    # An edit on disk after the import: this process still runs the old code, so the key
+    # it files its compiled code under must not change (or that code would be found
+    # under the new source's key by the next process).
+    module.write_text(USER_PLANT.format(gain=1.0), "utf-8")
+    assert compiled._key(compiled._templates_reached(entries), bindings) == before
+    # Once the new code is loaded, the key changes with it (GAIN is a frozen constant).
+    reloaded = importlib.reload(keyplant)
+    _, new_bindings = problem_bindings(reloaded.Follower(), PlanarGoalTask(step=5.0))
+    assert compiled._key(compiled._templates_reached(entries), new_bindings) != before
+
+
 def test_the_key_covers_every_file_the_loop_reaches():
     from sdql.learn import kernels
     from sdql.systems import CartPoleParams

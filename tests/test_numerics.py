@@ -49,6 +49,9 @@ from sdql.tasks.shaping import (
 )
 
 EPS = np.finfo(float).eps
+# Below this a state is far under any physical meaning, and RK4 and the closed forms may
+# differ there by a few subnormal units (1.53e-322 against 1.5e-322, found by hypothesis).
+SUBNORMAL = 1e-300
 FAIL_THETA = math.radians(12.0)  # BalanceTask's default limit
 
 # RK4's stability interval on the negative real axis: |R(z)| < 1 for -2.785... < z < 0,
@@ -280,7 +283,7 @@ def test_second_order_heading_follows_the_closed_form_at_extremes(case, n_steps)
     assert np.all(np.isfinite(end))
     s, rate = second_order(state[psi], state[psi + 1], command, sample_time, omega, zeta)
     envelope0 = _envelope(state[psi] - command, state[psi + 1], omega)
-    rounding = 8 * EPS * (abs(state[psi]) + abs(command))
+    rounding = 8 * EPS * (abs(state[psi]) + abs(command)) + SUBNORMAL
     assert abs(end[psi] - s) <= 1e-7 * envelope0 + rounding
     assert abs(end[psi + 1] - rate) <= 1e-7 * _fast_rate(omega, zeta) * envelope0 + omega * rounding
     # And the integrated envelope never grows beyond the initial one.

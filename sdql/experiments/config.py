@@ -17,6 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _validate
+from sdql._io import parse_text, read_toml_file
+from sdql.errors import ConfigError
+from sdql.learn import checkpoint
 from sdql.learn.dynamics import DynamicsLearning
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
@@ -31,11 +34,6 @@ from sdql.systems import (
 from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask
 from sdql.tasks.navigation import heading_task_for
 from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS
-
-
-class ConfigError(ValueError):
-    """A config problem; its message names the key and the allowed values."""
-
 
 #: System kinds and their (plant, task) dataclasses.
 SYSTEMS: dict[str, tuple[type, type]] = {
@@ -94,6 +92,13 @@ _SDQL_DEFAULTS: dict[str, Any] = {
     "check_every": 250,
     "check_episodes": 100,
     "confirm_episodes": 500,
+    # "none": each T its own Q slice; "knn": T is a k-NN dimension of width
+    # sample_time_width (s; left out: the smallest gap between candidates), Eq. 3.3 with
+    # Alg. 2.3 over the whole state, so k > 1 neighbours can come from adjacent T.
+    "share": "none",
+    "sample_time_width": None,
+    # R in the V_T update (Eq. 3.1): "average" per decision (Alg. 3.1), "total", "per_second".
+    "value_return": "average",
 }
 #: ``[system]`` of ``kind = "gymnasium"``: any registered Gymnasium environment.
 _GYMNASIUM_SYSTEM: dict[str, Any] = {
@@ -398,6 +403,9 @@ def _learner_options(config: dict[str, Any]) -> dict[str, Any]:
         "memory_budget": learning["memory_budget_mb"] * 1024**2,
         "record_curves": learning["record_curves"],
         "selection": "value" if sdql["selection"] == "value" else _workable(sdql, learning),
+        "share": sdql["share"],
+        "sample_time_width": sdql["sample_time_width"],
+        "value_return": sdql["value_return"],
     }
 
 
@@ -440,14 +448,20 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
     The learner keeps its own plant (so ``--set system.*`` changes the true dynamics)
     and takes the run's Q slice of its best sample time.
     """
-    from sdql.experiments.runner import load_run
-
+    checkpoint_path = run_dir / "checkpoint.npz"
     if not run_dir.is_dir():
         raise ConfigError(
             f'dynamics.policy {run_dir} does not exist; give the folder of a finished SDQL run or ""'
         )
+    if not checkpoint_path.is_file():
+        raise ConfigError(
+            f'dynamics.policy {run_dir} holds no checkpoint.npz; give the folder of a finished '
+            'SDQL run or ""'
+        )
     try:
-        trained, _ = load_run(run_dir)
+        # A checkpoint describes itself (its learner, plant, task and grid), so the run
+        # is loaded without its config: the config layer never reaches the runner.
+        trained = checkpoint.load(checkpoint_path)
     except ValueError as error:
         raise ConfigError(f"dynamics.policy {run_dir}: {error}") from None
     if not isinstance(trained, SDQL):
@@ -497,13 +511,6 @@ def builtin_text(name: str) -> str:
     return (resources.files("sdql.experiments") / "configs" / f"{name}.toml").read_text("utf-8")
 
 
-def parse_text(text: str, origin: str) -> dict[str, Any]:
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{origin} is not valid TOML: {error}") from None
-
-
 def load_raw(name_or_path: str) -> dict[str, Any]:
     """Parse a shipped config by name, or a TOML file by path."""
     if name_or_path.endswith(".toml") or "/" in name_or_path or Path(name_or_path).is_file():
@@ -512,18 +519,6 @@ def load_raw(name_or_path: str) -> dict[str, Any]:
             raise ConfigError(f"config file {path} does not exist or is not a file")
         return read_toml_file(path, "config file")
     return parse_text(builtin_text(name_or_path), name_or_path)
-
-
-def read_toml_file(path: Path, what: str) -> dict[str, Any]:
-    """Parse a TOML file; an unreadable or malformed one is a :class:`ConfigError`."""
-    try:
-        text = path.read_text("utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError(f"{what} {path} is not UTF-8 text; a TOML file must be UTF-8") from None
-    except OSError as error:
-        reason = error.strerror or error.__class__.__name__
-        raise ConfigError(f"{what} {path} cannot be read ({reason})") from None
-    return parse_text(text, str(path))
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:

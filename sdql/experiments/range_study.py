@@ -25,10 +25,9 @@ from typing import Any
 import numpy as np
 
 from sdql import _io, _validate
-from sdql.errors import RunsFailed
+from sdql.errors import ConfigError, RunsFailed
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
-from sdql.experiments.config import ConfigError
 from sdql.experiments.sweep import RunSpec, check_folders, plan, run
 
 RANGE_CSV = "range.csv"
@@ -220,24 +219,27 @@ def range_study(
         target,
         specs[0].config["learning"]["episodes"],
     )
-    for spec in specs:
-        summary = runner.finished_summary(spec.config, spec.folder)
-        assert summary is not None  # every run finished (failures raised above)
-        best = summary["evaluation"]["best"]
-        study.rows.append(
-            {
-                "sample_time": spec.config["sdql"]["sample_times"][0],
-                "seed": spec.labels["seed"],
-                "run_seed": spec.config["run"]["seed"],
-                "success": best["success_rate"],
-                "success_ci95_low": best["success_ci95"][0],
-                "success_ci95_high": best["success_ci95"][1],
-                "mean_return": best.get("mean_return", math.nan),
-                "decisions_per_episode": best["mean_steps"],
-            }
-        )
+    study.rows.extend(row_of(spec) for spec in specs)
     write(study, out)
     return study
+
+
+def row_of(spec: RunSpec) -> dict[str, Any]:
+    """The range table's row of one finished fixed-T run."""
+    summary = runner.finished_summary(spec.config, spec.folder)
+    if summary is None:
+        raise ConfigError(f"{spec.folder} holds no finished run")
+    best = summary["evaluation"]["best"]
+    return {
+        "sample_time": spec.config["sdql"]["sample_times"][0],
+        "seed": spec.labels["seed"],
+        "run_seed": spec.config["run"]["seed"],
+        "success": best["success_rate"],
+        "success_ci95_low": best["success_ci95"][0],
+        "success_ci95_high": best["success_ci95"][1],
+        "mean_return": best.get("mean_return", math.nan),
+        "decisions_per_episode": best["mean_steps"],
+    }
 
 
 def write(study: RangeStudy, out: Path) -> None:

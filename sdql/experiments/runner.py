@@ -21,15 +21,11 @@ from typing import Any
 import numpy as np
 
 from sdql import _io, compiled
+from sdql._io import parse_text, read_toml_file
 from sdql._version import __version__
+from sdql.errors import ConfigError
 from sdql.experiments import toml_out
-from sdql.experiments.config import (
-    ConfigError,
-    build_learner,
-    parse_text,
-    read_toml_file,
-    resolve,
-)
+from sdql.experiments.config import build_learner, resolve
 from sdql.learn.base import SampledDataLearner
 from sdql.learn.checkpoint import FORMAT_VERSION
 from sdql.learn.checkpoint import read as read_checkpoint

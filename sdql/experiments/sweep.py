@@ -29,10 +29,11 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _io
+from sdql._io import read_toml_file
 from sdql.distribute import Backend, SerialBackend, make_backend, spawn_seeds
+from sdql.errors import ConfigError
 from sdql.experiments import config as cfg
 from sdql.experiments import runner, toml_out
-from sdql.experiments.config import ConfigError
 
 TABLE_CSV = "sweep.csv"
 TABLE_JSON = "sweep.json"
@@ -186,7 +187,7 @@ def check_folders(specs: list[RunSpec]) -> None:
         stored_path = folder / runner.CONFIG_FILE
         if not stored_path.is_file():
             continue
-        stored = cfg.resolve(cfg.read_toml_file(stored_path, "run config"))
+        stored = cfg.resolve(read_toml_file(stored_path, "run config"))
         difference = runner.config_difference(stored, spec.config)
         if difference is not None:
             raise ConfigError(

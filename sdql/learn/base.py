@@ -25,7 +25,7 @@ from sdql import _validate
 from sdql.learn import checkpoint
 from sdql.learn import rng as _rng
 from sdql.learn.evaluation import Evaluation
-from sdql.learn.qtable import QGrid
+from sdql.learn.qtable import QGrid, table_rows
 from sdql.learn.records import Curves, Hyper, Learned, Lookup
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.selection import Search, Workable
@@ -34,6 +34,11 @@ from sdql.tasks.shaping import check_sample_times, form_code, shaping_code
 
 #: Called after each chunk of episodes; returning False stops ``learn``.
 Callback = Callable[[Any], bool | None]
+
+#: How the candidates enter the k-NN estimate (see ``share``).
+SHARES = ("none", "knn")
+#: The return R of an episode in the V_T update, in the order of their compiled codes.
+VALUE_RETURNS = ("average", "total", "per_second")
 
 #: Children of ``SeedSequence(seed)``: the training and the evaluation streams.
 TRAIN_STREAM, EVAL_STREAM = 0, 1
@@ -100,6 +105,19 @@ class SampledDataLearner:
         Keep one row of learning curves per episode (``curves_``, 32 bytes an episode).
         ``False`` keeps memory flat over runs of millions of episodes; everything
         learned, and the run's result, is the same either way.
+    share : str
+        How the candidate sample times enter the k-NN estimate: ``none`` (each T has
+        its own Q slice and its own neighbours) or ``knn`` (T is a k-NN dimension, Eq.
+        3.3 read literally with Alg. 2.3: for k > 1 the neighbours of (s, T) can lie in
+        adjacent candidates' slices, which share what they learn). With k = 1 both are
+        the same, bit for bit.
+    sample_time_width : float or None
+        The width w_T of the T dimension under ``share = "knn"``, in s; ``None`` uses the
+        smallest gap between candidates (adjacent candidates one unit apart).
+    value_return : str
+        The return R of an episode in the V_T update (Eq. 3.1): ``average`` (the average
+        reward per decision, Alg. 3.1), ``total`` (the sum of the episode's rewards) or
+        ``per_second`` (the sum over the episode's simulated time).
     selection : str or Workable
         Which T the learner reports, and so how it trains (:mod:`sdql.learn.selection`):
         ``"value"``, Alg. 3.1's argmax of V_T = f(T) × the average reward per
@@ -146,6 +164,9 @@ class SampledDataLearner:
         memory_budget: int,
         record_curves: bool,
         selection: str | Workable = "value",
+        share: str = "none",
+        sample_time_width: float | None = None,
+        value_return: str = "average",
     ):
         self.grid = grid
         self.sample_times = tuple(float(t) for t in sample_times)
@@ -160,6 +181,9 @@ class SampledDataLearner:
         self.memory_budget = memory_budget
         self.record_curves = record_curves
         self.selection = selection
+        self.share = share
+        self.sample_time_width = sample_time_width
+        self.value_return = value_return
 
     # ------------------------------------------------------------ subclass hooks
     @property
@@ -209,6 +233,10 @@ class SampledDataLearner:
                 f"learning.record_curves must be true or false, got {self.record_curves!r}"
             )
         self._workable = parse_selection(self.selection)
+        _validate.one_of("sdql.share", self.share, SHARES)
+        if self.sample_time_width is not None:
+            _validate.positive("sdql.sample_time_width", self.sample_time_width)
+        _validate.one_of("sdql.value_return", self.value_return, VALUE_RETURNS)
 
     def reset_learning(self) -> None:
         """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
@@ -243,13 +271,49 @@ class SampledDataLearner:
             shaping_code(self.shaping),
             form_code(self.shaping_form),
             self._learns_policy(),
+            VALUE_RETURNS.index(self.value_return),
         )
 
     def _learns_policy(self) -> bool:
         return True
 
     def lookup(self) -> Lookup:
-        return Lookup(*self.grid.arrays(), self.grid.k)
+        times = np.asarray(self.sample_times, dtype=np.float64)
+        return Lookup(
+            *self.grid.arrays(),
+            self.grid.k,
+            self.grid.n_cells,
+            self.share == "knn",
+            times / self.resolved_sample_time_width(),
+        )
+
+    def resolved_sample_time_width(self) -> float:
+        """w_T: ``sample_time_width``, or the smallest gap between candidates (1 s for one)."""
+        if self.sample_time_width is not None:
+            return float(self.sample_time_width)
+        gaps = np.diff(np.sort(np.asarray(self.sample_times)))
+        return float(gaps.min()) if gaps.size else 1.0
+
+    def rows(self, observation: np.ndarray, i_t: int) -> np.ndarray:
+        """The flat Q-table rows (``q_table_.reshape(-1, actions)``) whose average
+        estimates Q(observation, T_i, ·): the k nearest grid points in T_i's slice, or the
+        nearest (grid point, candidate) pairs with ``share = "knn"``."""
+        k, ndim = self.grid.k, self.grid.ndim
+        idx = np.zeros(k, dtype=np.int64)
+        scratch = (
+            np.zeros(k),
+            np.zeros(ndim),
+            np.zeros(ndim, dtype=np.int64),
+            np.zeros(ndim, dtype=np.int64),
+            np.zeros(k, dtype=np.int64),
+            np.zeros(k),
+        )
+        obs = np.asarray(observation, dtype=np.float64)
+        if self.grid.k == 1:  # as the loop's inlined lookup (no distances needed)
+            idx[0] = i_t * self.grid.n_cells + int(self.grid.lookup(obs)[0])
+        else:
+            table_rows(self.lookup(), obs, i_t, idx, *scratch)
+        return idx
 
     def learned(self) -> Learned:
         return Learned(
@@ -431,9 +495,9 @@ class SampledDataLearner:
     def predict(self, observation: Any, sample_time: float | None = None) -> int:
         """Greedy action (lowest among ties) for one observation under the Q slice of
         ``sample_time`` (the best T by default)."""
-        q_slice = self.q_table_[self.sample_time_index(sample_time)]
-        idx = self.grid.lookup(np.asarray(observation, dtype=np.float64))
-        return int(np.argmax(q_slice[idx].mean(axis=0)))
+        rows = self.q_table_.reshape(-1, self.n_actions)
+        idx = self.rows(observation, self.sample_time_index(sample_time))
+        return int(np.argmax(rows[idx].mean(axis=0)))
 
     # ---------------------------------------------------------- persistence
     def get_params(self) -> dict[str, Any]:
@@ -458,6 +522,9 @@ class SampledDataLearner:
             "memory_budget": self.memory_budget,
             "record_curves": self.record_curves,
             "selection": "value" if self._workable is None else self._workable.to_config(),
+            "share": self.share,
+            "sample_time_width": self.sample_time_width,
+            "value_return": self.value_return,
         }
 
     @staticmethod

@@ -55,6 +55,7 @@ from sdql.learn import kernels
 from sdql.learn import rng as _rng
 from sdql.learn.base import SampledDataLearner
 from sdql.learn.evaluation import Evaluation
+from sdql.learn.kernels import episode_return
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.records import Curves
 from sdql.learn.schedules import EpsilonSchedule
@@ -121,7 +122,7 @@ class GymSDQL(SampledDataLearner):
     ----------
     env : gymnasium.Env
         An environment with a ``Discrete`` action space and a 1-D ``Box`` observation.
-    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, memory_budget, record_curves, selection
+    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, memory_budget, record_curves, selection, share, sample_time_width, value_return
         As in :class:`~sdql.learn.base.SampledDataLearner`, with the same checks and
         messages as :class:`~sdql.learn.sdql.SDQL`.
     seed : int
@@ -168,6 +169,9 @@ class GymSDQL(SampledDataLearner):
         memory_budget: int = DEFAULT_MEMORY_BUDGET,
         record_curves: bool = True,
         selection: str | Workable = "value",
+        share: str = "none",
+        sample_time_width: float | None = None,
+        value_return: str = "average",
     ):
         super().__init__(
             grid,
@@ -183,6 +187,9 @@ class GymSDQL(SampledDataLearner):
             memory_budget,
             record_curves,
             selection,
+            share,
+            sample_time_width,
+            value_return,
         )
         self.env = env
         self.inner_dt = inner_dt
@@ -274,7 +281,7 @@ class GymSDQL(SampledDataLearner):
     # -------------------------------------------------------------- episodes
     def _episode(
         self,
-        q_slice: np.ndarray,
+        i_t: int,
         sample_time: float,
         options: dict[str, Any],
         seed: int | None,
@@ -291,16 +298,19 @@ class GymSDQL(SampledDataLearner):
         fns = kernels.gym_kernels()
         act, observe, learn_step = fns["gym_act"], fns["gym_observe"], fns["gym_learn"]
         lookup = self.lookup()
+        q_rows = self.q_table_.reshape(-1, self._n_actions)  # a view: updates land in Q
         k = lookup.k
         ndim = self.grid.ndim
         idx = np.zeros(k, dtype=np.int64)
         idx_next = np.zeros(k, dtype=np.int64)
-        # dist, pos, nearest, odo: the lookup's scratch arrays.
+        # dist, pos, nearest, odo, obs_idx, obs_dist: the lookup's scratch arrays.
         scratch = (
             np.zeros(k),
             np.zeros(ndim),
             np.zeros(ndim, dtype=np.int64),
             np.zeros(ndim, dtype=np.int64),
+            np.zeros(k, dtype=np.int64),
+            np.zeros(k),
         )
         q_now = np.zeros(self._n_actions)
         q_next = np.zeros(self._n_actions)
@@ -318,14 +328,14 @@ class GymSDQL(SampledDataLearner):
         if self._n_uniforms:
             _rng.fill_uniform(rng, np.empty(self._n_uniforms))
         obs, info = self._runner.reset(seed=seed, options=options)
-        observe(lookup, self._as_obs(obs), idx, scratch)
+        observe(lookup, self._as_obs(obs), i_t, idx, scratch)
 
         steps = 0
         env_steps = 0
         total = 0.0
         terminated = truncated = False
         while not (terminated or truncated):
-            action = int(act(lookup, q_slice, idx, epsilon, rng, q_now))
+            action = int(act(lookup, q_rows, idx, epsilon, rng, q_now))
             if trajectory is not None and actions is not None:
                 trajectory.append(self._snapshot(base, obs))
                 actions.append(action + start)
@@ -336,11 +346,11 @@ class GymSDQL(SampledDataLearner):
             env_steps += int(info.get("inner_steps", 1))
             reward = shaped_reward(float(r_c), factor, form)
             total += reward
-            observe(lookup, self._as_obs(obs), idx_next, scratch)
+            observe(lookup, self._as_obs(obs), i_t, idx_next, scratch)
             if learn:
                 # A truncation (timeout) bootstraps, a termination does not.
                 learn_step(
-                    q_slice,
+                    q_rows,
                     idx,
                     idx_next,
                     k,
@@ -381,6 +391,7 @@ class GymSDQL(SampledDataLearner):
         V_T(T) ← V_T(T) + α_T (R − V_T(T)) with R the average shaped reward per decision.
         """
         choose = kernels.gym_kernels()["gym_choose"]
+        hyper = self.hyper()
         n_t = len(self.sample_times)
         alpha_t = float(self.alpha if self.alpha_sample_time is None else self.alpha_sample_time)
         rng = self.rng_state_
@@ -398,10 +409,11 @@ class GymSDQL(SampledDataLearner):
             options = self._reset_options(sample_time, f"sdql.sample_times[{i_t}]")
             seed, self._env_seed = self._env_seed, None
             steps, total, outcome, _, env_steps = self._episode(
-                self.q_table_[i_t], sample_time, options, seed, eps_a, True, rng
+                i_t, sample_time, options, seed, eps_a, True, rng
             )
             average = total / steps
-            self.v_sample_time_[i_t] += alpha_t * (average - self.v_sample_time_[i_t])
+            value_return = episode_return(total, steps, sample_time, hyper.value_return)
+            self.v_sample_time_[i_t] += alpha_t * (value_return - self.v_sample_time_[i_t])
             self.sample_time_visits_[i_t] += 1
             row = episode % n_rows
             curves.sample_time_index[row] = i_t
@@ -445,7 +457,7 @@ class GymSDQL(SampledDataLearner):
                 states: list[np.ndarray] | None = [] if i < keep else None
                 acts: list[int] | None = [] if i < keep else None
                 n, total, outcome, success, _ = self._episode(
-                    self.q_table_[i_t], run_t, options, env_seed, 0.0, False, rng, states, acts
+                    i_t, run_t, options, env_seed, 0.0, False, rng, states, acts
                 )
                 env_seed = None
                 outcomes[i], successes[i], steps[i], returns[i] = outcome, success, n, total

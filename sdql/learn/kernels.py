@@ -31,7 +31,7 @@ from sdql.learn.dynamics_kernels import (
     dynamics_predict,
     transition_basis,
 )
-from sdql.learn.qtable import estimate, nearest_point, neighbours
+from sdql.learn.qtable import estimate, nearest_point, table_rows
 from sdql.learn.records import Episode
 from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, TIMEOUT, problem_bindings
 from sdql.tasks.shaping import shaped_reward, shaping_factor
@@ -68,15 +68,27 @@ def schedule_value(schedule, episode):  # pragma: no cover - compiled
 
 
 @compiled.kernel(cache=True)
-def td_update(q_slice, idx, k, action, step):  # pragma: no cover - compiled
+def episode_return(total, steps, sample_time, kind):  # pragma: no cover - compiled
+    """R of Eq. 3.1: the average shaped reward per decision (Alg. 3.1, ``kind`` 0), the
+    episode's total (1), or the total per second of simulated time (2)."""
+    if kind == 0:
+        return total / steps
+    if kind == 1:
+        return total
+    return total / (steps * sample_time)
+
+
+@compiled.kernel(cache=True)
+def td_update(q_rows, idx, k, action, step):  # pragma: no cover - compiled
     """Move each of the k neighbours of the state by ``step`` = α δ (see qtable)."""
     for j in range(k):
-        q_slice[idx[j], action] += step
+        q_rows[idx[j], action] += step
 
 
 @compiled.template
-def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dyn):
-    """Run one episode at ``ep.sample_time``; update ``q_slice`` in place when ``ep.learn``.
+def run_episode(problem, lookup, q, i_t, ep, rng, traj_states, traj_actions, dyn):
+    """Run one episode at ``ep.sample_time`` (candidate ``i_t`` of the Q table ``q``);
+    update ``q`` in place when ``ep.learn``.
 
     Alg. 2.1 inside Alg. 3.1: ε-greedy action on the k-NN estimate, hold it for T,
     reward r = r_c f(T) (or r_c + f(T)), Q-learning update (Eq. 2.3) with no bootstrap
@@ -87,9 +99,15 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
     and, when ``ep.learn_dyn``, update their values (Alg. 4.2 and 4.4 when the policy
     learns too, Alg. 4.1 and 4.3 when it is frozen).
 
+    The k-NN estimate reads rows of the flat table ``q.reshape(n_T * cells, actions)``:
+    candidate ``i_t``'s own slice, or, with ``lookup.share``, pairs of grid point and
+    candidate T (:func:`~sdql.learn.qtable.table_rows`).
+
     Returns ``(steps, total shaped reward, final status, RK4 steps)``.
     """  # pragma: no cover - compiled
-    n_actions = q_slice.shape[1]
+    n_actions = q.shape[2]
+    q_rows = q.reshape((q.shape[0] * q.shape[1], n_actions))  # the rows of every candidate
+    base = i_t * lookup.n_cells
     n_states = problem.n_states
     k = lookup.k
     ndim = lookup.bins.shape[0]
@@ -105,6 +123,8 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
     idx = np.zeros(k, dtype=np.int64)
     idx_next = np.zeros(k, dtype=np.int64)
     dist = np.zeros(k)
+    obs_idx = np.zeros(k, dtype=np.int64)
+    obs_dist = np.zeros(k)
     pos = np.zeros(ndim)
     nearest = np.zeros(ndim, dtype=np.int64)
     odo = np.zeros(ndim, dtype=np.int64)
@@ -116,7 +136,6 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
     params = problem.params
     low = lookup.low
     spacing = lookup.spacing
-    sigma = lookup.sigma
     bins = lookup.bins
     strides = lookup.strides
     h = problem.h
@@ -128,7 +147,7 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
     for i in range(n_states):
         prev_state[i] = state[i]
     task_observe(state, prev_state, ctrl, sample_time, tp, obs)
-    neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo)
+    table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist)
     n_channels = dyn.spec.shape[0]
     dyn_scratch = np.zeros((n_channels, SCRATCH_COLUMNS))
     dyn_choice = np.zeros(n_channels, dtype=np.int64)
@@ -142,7 +161,7 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
     total = 0.0
     status = RUNNING
     while status == RUNNING:
-        estimate(q_slice, idx, k, n_actions, q_now)
+        estimate(q_rows, idx, k, n_actions, q_now)
         action = epsilon_greedy(q_now, n_actions, ep.epsilon, rng)
         if steps < capacity:
             traj_states[steps, :] = state
@@ -167,18 +186,16 @@ def run_episode(problem, lookup, q_slice, ep, rng, traj_states, traj_actions, dy
         reward = shaped_reward(r_c, ep.factor, ep.form)
         total += reward
         task_observe(state, prev_state, ctrl, sample_time, tp, obs)
-        if k == 1:  # inlined; a call of neighbours would cost more than the search
-            idx_next[0] = nearest_point(obs, low, spacing, bins, strides)
+        if k == 1:  # inlined: a call would cost more than the search (shared or not)
+            idx_next[0] = base + nearest_point(obs, low, spacing, bins, strides)
         else:
-            neighbours(
-                obs, low, spacing, sigma, bins, strides, k, idx_next, dist, pos, nearest, odo
-            )
+            table_rows(lookup, obs, i_t, idx_next, dist, pos, nearest, odo, obs_idx, obs_dist)
         if ep.learn:
             target = reward
             if status != GOAL and status != BOUNDARY:
-                estimate(q_slice, idx_next, k, n_actions, q_next)
+                estimate(q_rows, idx_next, k, n_actions, q_next)
                 target += ep.gamma * largest(q_next)
-            td_update(q_slice, idx, k, action, ep.alpha * (target - q_now[action]))
+            td_update(q_rows, idx, k, action, ep.alpha * (target - q_now[action]))
         idx, idx_next = idx_next, idx
     if steps < traj_states.shape[0]:
         traj_states[steps, :] = state
@@ -229,11 +246,13 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
             True,
         )
         steps, total, status, rk4 = run_episode(
-            problem, lookup, learned.q[i_t], ep, learned.rng, no_states, no_actions, dyn
+            problem, lookup, learned.q, i_t, ep, learned.rng, no_states, no_actions, dyn
         )
         average = total / steps
         if hyper.learn_q:
-            v_t[i_t] += hyper.alpha_t * (average - v_t[i_t])
+            v_t[i_t] += hyper.alpha_t * (
+                episode_return(total, steps, sample_time, hyper.value_return) - v_t[i_t]
+            )
         learned.visits[i_t] += 1
         if episode < dyn.history.shape[0]:
             dyn.history[episode] = dyn.values
@@ -248,8 +267,9 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
 
 
 @compiled.template
-def greedy_rollouts(problem, lookup, q_slice, ep, rng, rollouts, dyn):
-    """Rollouts without learning (``ep`` has ε = 0), one per entry of ``rollouts.outcomes``.
+def greedy_rollouts(problem, lookup, q, i_t, ep, rng, rollouts, dyn):
+    """Rollouts without learning (``ep`` has ε = 0) of candidate ``i_t``'s policy, one per
+    entry of ``rollouts.outcomes``.
 
     The first ``rollouts.traj_states.shape[0]`` rollouts keep their trajectories.
     """  # pragma: no cover - compiled
@@ -263,7 +283,7 @@ def greedy_rollouts(problem, lookup, q_slice, ep, rng, rollouts, dyn):
         else:
             ts = no_states
             ta = no_actions
-        steps, total, status, _ = run_episode(problem, lookup, q_slice, ep, rng, ts, ta, dyn)
+        steps, total, status, _ = run_episode(problem, lookup, q, i_t, ep, rng, ts, ta, dyn)
         rollouts.outcomes[i] = status
         rollouts.steps[i] = steps
         rollouts.returns[i] = total
@@ -285,41 +305,29 @@ def gym_choose(values, n, epsilon, rng):
 
 
 @compiled.template(allocates=False)
-def gym_act(lookup, q_slice, idx, epsilon, rng, q_now):
-    """ε-greedy action on the k-NN estimate at the neighbours ``idx`` (as run_episode)."""  # pragma: no cover
-    n_actions = q_slice.shape[1]
-    estimate(q_slice, idx, lookup.k, n_actions, q_now)
+def gym_act(lookup, q_rows, idx, epsilon, rng, q_now):
+    """ε-greedy action on the k-NN estimate at the rows ``idx`` (as run_episode)."""  # pragma: no cover
+    n_actions = q_rows.shape[1]
+    estimate(q_rows, idx, lookup.k, n_actions, q_now)
     return epsilon_greedy(q_now, n_actions, epsilon, rng)
 
 
 @compiled.template(allocates=False)
-def gym_observe(lookup, obs, idx, scratch):
-    """The k nearest grid points of ``obs`` into ``idx`` (``scratch``: dist, pos, nearest, odo)."""  # pragma: no cover
-    dist, pos, nearest, odo = scratch
-    neighbours(
-        obs,
-        lookup.low,
-        lookup.spacing,
-        lookup.sigma,
-        lookup.bins,
-        lookup.strides,
-        lookup.k,
-        idx,
-        dist,
-        pos,
-        nearest,
-        odo,
-    )
+def gym_observe(lookup, obs, i_t, idx, scratch):
+    """The table rows of ``obs`` at candidate ``i_t`` into ``idx`` (``scratch``: dist,
+    pos, nearest, odo, obs_idx, obs_dist), as run_episode finds them."""  # pragma: no cover
+    dist, pos, nearest, odo, obs_idx, obs_dist = scratch
+    table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist)
 
 
 @compiled.template(allocates=False)
-def gym_learn(q_slice, idx, idx_next, k, action, reward, bootstrap, alpha, gamma, q_now, q_next):
+def gym_learn(q_rows, idx, idx_next, k, action, reward, bootstrap, alpha, gamma, q_now, q_next):
     """The TD update of run_episode for one held step (``bootstrap`` unless terminated)."""  # pragma: no cover
     target = reward
     if bootstrap:
-        estimate(q_slice, idx_next, k, q_slice.shape[1], q_next)
+        estimate(q_rows, idx_next, k, q_rows.shape[1], q_next)
         target += gamma * largest(q_next)
-    td_update(q_slice, idx, k, action, alpha * (target - q_now[action]))
+    td_update(q_rows, idx, k, action, alpha * (target - q_now[action]))
 
 
 def gym_kernels() -> dict[str, Any]:

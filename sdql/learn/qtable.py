@@ -80,6 +80,68 @@ def neighbours(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, neare
 
 
 @compiled.kernel(cache=True)
+def table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist):
+    """Rows of the flat Q table (``q.reshape(n_T * cells, actions)``) that estimate
+    Q(s, T_i, ·): the k nearest (grid point, candidate T) pairs.
+
+    Without sharing (``lookup.share`` false) they are the k nearest grid points in T_i's
+    own slice. With sharing, T is a k-NN dimension of its own: the distance of the pair
+    (g, T_j) is ``d(s, g)² + ((T_j − T_i) / w_T)²``, so for k > 1 neighbours can come
+    from adjacent candidates (Eq. 3.3 with Alg. 2.3 over the whole state). The k nearest
+    pairs are among the k nearest grid points combined with every candidate; ties go to
+    the lower flat row. ``obs_idx`` and ``obs_dist`` (length k) are scratch.
+    """  # pragma: no cover - compiled
+    k = lookup.k
+    n_cells = lookup.n_cells
+    if not lookup.share:
+        neighbours(
+            obs,
+            lookup.low,
+            lookup.spacing,
+            lookup.sigma,
+            lookup.bins,
+            lookup.strides,
+            k,
+            idx,
+            dist,
+            pos,
+            nearest,
+            odo,
+        )
+        base = i_t * n_cells
+        for j in range(k):
+            idx[j] += base
+        return
+    neighbours(
+        obs,
+        lookup.low,
+        lookup.spacing,
+        lookup.sigma,
+        lookup.bins,
+        lookup.strides,
+        k,
+        obs_idx,
+        obs_dist,
+        pos,
+        nearest,
+        odo,
+    )
+    if k == 1:  # the nearest pair is the nearest grid point at T_i itself
+        idx[0] = i_t * n_cells + obs_idx[0]
+        return
+    t_scaled = lookup.t_scaled
+    t0 = t_scaled[i_t]
+    count = 0
+    for j in range(t_scaled.shape[0]):
+        gap = t_scaled[j] - t0
+        b = gap * gap
+        if count == k and b > dist[k - 1]:
+            continue
+        for i in range(k):
+            count = _insert(idx, dist, count, k, j * n_cells + obs_idx[i], obs_dist[i] + b)
+
+
+@compiled.kernel(cache=True)
 def _block_search(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, nearest, odo):
     """The exact k-NN search (see the module docstring)."""  # pragma: no cover - compiled
     ndim = bins.shape[0]

@@ -28,7 +28,8 @@ class Problem(NamedTuple):
 
 
 class Lookup(NamedTuple):
-    """A :class:`~sdql.learn.qtable.QGrid` as arrays for the k-NN search."""
+    """A :class:`~sdql.learn.qtable.QGrid` as arrays for the k-NN search, and how the
+    candidate sample times enter it (see :func:`~sdql.learn.qtable.table_rows`)."""
 
     low: np.ndarray
     spacing: np.ndarray
@@ -36,6 +37,9 @@ class Lookup(NamedTuple):
     bins: np.ndarray
     strides: np.ndarray
     k: int
+    n_cells: int  # grid points: the rows of one candidate's slice
+    share: bool  # T is a k-NN dimension (sdql.share = "knn")
+    t_scaled: np.ndarray  # candidate T / sdql.sample_time_width
 
 
 class Hyper(NamedTuple):
@@ -50,6 +54,7 @@ class Hyper(NamedTuple):
     shaping: int  # f(T), an index of tasks.shaping.SHAPINGS
     form: int  # multiplicative (0) or additive (1)
     learn_q: bool  # False freezes Q and V_T (dynamics learning under a fixed policy)
+    value_return: int  # R in Eq. 3.1: average per decision (0), total (1), per second (2)
 
 
 class Learned(NamedTuple):

@@ -46,7 +46,7 @@ class SDQL(SampledDataLearner):
     plant, task
         A plant dataclass of :mod:`sdql.systems` and a task of :mod:`sdql.tasks` (or
         your own, see :mod:`sdql.systems.base` and :mod:`sdql.tasks.base`).
-    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, seed, memory_budget, record_curves, selection
+    grid, sample_times, shaping, shaping_form, alpha, gamma, alpha_sample_time, epsilon, epsilon_sample_time, seed, memory_budget, record_curves, selection, share, sample_time_width, value_return
         As in :class:`~sdql.learn.base.SampledDataLearner`.
     h : float
         Largest RK4 step in s.
@@ -62,6 +62,9 @@ class SDQL(SampledDataLearner):
 
     With ``record_curves``, V^π is also kept after every episode (``dynamics_history_``).
     """
+
+    #: The candidate whose policy acts in ``_rollout_block`` (an index of ``q_table_``).
+    _acting: int = 0
 
     _extra_state: ClassVar[tuple[str, ...]] = (
         "dynamics_values",
@@ -92,6 +95,9 @@ class SDQL(SampledDataLearner):
         hold: str = "exact",
         record_curves: bool = True,
         selection: str | Workable = "value",
+        share: str = "none",
+        sample_time_width: float | None = None,
+        value_return: str = "average",
     ):
         super().__init__(
             grid,
@@ -107,6 +113,9 @@ class SDQL(SampledDataLearner):
             memory_budget,
             record_curves,
             selection,
+            share,
+            sample_time_width,
+            value_return,
         )
         self.plant = plant
         self.task = task
@@ -265,17 +274,22 @@ class SDQL(SampledDataLearner):
         return Evaluation.concatenate(parts)
 
     def _for_rollouts(self, i_t: int) -> SDQL:
-        # What a worker needs for greedy rollouts: the acting Q slice, not the rest of
-        # the table, the learning curves or the recorded transitions.
+        # What a worker needs for greedy rollouts: the acting Q slice (the whole table
+        # when candidates share their k-NN estimates), not the learning curves or the
+        # recorded transitions.
         slim = copy.copy(self)
-        slim.q_table_ = self.q_table_[i_t : i_t + 1]
+        if self.share == "knn":
+            slim._acting = i_t
+        else:
+            slim.q_table_ = self.q_table_[i_t : i_t + 1]
+            slim._acting = 0
         slim.curves_ = {k: v[:0] for k, v in self.curves_.items()}
         slim.transitions_ = self.transitions_[:, :0]
         slim.dynamics_history_ = self.dynamics_history_[:0]
         return slim
 
     def _rollout_block(self, episodes: int, stream: Any, run_t: float, keep: int) -> Evaluation:
-        # ``self`` holds the acting slice only (see ``_for_rollouts``).
+        # ``self`` is the slim copy of ``_for_rollouts``; candidate ``_acting`` acts.
         n_states = len(self.plant.state_names)
         cap = int(np.ceil(self.task.max_time / run_t - 1e-9)) + 1
         rollouts = Rollouts(
@@ -291,7 +305,8 @@ class SDQL(SampledDataLearner):
         self._loop()["greedy_rollouts"](
             self.problem(rounded_hold=False),
             self.lookup(),
-            self.q_table_[0],
+            self.q_table_,
+            self._acting,
             ep,
             _rng.new_state(stream),
             rollouts,

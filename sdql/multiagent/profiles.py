@@ -18,10 +18,9 @@ import numpy as np
 
 from sdql import _io
 from sdql.distribute import Backend, PoolBackend, spawn_seeds
-from sdql.errors import RunsFailed
+from sdql.errors import ConfigError, RunsFailed
 from sdql.experiments import config as cfg
 from sdql.experiments import sweep
-from sdql.experiments.config import ConfigError
 from sdql.experiments.sweep import RunSpec
 from sdql.multiagent.scenario import AgentSpec, Scenario
 from sdql.systems import SpeedHeadingRobotParams

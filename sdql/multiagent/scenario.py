@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _validate
-from sdql.experiments.config import ConfigError, parse_text, read_toml_file
+from sdql._io import parse_text, read_toml_file
+from sdql.errors import ConfigError
 from sdql.systems import SpeedHeadingRobotParams
 
 _PLANT_KEYS = {
