@@ -455,7 +455,7 @@ def _with_frozen_policy(learner: SDQL, run_dir: Path) -> SDQL:
         )
     if not checkpoint_path.is_file():
         raise ConfigError(
-            f'dynamics.policy {run_dir} holds no checkpoint.npz; give the folder of a finished '
+            f"dynamics.policy {run_dir} holds no checkpoint.npz; give the folder of a finished "
             'SDQL run or ""'
         )
     try:
