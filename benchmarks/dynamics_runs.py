@@ -21,7 +21,7 @@ from pathlib import Path
 
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
-from sdql.reproduce import FODL_TABLES, SODL_TABLES
+from sdql.reproduction.chapter4 import FODL_TABLES, SODL_TABLES
 
 MAIN = [
     "robot-fodl-tau0.2",

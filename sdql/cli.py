@@ -60,7 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sdql {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for add in (_add_learning_commands, _add_study_commands, _add_mission_command):
+        add(sub)
+    return parser
 
+
+def _add_learning_commands(sub: Any) -> None:
+    """train, evaluate, list, config show and bench."""
     train = sub.add_parser("train", help="train an experiment config into a run folder")
     _add_config_arguments(train, "override a config value, e.g. --set sdql.shaping=linear")
     train.add_argument("--episodes", type=int, help="override learning.episodes")
@@ -88,29 +94,16 @@ def build_parser() -> argparse.ArgumentParser:
     show = config_sub.add_parser("show", help="print a shipped config")
     show.add_argument("name", metavar="NAME")
 
-    alloc = sub.add_parser("allocate", help="assign a scenario's goals to its agents and fly it")
-    alloc.add_argument(
-        "scenario", metavar="NAME|FILE.toml", help="a shipped scenario or a TOML file"
+    bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
+    bench.add_argument("--quick", action="store_true", help="fewer episodes")
+    bench.add_argument("--json", action="store_true", help="print JSON")
+    bench.add_argument(
+        "--dynamics", action="store_true", help="also measure what FODL/SODL add to an SDQL run"
     )
-    alloc.add_argument(
-        "--train",
-        action="store_true",
-        help="train the profiles the agents lack (SDQL + FODL/SODL per agent and goal)",
-    )
-    alloc.add_argument("--profiles", type=Path, help="profiles.json from an earlier --train")
-    alloc.add_argument("--episodes", type=int, help="training episodes per agent and goal")
-    alloc.add_argument("--seed", type=int, default=0, help="root seed of the training")
-    alloc.add_argument("--objective", choices=["makespan", "sum"], default="makespan")
-    alloc.add_argument(
-        "--policy",
-        choices=["per-goal", "goal-relative"],
-        default="per-goal",
-        help="one learned policy per goal, or the first goal's for all goals",
-    )
-    alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
-    alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
-    _add_backend_arguments(alloc)
 
+
+def _add_study_commands(sub: Any) -> None:
+    """reproduce, sweep and range."""
     repro = sub.add_parser(
         "reproduce", help="re-run the dissertation and write a side-by-side report"
     )
@@ -177,13 +170,38 @@ def build_parser() -> argparse.ArgumentParser:
     rng.add_argument("--out", type=Path, help="study folder (default runs/range-NAME)")
     rng.add_argument("--json", action="store_true", help="print the result as JSON")
 
-    bench = sub.add_parser("bench", help="measure training throughput (pendulum SDQL)")
-    bench.add_argument("--quick", action="store_true", help="fewer episodes")
-    bench.add_argument("--json", action="store_true", help="print JSON")
-    bench.add_argument(
-        "--dynamics", action="store_true", help="also measure what FODL/SODL add to an SDQL run"
+
+def _add_mission_command(sub: Any) -> None:
+    """allocate."""
+    alloc = sub.add_parser("allocate", help="assign a scenario's goals to its agents and fly it")
+    alloc.add_argument(
+        "scenario", metavar="NAME|FILE.toml", help="a shipped scenario or a TOML file"
     )
-    return parser
+    alloc.add_argument(
+        "--train",
+        action="store_true",
+        help="train the profiles the agents lack (SDQL + FODL/SODL per agent and goal)",
+    )
+    alloc.add_argument("--profiles", type=Path, help="profiles.json from an earlier --train")
+    alloc.add_argument("--episodes", type=int, help="training episodes per agent and goal")
+    alloc.add_argument("--seed", type=int, default=0, help="root seed of the training")
+    alloc.add_argument("--objective", choices=["makespan", "sum"], default="makespan")
+    alloc.add_argument(
+        "--policy",
+        choices=["per-goal", "goal-relative"],
+        default="per-goal",
+        help="one learned policy per goal, or the first goal's for all goals",
+    )
+    alloc.add_argument(
+        "--stop",
+        choices=["inside", "entry"],
+        default="inside",
+        help="stop once the learned dynamics predict rest inside the goal box (default), "
+        "or on entering it as the dissertation does (the agent may coast out)",
+    )
+    alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
+    alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
+    _add_backend_arguments(alloc)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -273,101 +291,40 @@ def _cmd_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_allocate(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from sdql import _io
     from sdql.errors import ConfigError
-    from sdql.multiagent import profiles as prof
+    from sdql.multiagent import mission
     from sdql.multiagent import scenario as scen
-    from sdql.multiagent.supervisor import allocate
 
     scenario = scen.load(args.scenario)
     out = args.out or Path("runs") / f"allocate-{scenario.name}"
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a folder path")
-    if args.episodes is not None and args.episodes < 1:
-        raise ConfigError(f"--episodes must be an integer >= 1, got {args.episodes}")
-    goals = list(scenario.goals)
-    profiles = {
-        a.name: p for a in scenario.agents if (p := prof.profile_from_spec(a, goals)) is not None
-    }
-    missing = [a.name for a in scenario.agents if a.name not in profiles]
-    if args.profiles is not None and not args.profiles.is_file():
-        raise ConfigError(
-            f"--profiles {args.profiles} does not exist or is not a file; give the "
-            "profiles.json of an earlier sdql allocate --train"
-        )
-    stored = args.profiles or (out / "profiles.json")
-    if missing and stored.is_file():
-        known = prof.load_profiles(stored)
-        lacking = [m for m in missing if m not in known or set(known[m].sample_times) < set(goals)]
-        if lacking:
-            raise ConfigError(f"{stored} has no profile for {', '.join(lacking)} and every goal")
-        # Profiles describe the agent, not its start: take the start from this scenario.
-        for m in missing:
-            profiles[m] = dataclasses.replace(known[m], initial=scenario.agent(m).initial)
-        missing = []
-    if missing:
-        if not args.train:
-            raise ConfigError(
-                f"agents {', '.join(missing)} have no learned profile; pass --train, "
-                "--profiles FILE, or give learned = {...} in the scenario"
-            )
-        out.mkdir(parents=True, exist_ok=True)
-        from sdql.distribute import make_backend
-
-        with make_backend(args.address, args.workers) as backend:
-            trained = prof.train_profiles(
-                scenario, out, episodes=args.episodes, seed=args.seed, backend=backend
-            )
-        profiles.update({m: trained[m] for m in missing})
-    if args.policy == "goal-relative":
-        # One policy, learned at the first goal's sample time, serves every goal.
-        profiles = {
-            k: dataclasses.replace(
-                p,
-                policy_mode="goal_relative",
-                sample_times=dict.fromkeys(p.sample_times, next(iter(p.sample_times.values()))),
-            )
-            for k, p in profiles.items()
-        }
-    allocation = allocate(scenario, profiles, objective=args.objective)
+    profiles = mission.find_profiles(
+        scenario,
+        out,
+        args.profiles,
+        args.train,
+        args.episodes,
+        args.seed,
+        args.address,
+        args.workers,
+    )
+    allocation = mission.fly(scenario, profiles, out, args.objective, args.policy, args.stop)
     result = allocation.to_dict()
-    out.mkdir(parents=True, exist_ok=True)
-    _io.atomic_write_json(out / "allocation.json", result)
-    import io as _bytes
-
-    import matplotlib.pyplot as plt
-
-    for stem, fig in allocation.plot().items():
-        buffer = _bytes.BytesIO()
-        fig.savefig(buffer, format="png", dpi=100)
-        plt.close(fig)
-        _io.atomic_write_bytes(out / f"{stem}.png", buffer.getvalue())
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        arrivals = ", ".join(
-            f"{a} {t:.2f} s" if t is not None else f"{a} never"
-            for a, t in result["arrivals"].items()
-        )
-        print(
-            f"{scenario.name} ({args.objective}): {result['assignment']}, idle {result['idle']}; "
-            f"predicted makespan {result['makespan_predicted']}, simulated mission "
-            f"{result['mission_time_simulated']} s ({arrivals})"
-        )
-        print(f"distance-only baseline: {result['distance_baseline']['assignment']}")
-        print(f"output folder: {out}")
+        print(mission.describe(result, args.objective, out))
     return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from sdql import report, reproduce
+    from sdql.reproduction import reproduce, write
 
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
     bar = _RunBar()
     try:
-        results = reproduce.reproduce(
+        results = reproduce(
             args.experiments or None,
             seeds,
             args.quick,
@@ -378,7 +335,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         )
     finally:
         bar.close()
-    paths = report.write(results, args.out)
+    paths = write(results, args.out)
     print(
         f"report: {paths['markdown']} and {paths['html']} "
         f"({results['meta']['runs']} runs, {results['meta']['wall_time_s']:.0f} s)"

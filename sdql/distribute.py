@@ -128,7 +128,9 @@ class PoolBackend(Backend):
     before it fans out (:func:`sdql.experiments.sweep.compile_ahead`), so a spawned
     worker or a Ray worker on this machine loads them too instead of compiling.
     At most ``workers`` tasks are in flight, so when a worker dies the runs that were
-    in flight are exactly the ones to retry.
+    in flight are exactly the ones to retry. A task lost alone is charged an attempt;
+    tasks lost together are retried one at a time first, uncharged, so that a task is
+    never failed for its neighbour's crash.
     """
 
     def __init__(self, workers: int | None = None, start_method: str | None = None):
@@ -151,6 +153,9 @@ class PoolBackend(Backend):
         outcomes: list[Outcome | None] = [None] * len(items)
         attempts = [0] * len(items)
         pending = deque(range(len(items)))
+        # Tasks that were in flight together when a worker died: which one killed it is
+        # unknown, so each runs again alone, where a loss can be told apart.
+        alone: set[int] = set()
         done = 0
         while pending:
             lost: list[int] = []
@@ -159,8 +164,9 @@ class PoolBackend(Backend):
                 in_flight: dict[Any, int] = {}
                 while (pending or in_flight) and not lost:
                     while pending and len(in_flight) < workers:
+                        if in_flight and (pending[0] in alone or alone & set(in_flight.values())):
+                            break
                         i = pending.popleft()
-                        attempts[i] += 1
                         in_flight[pool.submit(_call, fn, items[i])] = i
                     finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                     for future in finished:
@@ -175,10 +181,14 @@ class PoolBackend(Backend):
                         done += 1
                         if progress:
                             progress(done, len(items))
-                # A broken pool fails every task still in flight; we cannot tell which
-                # one killed its worker, so each is charged an attempt.
+                # A broken pool fails every task still in flight too.
                 lost.extend(in_flight.values())
             for i in sorted(lost, reverse=True):
+                if len(lost) > 1 and i not in alone:
+                    alone.add(i)  # not charged: it may have been a neighbour that died
+                    pending.appendleft(i)
+                    continue
+                attempts[i] += 1
                 if attempts[i] < MAX_ATTEMPTS:
                     pending.appendleft(i)
                 else:

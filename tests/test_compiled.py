@@ -183,23 +183,23 @@ def test_the_key_covers_every_file_the_loop_reaches():
     from sdql.tasks.base import problem_bindings
 
     _, bindings = problem_bindings(CartPoleParams(), BalanceTask())
-    files = {
-        p.name for p in compiled.reachable_sources([kernels.train_episodes, *bindings.values()])
-    }
+    reached = compiled.reachable_sources([kernels.train_episodes, *bindings.values()])
+    files = {"/".join(p.parts[-2:]) for p in reached}
     # The loop, the integrator, the lookup, the generator, the choice, the dynamics
     # kernels and their closed forms, the plant and the task with its helpers.
     assert {
-        "kernels.py",
-        "integrate.py",
-        "qtable.py",
-        "rng.py",
-        "choice.py",
-        "dynamics_kernels.py",
-        "response.py",
-        "cartpole.py",
-        "balance.py",
-        "base.py",
-        "shaping.py",
+        "learn/kernels.py",
+        "sdql/integrate.py",
+        "learn/qtable.py",
+        "learn/rng.py",
+        "learn/choice.py",
+        "learn/schedules.py",
+        "dynamics/kernels.py",
+        "sdql/response.py",
+        "systems/cartpole.py",
+        "tasks/balance.py",
+        "tasks/base.py",
+        "tasks/shaping.py",
     } <= files
 
 

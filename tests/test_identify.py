@@ -1,4 +1,4 @@
-"""Least-squares identification baselines for FODL and SODL (sdql.learn.identify).
+"""Least-squares identification baselines for FODL and SODL (sdql.learn.dynamics.identify).
 
 Transitions are generated from the exact responses (:mod:`sdql.response`) with the
 dissertation's plants: τ = 0.2 s and 1 s (§4.3.1), (ω_n, ζ) = (6, 0.8) and (10, 1.2)
@@ -26,7 +26,7 @@ import math
 import numpy as np
 import pytest
 
-from sdql.learn.identify import COLUMNS, fit_first_order, fit_second_order
+from sdql.learn.dynamics.identify import COLUMNS, fit_first_order, fit_second_order
 from sdql.response import first_order, second_order
 
 SAMPLE_TIMES = (0.05, 0.07)

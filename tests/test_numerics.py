@@ -26,7 +26,7 @@ from sdql.envs import ENV_IDS
 from sdql.experiments import config
 from sdql.integrate import RK4_STABILITY_LIMIT, advance, check_step
 from sdql.learn import rng as _rng
-from sdql.learn.dynamics_kernels import SCRATCH_COLUMNS, dynamics_observe, implied_rate
+from sdql.learn.dynamics.kernels import SCRATCH_COLUMNS, dynamics_observe, implied_rate
 from sdql.learn.gym_loop import GymSDQL
 from sdql.learn.qtable import QGrid
 from sdql.learn.records import Dynamics

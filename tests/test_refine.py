@@ -1,4 +1,4 @@
-"""Sub-grid refinement of value tables (sdql.learn.refine) and the Chapter 4 figures
+"""Sub-grid refinement of value tables (sdql.learn.dynamics.refine) and the Chapter 4 figures
 (sdql.plots.dynamics).
 
 Refinement is tested on the dissertation's grids, τ ∈ {0.1, …, 2.0} s for FODL and
@@ -19,7 +19,7 @@ import pytest
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt
 
-from sdql.learn.refine import refine_1d, refine_2d
+from sdql.learn.dynamics.refine import refine_1d, refine_2d
 from sdql.plots.dynamics import (
     plot_marginal_history,
     plot_marginals,

@@ -7,14 +7,14 @@ import statistics
 
 import pytest
 
-from sdql import report, reproduce
+from sdql import reproduction
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduction")
-    results = reproduce.reproduce(["pendulum-constant"], seeds=2, quick=True, out=out)
-    paths = report.write(results, out)
+    results = reproduction.reproduce(["pendulum-constant"], seeds=2, quick=True, out=out)
+    paths = reproduction.write(results, out)
     return out, results, paths
 
 
@@ -45,7 +45,9 @@ def test_report_sets_our_values_beside_the_dissertation(tiny):
     out, results, paths = tiny
     text = paths["markdown"].read_text()
     assert "## Table 3.2: pendulum-constant" in text
-    ref = report.dissertation()["section_3_4_1_inverted_pendulum"]["table_3_2_constant_reward"]
+    ref = reproduction.dissertation()["section_3_4_1_inverted_pendulum"][
+        "table_3_2_constant_reward"
+    ]
     seeds = results["pendulum-constant"]["seeds"]
     median = statistics.median(r["V_T"]["0.01"] for r in seeds)
     row = next(line for line in text.splitlines() if line.startswith("| 0.01 |"))

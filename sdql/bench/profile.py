@@ -29,12 +29,8 @@ from sdql.learn import rng as _rng
 from sdql.learn.choice import epsilon_greedy, largest
 from sdql.learn.kernels import td_update
 from sdql.learn.qtable import estimate, neighbours
-from sdql.tasks.base import problem_bindings
+from sdql.tasks.base import problem_bindings, task_command, task_evaluate, task_observe
 from sdql.tasks.shaping import shaped_reward
-
-task_command = compiled.unbound("task_command")
-task_evaluate = compiled.unbound("task_evaluate")
-task_observe = compiled.unbound("task_observe")
 
 
 @njit(cache=True, inline="always")

@@ -14,6 +14,8 @@ import random
 import time
 from typing import Any
 
+from sdql.tasks.base import TIME_SLACK
+
 
 def _derivative(s: list[float], force: float, p: tuple[float, float, float, float]) -> list[float]:
     cart_mass, pole_mass, length, g = p
@@ -108,7 +110,8 @@ def pendulum_sdql(learner: Any, episodes: int, seed: int = 0) -> dict[str, float
                 else (10.0 if theta < goal_t and rate < goal_r else 0.0)
             )
             r = r_c * factor if multiplicative else r_c + factor
-            done = terminal or steps * t_s >= task.max_time - 1e-9
+            # timed_out of sdql.tasks.base, in plain Python like the rest of this loop
+            done = terminal or steps * t_s >= task.max_time - TIME_SLACK
             obs = [(s[1] - x_dot_before) / t_s, s[2], s[3]]
             next_cell = cell(obs)
             target = r if terminal else r + learner.gamma * max(q[i_t][next_cell])

@@ -15,13 +15,13 @@ from sdql.envs.heading_robot import HeadingRobotEnv
 from sdql.envs.planar_robot import PlanarRobotEnv
 from sdql.envs.speed_heading_robot import SpeedHeadingRobotEnv
 from sdql.envs.wrappers import SampleTimeWrapper
+from sdql.tasks.kinds import KINDS
 
-#: Registered ids and their entry points.
+#: Registered ids and their entry points (from the system kinds' registry).
 ENV_IDS = {
-    "sdql/CartPole-v0": "sdql.envs.cartpole:CartPoleEnv",
-    "sdql/PlanarRobot-v0": "sdql.envs.planar_robot:PlanarRobotEnv",
-    "sdql/HeadingRobot-v0": "sdql.envs.heading_robot:HeadingRobotEnv",
-    "sdql/SpeedHeadingRobot-v0": "sdql.envs.speed_heading_robot:SpeedHeadingRobotEnv",
+    kind.env_id: kind.env_entry_point
+    for kind in KINDS.values()
+    if kind.env_id is not None and kind.env_entry_point is not None
 }
 
 

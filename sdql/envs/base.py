@@ -26,17 +26,12 @@ from sdql.tasks.base import (
     all_finite,
     is_success,
     problem_bindings,
+    task_command,
+    task_evaluate,
+    task_observe,
+    task_reset,
+    timed_out,
 )
-
-# Float slack when comparing the elapsed time with the limit, so that 500 samples of
-# 0.01 s reach t_f = 5 s although their float sum is 4.999999999999.
-_TIME_SLACK = 1e-9
-
-# Bound per (plant, task) by _kernels.
-task_reset = compiled.unbound("task_reset")
-task_observe = compiled.unbound("task_observe")
-task_command = compiled.unbound("task_command")
-task_evaluate = compiled.unbound("task_evaluate")
 
 
 @compiled.template(allocates=False)
@@ -193,7 +188,7 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         # multiplying it with (1 − terminated) would still get 0·NaN = NaN. The state
         # keeps the NaN to inspect.
         terminated = status != RUNNING
-        truncated = not terminated and self.time >= self.task.max_time - _TIME_SLACK
+        truncated = not terminated and timed_out(self.time, self.task.max_time)
         if truncated:
             status = TIMEOUT
         info = {

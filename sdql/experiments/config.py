@@ -25,25 +25,8 @@ from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
 from sdql.learn.selection import SELECTIONS, Workable
-from sdql.systems import (
-    CartPoleParams,
-    HeadingRobotParams,
-    PlanarRobotParams,
-    SpeedHeadingRobotParams,
-)
-from sdql.tasks import BalanceTask, HeadingGoalTask, PlanarGoalTask
-from sdql.tasks.navigation import heading_task_for
+from sdql.tasks.kinds import KINDS
 from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS
-
-#: System kinds and their (plant, task) dataclasses.
-SYSTEMS: dict[str, tuple[type, type]] = {
-    "cartpole": (CartPoleParams, BalanceTask),
-    "planar_robot": (PlanarRobotParams, PlanarGoalTask),
-    "heading_robot": (HeadingRobotParams, HeadingGoalTask),
-    "speed_heading_robot": (SpeedHeadingRobotParams, HeadingGoalTask),
-}
-# Task fields the environment derives from the plant, not set by a user.
-_DERIVED_TASK_FIELDS = {"psi_index", "speed_index", "speed_command"}
 
 _TOP_KEYS = {
     "name",
@@ -138,16 +121,17 @@ def _plant_sections(system_raw: dict[str, Any], task_raw: Any) -> tuple[dict, di
     """``[system]`` and ``[task]`` of a built-in plant, with every default filled in."""
     system_raw = dict(system_raw)
     kind = system_raw.pop("kind", None)
-    if not isinstance(kind, str) or kind not in SYSTEMS:
-        kinds = ", ".join([*SYSTEMS, "gymnasium"])
+    if not isinstance(kind, str) or kind not in KINDS:
+        kinds = ", ".join([*KINDS, "gymnasium"])
         raise ConfigError(f"system.kind must be one of {kinds}, got {kind!r}")
-    plant_cls, task_cls = SYSTEMS[kind]
+    plant_cls, task_cls = KINDS[kind].plant, KINDS[kind].task
     plant_fields = _fields(plant_cls)
     # Keys are checked against this kind's plant, so the message lists only its keys.
     _check_keys("system", system_raw, {"kind", *plant_fields})
     system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
 
-    task_fields = {k: v for k, v in _fields(task_cls).items() if k not in _DERIVED_TASK_FIELDS}
+    derived = KINDS[kind].derived
+    task_fields = {k: v for k, v in _fields(task_cls).items() if k not in derived}
     task_raw = _check_keys("task", task_raw, task_fields)
     for key, value in task_raw.items():
         default = task_fields[key]
@@ -353,7 +337,8 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
 def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
     """The plant and task dataclasses of a resolved config."""
     system = dict(config["system"])
-    plant_cls, task_cls = SYSTEMS[system.pop("kind")]
+    kind = KINDS[system.pop("kind")]
+    plant_cls, task_cls = kind.plant, kind.task
     try:
         plant = plant_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in system.items()})
     except ValueError as error:
@@ -361,8 +346,7 @@ def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
     task = task_cls(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in config["task"].items()}
     )
-    if isinstance(task, HeadingGoalTask):
-        task = heading_task_for(task, plant)
+    task = kind.build_task(task, plant)
     return plant, task
 
 

@@ -25,7 +25,7 @@ from sdql import _validate
 from sdql.learn import checkpoint
 from sdql.learn import rng as _rng
 from sdql.learn.evaluation import Evaluation
-from sdql.learn.qtable import QGrid, table_rows
+from sdql.learn.qtable import QGrid, lookup_scratch, table_rows
 from sdql.learn.records import Curves, Hyper, Learned, Lookup
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.selection import Search, Workable
@@ -72,6 +72,32 @@ def with_room(rows: np.ndarray, stop: int) -> np.ndarray:
     grown = np.zeros((max(stop, 2 * rows.shape[0]), *rows.shape[1:]), dtype=rows.dtype)
     grown[: rows.shape[0]] = rows
     return grown[:stop]
+
+
+#: The constructor parameters every learner has, in the base's order.
+COMMON_PARAMETERS = (
+    "grid",
+    "sample_times",
+    "shaping",
+    "shaping_form",
+    "alpha",
+    "gamma",
+    "alpha_sample_time",
+    "epsilon",
+    "epsilon_sample_time",
+    "seed",
+    "memory_budget",
+    "record_curves",
+    "selection",
+    "share",
+    "sample_time_width",
+    "value_return",
+)
+
+
+def common(arguments: dict[str, Any]) -> dict[str, Any]:
+    """The common parameters among a subclass constructor's ``locals()``, for the base."""
+    return {name: arguments[name] for name in COMMON_PARAMETERS}
 
 
 class SampledDataLearner:
@@ -298,16 +324,8 @@ class SampledDataLearner:
         """The flat Q-table rows (``q_table_.reshape(-1, actions)``) whose average
         estimates Q(observation, T_i, ·): the k nearest grid points in T_i's slice, or the
         nearest (grid point, candidate) pairs with ``share = "knn"``."""
-        k, ndim = self.grid.k, self.grid.ndim
-        idx = np.zeros(k, dtype=np.int64)
-        scratch = (
-            np.zeros(k),
-            np.zeros(ndim),
-            np.zeros(ndim, dtype=np.int64),
-            np.zeros(ndim, dtype=np.int64),
-            np.zeros(k, dtype=np.int64),
-            np.zeros(k),
-        )
+        idx = np.zeros(self.grid.k, dtype=np.int64)
+        scratch = lookup_scratch(self.grid.k, self.grid.ndim)
         obs = np.asarray(observation, dtype=np.float64)
         if self.grid.k == 1:  # as the loop's inlined lookup (no distances needed)
             idx[0] = i_t * self.grid.n_cells + int(self.grid.lookup(obs)[0])

@@ -36,17 +36,13 @@ LAYOUT = (
     "curve_outcome",
 )
 
-# Checkpoints written before classes were named by import path give a bare class name.
-_LEGACY_NAMES = {
-    "CartPoleParams": "sdql.systems.cartpole:CartPoleParams",
-    "PlanarRobotParams": "sdql.systems.planar_robot:PlanarRobotParams",
-    "HeadingRobotParams": "sdql.systems.heading_robot:HeadingRobotParams",
-    "SpeedHeadingRobotParams": "sdql.systems.speed_heading_robot:SpeedHeadingRobotParams",
-    "BalanceTask": "sdql.tasks.balance:BalanceTask",
-    "PlanarGoalTask": "sdql.tasks.navigation:PlanarGoalTask",
-    "HeadingGoalTask": "sdql.tasks.navigation:HeadingGoalTask",
-    "SDQL": "sdql.learn.sdql:SDQL",
-}
+
+# Checkpoints written before classes were named by import path give a bare class name:
+# a built-in plant or task (see sdql.tasks.kinds), or the only learner they knew.
+def _legacy_names() -> dict[str, str]:
+    from sdql.tasks.kinds import class_names
+
+    return {**class_names(), "SDQL": "sdql.learn.sdql:SDQL"}
 
 
 def class_path(cls: type) -> str:
@@ -56,7 +52,8 @@ def class_path(cls: type) -> str:
 
 def import_class(path: str, what: str) -> Any:
     """The class named ``module:QualName`` (or a legacy bare name); ValueError if missing."""
-    path = _LEGACY_NAMES.get(path, path)
+    if ":" not in path:
+        path = _legacy_names().get(path, path)
     module_name, _, qualname = path.partition(":")
     if not module_name or not qualname:
         raise ValueError(f"{what} {path!r} is not a module:Class import path")

@@ -4,7 +4,7 @@
 Python around ``env.reset`` and ``env.step``. Every numerical piece of the loop is the
 compiled function the compiled loop (:func:`sdql.learn.kernels.run_episode` and
 :func:`~sdql.learn.kernels.train_episodes`) calls: the ε schedule
-(:func:`~sdql.learn.kernels.epsilon_at`, through :class:`EpsilonSchedule`), the ε-greedy
+(:func:`~sdql.learn.schedules.epsilon_at`, through :class:`EpsilonSchedule`), the ε-greedy
 choice and its random tie-breaking, the k-NN lookup and estimate, the TD update, the
 sample-time shaping and the xoshiro generator. The draws happen in the same order, so
 on a :class:`~sdql.envs.SampledDataEnv` a GymSDQL run is step for step the compiled SDQL
@@ -53,10 +53,9 @@ from sdql.envs.base import SampledDataEnv
 from sdql.envs.wrappers import SampleTimeWrapper
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
-from sdql.learn.base import SampledDataLearner
+from sdql.learn.base import SampledDataLearner, common
 from sdql.learn.evaluation import Evaluation
-from sdql.learn.kernels import episode_return
-from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
+from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid, lookup_scratch
 from sdql.learn.records import Curves
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.selection import Workable
@@ -173,24 +172,9 @@ class GymSDQL(SampledDataLearner):
         sample_time_width: float | None = None,
         value_return: str = "average",
     ):
-        super().__init__(
-            grid,
-            sample_times,
-            shaping,
-            shaping_form,
-            alpha,
-            gamma,
-            alpha_sample_time,
-            epsilon,
-            epsilon_sample_time,
-            seed,
-            memory_budget,
-            record_curves,
-            selection,
-            share,
-            sample_time_width,
-            value_return,
-        )
+        # The parameters every learner shares (explicit above, for their types and
+        # defaults) go to the base as they are.
+        super().__init__(**common(locals()))
         self.env = env
         self.inner_dt = inner_dt
         self.success = success
@@ -303,15 +287,7 @@ class GymSDQL(SampledDataLearner):
         ndim = self.grid.ndim
         idx = np.zeros(k, dtype=np.int64)
         idx_next = np.zeros(k, dtype=np.int64)
-        # dist, pos, nearest, odo, obs_idx, obs_dist: the lookup's scratch arrays.
-        scratch = (
-            np.zeros(k),
-            np.zeros(ndim),
-            np.zeros(ndim, dtype=np.int64),
-            np.zeros(ndim, dtype=np.int64),
-            np.zeros(k, dtype=np.int64),
-            np.zeros(k),
-        )
+        scratch = lookup_scratch(k, ndim)
         q_now = np.zeros(self._n_actions)
         q_next = np.zeros(self._n_actions)
         factor = shaping_factor(shaping_code(self.shaping), sample_time)
@@ -390,38 +366,19 @@ class GymSDQL(SampledDataLearner):
         more than one candidate), the episode with ε-greedy actions and Q updates, then
         V_T(T) ← V_T(T) + α_T (R − V_T(T)) with R the average shaped reward per decision.
         """
-        choose = kernels.gym_kernels()["gym_choose"]
+        fns = kernels.gym_kernels()
+        choose, end = fns["choose_sample_time"], fns["end_episode"]
         hyper = self.hyper()
-        n_t = len(self.sample_times)
-        alpha_t = float(self.alpha if self.alpha_sample_time is None else self.alpha_sample_time)
-        rng = self.rng_state_
-        n_rows = curves.steps.shape[0]
+        learned = self.learned()
         for episode in range(start, stop):
-            eps_a = self.epsilon(episode)
-            eps_t = self.epsilon_sample_time(episode)
-            if candidate >= 0:
-                i_t = candidate
-            elif n_t > 1:
-                i_t = int(choose(self.v_sample_time_, n_t, eps_t, rng))
-            else:
-                i_t = 0
+            i_t = int(choose(hyper, learned, episode, candidate))
             sample_time = self.sample_times[i_t]
             options = self._reset_options(sample_time, f"sdql.sample_times[{i_t}]")
             seed, self._env_seed = self._env_seed, None
             steps, total, outcome, _, env_steps = self._episode(
-                i_t, sample_time, options, seed, eps_a, True, rng
+                i_t, sample_time, options, seed, self.epsilon(episode), True, self.rng_state_
             )
-            average = total / steps
-            value_return = episode_return(total, steps, sample_time, hyper.value_return)
-            self.v_sample_time_[i_t] += alpha_t * (value_return - self.v_sample_time_[i_t])
-            self.sample_time_visits_[i_t] += 1
-            row = episode % n_rows
-            curves.sample_time_index[row] = i_t
-            curves.average_reward[row] = average
-            curves.steps[row] = steps
-            curves.outcome[row] = outcome
-            self.counters_[0] += steps
-            self.counters_[1] += env_steps
+            end(hyper, learned, curves, episode, i_t, total, steps, outcome, env_steps)
             # An environment that raises mid-chunk leaves exactly the episodes done.
             self._episodes_done = episode + 1
 

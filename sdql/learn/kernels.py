@@ -14,7 +14,6 @@ very same ones, through :func:`gym_kernels`.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -23,7 +22,7 @@ from sdql import compiled
 from sdql.integrate import advance_inplace, advance_rounded_inplace
 from sdql.learn import rng as _rng
 from sdql.learn.choice import epsilon_greedy, largest
-from sdql.learn.dynamics_kernels import (
+from sdql.learn.dynamics.kernels import (
     SCRATCH_COLUMNS,
     dynamics_begin,
     dynamics_end,
@@ -33,38 +32,20 @@ from sdql.learn.dynamics_kernels import (
 )
 from sdql.learn.qtable import estimate, nearest_point, table_rows
 from sdql.learn.records import Episode
-from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, TIMEOUT, problem_bindings
+from sdql.learn.schedules import schedule_value
+from sdql.tasks.base import (
+    BOUNDARY,
+    GOAL,
+    RUNNING,
+    TIMEOUT,
+    problem_bindings,
+    task_command,
+    task_evaluate,
+    task_observe,
+    task_reset,
+    timed_out,
+)
 from sdql.tasks.shaping import shaped_reward, shaping_factor
-
-#: ε schedule kinds, in the order of their compiled codes.
-SCHEDULES = ("constant", "linear", "exponential")
-
-# Same slack as the environments: 500 samples of 0.01 s reach t_f = 5 s.
-_TIME_SLACK = 1e-9
-
-# Bound per (plant, task) by loop_for.
-task_reset = compiled.unbound("task_reset")
-task_observe = compiled.unbound("task_observe")
-task_command = compiled.unbound("task_command")
-task_evaluate = compiled.unbound("task_evaluate")
-
-
-@compiled.kernel(cache=True)
-def epsilon_at(kind, start, end, span, episode):  # pragma: no cover - compiled
-    """ε for ``episode``: constant ``start``; linear from start to end over ``span``
-    episodes; exponential ``end + (start - end) exp(-episode / span)``."""
-    if kind == 0:
-        return start
-    if kind == 1:
-        frac = min(episode / span, 1.0)
-        return start + (end - start) * frac
-    return end + (start - end) * math.exp(-episode / span)
-
-
-@compiled.kernel(cache=True)
-def schedule_value(schedule, episode):  # pragma: no cover - compiled
-    """ε of a ``[kind, start, end, span]`` schedule array at ``episode``."""
-    return epsilon_at(int(schedule[0]), schedule[1], schedule[2], schedule[3], episode)
 
 
 @compiled.kernel(cache=True)
@@ -181,7 +162,7 @@ def run_episode(problem, lookup, q, i_t, ep, rng, traj_states, traj_actions, dyn
             dynamics_observe(dyn, state, u, sample_time, ep.learn_dyn, dyn_scratch, dyn_choice)
         steps += 1
         r_c, status = task_evaluate(state, tp)
-        if status == RUNNING and steps * sample_time >= max_time - _TIME_SLACK:
+        if status == RUNNING and timed_out(steps * sample_time, max_time):
             status = TIMEOUT
         reward = shaped_reward(r_c, ep.factor, ep.form)
         total += reward
@@ -218,21 +199,10 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
     Everything the run needs to continue lives in the records, so calling this on
     consecutive ranges gives exactly the same result as one call on their union.
     """  # pragma: no cover - compiled
-    v_t = learned.v_t
-    n_t = v_t.shape[0]
     no_states = np.zeros((0, problem.n_states))
     no_actions = np.zeros(0, dtype=np.int64)
-    n_rows = curves.steps.shape[0]
     for episode in range(start, stop):
-        eps_d = schedule_value(dyn.epsilon, episode)
-        eps_a = schedule_value(hyper.epsilon, episode)
-        eps_t = schedule_value(hyper.epsilon_t, episode)
-        if candidate >= 0:
-            i_t = candidate
-        elif n_t > 1:
-            i_t = epsilon_greedy(v_t, n_t, eps_t, learned.rng)
-        else:
-            i_t = 0
+        i_t = choose_sample_time(hyper, learned, episode, candidate)
         sample_time = hyper.sample_times[i_t]
         ep = Episode(
             sample_time,
@@ -240,30 +210,52 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
             hyper.form,
             hyper.alpha,
             hyper.gamma,
-            eps_a,
+            schedule_value(hyper.epsilon, episode),
             hyper.learn_q,
-            eps_d,
+            schedule_value(dyn.epsilon, episode),
             True,
         )
         steps, total, status, rk4 = run_episode(
             problem, lookup, learned.q, i_t, ep, learned.rng, no_states, no_actions, dyn
         )
-        average = total / steps
-        if hyper.learn_q:
-            v_t[i_t] += hyper.alpha_t * (
-                episode_return(total, steps, sample_time, hyper.value_return) - v_t[i_t]
-            )
-        learned.visits[i_t] += 1
+        end_episode(hyper, learned, curves, episode, i_t, total, steps, status, rk4)
         if episode < dyn.history.shape[0]:
             dyn.history[episode] = dyn.values
-        # Row e, or e mod a shorter ring's length when the learner keeps no curves.
-        row = episode % n_rows
-        curves.sample_time_index[row] = i_t
-        curves.average_reward[row] = average
-        curves.steps[row] = steps
-        curves.outcome[row] = status
-        learned.counters[0] += steps
-        learned.counters[1] += rk4
+
+
+@compiled.template(allocates=False)
+def choose_sample_time(hyper, learned, episode, candidate):
+    """The candidate of ``episode``: ``candidate`` when >= 0 (no draw), else ε-greedy on
+    V_T (Alg. 3.1), which one candidate needs no draw for either."""  # pragma: no cover
+    n_t = learned.v_t.shape[0]
+    if candidate >= 0:
+        return candidate
+    if n_t > 1:
+        return epsilon_greedy(
+            learned.v_t, n_t, schedule_value(hyper.epsilon_t, episode), learned.rng
+        )
+    return 0
+
+
+@compiled.template(allocates=False)
+def end_episode(hyper, learned, curves, episode, i_t, total, steps, status, plant_steps):
+    """After an episode at candidate ``i_t``: V_T(T) ← V_T(T) + α_T (R − V_T(T)) (Eq. 3.1,
+    unless the policy is frozen), its visit, its row of the curves (row e, or e mod a
+    shorter ring's length when the learner keeps no curves) and the counters."""  # pragma: no cover
+    if hyper.learn_q:
+        v_t = learned.v_t
+        sample_time = hyper.sample_times[i_t]
+        v_t[i_t] += hyper.alpha_t * (
+            episode_return(total, steps, sample_time, hyper.value_return) - v_t[i_t]
+        )
+    learned.visits[i_t] += 1
+    row = episode % curves.steps.shape[0]
+    curves.sample_time_index[row] = i_t
+    curves.average_reward[row] = total / steps
+    curves.steps[row] = steps
+    curves.outcome[row] = status
+    learned.counters[0] += steps
+    learned.counters[1] += plant_steps
 
 
 @compiled.template
@@ -299,12 +291,6 @@ def loop_for(plant: Any, task: Any) -> dict[str, Any]:
 
 # --------------------------------------------------------- the Gymnasium path
 @compiled.template(allocates=False)
-def gym_choose(values, n, epsilon, rng):
-    """Alg. 2.2 on ``values[:n]`` (the choice of T at the start of an episode)."""  # pragma: no cover
-    return epsilon_greedy(values, n, epsilon, rng)
-
-
-@compiled.template(allocates=False)
 def gym_act(lookup, q_rows, idx, epsilon, rng, q_now):
     """ε-greedy action on the k-NN estimate at the rows ``idx`` (as run_episode)."""  # pragma: no cover
     n_actions = q_rows.shape[1]
@@ -332,4 +318,6 @@ def gym_learn(q_rows, idx, idx_next, k, action, reward, bootstrap, alpha, gamma,
 
 def gym_kernels() -> dict[str, Any]:
     """The compiled pieces of the Gymnasium loop (they depend on no plant)."""
-    return compiled.specialise([gym_choose, gym_act, gym_observe, gym_learn], {}, "gym")
+    return compiled.specialise(
+        [choose_sample_time, end_episode, gym_act, gym_observe, gym_learn], {}, "gym"
+    )

@@ -93,25 +93,6 @@ def table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist
     """  # pragma: no cover - compiled
     k = lookup.k
     n_cells = lookup.n_cells
-    if not lookup.share:
-        neighbours(
-            obs,
-            lookup.low,
-            lookup.spacing,
-            lookup.sigma,
-            lookup.bins,
-            lookup.strides,
-            k,
-            idx,
-            dist,
-            pos,
-            nearest,
-            odo,
-        )
-        base = i_t * n_cells
-        for j in range(k):
-            idx[j] += base
-        return
     neighbours(
         obs,
         lookup.low,
@@ -126,8 +107,11 @@ def table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist
         nearest,
         odo,
     )
-    if k == 1:  # the nearest pair is the nearest grid point at T_i itself
-        idx[0] = i_t * n_cells + obs_idx[0]
+    if not lookup.share or k == 1:  # (with k = 1 the nearest pair is at T_i itself)
+        base = i_t * n_cells
+        for j in range(k):
+            idx[j] = base + obs_idx[j]
+            dist[j] = obs_dist[j]
         return
     t_scaled = lookup.t_scaled
     t0 = t_scaled[i_t]
@@ -139,6 +123,18 @@ def table_rows(lookup, obs, i_t, idx, dist, pos, nearest, odo, obs_idx, obs_dist
             continue
         for i in range(k):
             count = _insert(idx, dist, count, k, j * n_cells + obs_idx[i], obs_dist[i] + b)
+
+
+def lookup_scratch(k: int, ndim: int) -> tuple[np.ndarray, ...]:
+    """``(dist, pos, nearest, odo, obs_idx, obs_dist)``: the scratch of :func:`table_rows`."""
+    return (
+        np.zeros(k),
+        np.zeros(ndim),
+        np.zeros(ndim, dtype=np.int64),
+        np.zeros(ndim, dtype=np.int64),
+        np.zeros(k, dtype=np.int64),
+        np.zeros(k),
+    )
 
 
 @compiled.kernel(cache=True)

@@ -77,7 +77,7 @@ class Curves(NamedTuple):
 
 
 class Dynamics(NamedTuple):
-    """The FODL/SODL channels (see :mod:`sdql.learn.dynamics_kernels`)."""
+    """The FODL/SODL channels (see :mod:`sdql.learn.dynamics.kernels`)."""
 
     spec: np.ndarray  # (channels, 5): order, state, rate, command index, rate source
     candidates: np.ndarray  # (channels, candidates, 2): (τ, 0) or (ω_n, ζ)

@@ -2,13 +2,34 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from sdql import _validate
-from sdql.learn.kernels import SCHEDULES, epsilon_at
+from sdql import _validate, compiled
+
+#: ε schedule kinds, in the order of their compiled codes.
+SCHEDULES = ("constant", "linear", "exponential")
+
+
+@compiled.kernel(cache=True)
+def epsilon_at(kind, start, end, span, episode):  # pragma: no cover - compiled
+    """ε for ``episode``: constant ``start``; linear from start to end over ``span``
+    episodes; exponential ``end + (start - end) exp(-episode / span)``."""
+    if kind == 0:
+        return start
+    if kind == 1:
+        frac = min(episode / span, 1.0)
+        return start + (end - start) * frac
+    return end + (start - end) * math.exp(-episode / span)
+
+
+@compiled.kernel(cache=True)
+def schedule_value(schedule, episode):  # pragma: no cover - compiled
+    """ε of a ``[kind, start, end, span]`` schedule array at ``episode``."""
+    return epsilon_at(int(schedule[0]), schedule[1], schedule[2], schedule[3], episode)
 
 
 @dataclass(frozen=True)

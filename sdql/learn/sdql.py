@@ -17,15 +17,16 @@ from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, check_step
 from sdql.learn import checkpoint, kernels
 from sdql.learn import rng as _rng
-from sdql.learn.base import SampledDataLearner, with_room
+from sdql.learn.base import SampledDataLearner, common, with_room
 from sdql.learn.dynamics import DynamicsLearning
-from sdql.learn.dynamics_kernels import TRANSITION_COLUMNS
+from sdql.learn.dynamics.kernels import TRANSITION_COLUMNS
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid
 from sdql.learn.records import Curves, Dynamics, Episode, Problem, Rollouts, no_dynamics
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.selection import Workable
 from sdql.tasks import is_success
+from sdql.tasks.base import decisions_to_limit
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
 #: How the plant is held over a sample time during training (see ``SDQL(hold=...)``).
@@ -99,24 +100,9 @@ class SDQL(SampledDataLearner):
         sample_time_width: float | None = None,
         value_return: str = "average",
     ):
-        super().__init__(
-            grid,
-            sample_times,
-            shaping,
-            shaping_form,
-            alpha,
-            gamma,
-            alpha_sample_time,
-            epsilon,
-            epsilon_sample_time,
-            seed,
-            memory_budget,
-            record_curves,
-            selection,
-            share,
-            sample_time_width,
-            value_return,
-        )
+        # The parameters every learner shares (explicit above, for their types and
+        # defaults) go to the base as they are.
+        super().__init__(**common(locals()))
         self.plant = plant
         self.task = task
         self.h = h
@@ -291,7 +277,7 @@ class SDQL(SampledDataLearner):
     def _rollout_block(self, episodes: int, stream: Any, run_t: float, keep: int) -> Evaluation:
         # ``self`` is the slim copy of ``_for_rollouts``; candidate ``_acting`` acts.
         n_states = len(self.plant.state_names)
-        cap = int(np.ceil(self.task.max_time / run_t - 1e-9)) + 1
+        cap = decisions_to_limit(self.task.max_time, run_t) + 1
         rollouts = Rollouts(
             np.zeros(episodes, dtype=np.int64),
             np.zeros(episodes, dtype=np.int64),

@@ -2,7 +2,18 @@
 simulation (with the agent's *learned* plant) and the mission (with its *true* plant).
 
 The agent is commanded to its top speed and steered by a controller at each of its
-sample instants; once inside the goal box it is commanded to stop (V_c = 0, §5.1).
+sample instants, through the navigation task's own compiled kernels (the heading
+command, the goal box and the arena), as in training and in the PettingZoo world. How
+it stops is the ``stop`` rule:
+
+``"entry"`` (the dissertation, §5.1)
+    V_c = 0 from the first sample inside the goal box; the agent then coasts on,
+    1 m at 1 m/s with τ_V = 1 s, and may come to rest outside the box.
+``"inside"``
+    V_c = 0 from the first sample at which the agent, commanded to stop there, would
+    come to rest inside the box, by a simulation of its learned dynamics (the speed
+    decays with τ_V while the heading settles to its held command). If it enters the
+    box before that, it stops at entry.
 """
 
 from __future__ import annotations
@@ -13,19 +24,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems import SpeedHeadingRobotParams
+from sdql.tasks.base import BOUNDARY, GOAL, samples_within
+from sdql.tasks.navigation import (
+    HeadingGoalTask,
+    goal_evaluate,
+    heading_command,
+    heading_task_for,
+    wrap_angle,
+)
 
 #: Commanded heading changes of the robots' action set, in rad (Eq. 3.55).
-HEADING_CHANGES = tuple(math.radians(d) for d in (-45.0, 0.0, 45.0))
+HEADING_CHANGES = tuple(math.radians(d) for d in HeadingGoalTask().heading_changes_deg)
 
 #: ``controller(x, y, psi) -> action index`` into :data:`HEADING_CHANGES`.
 Controller = Callable[[float, float, float], int]
 
+#: How an agent stops at its goal (see the module docstring).
+STOPS = ("entry", "inside")
 
-def wrap(angle: float) -> float:
-    """Angle wrapped to [−π, π)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+#: Speeds below this fraction of the top speed count as at rest.
+AT_REST = 0.01
 
 
 def pursuit(goal: tuple[float, float]) -> Controller:
@@ -37,7 +58,7 @@ def pursuit(goal: tuple[float, float]) -> Controller:
 
     def control(x: float, y: float, psi: float) -> int:
         bearing = math.atan2(goal[1] - y, goal[0] - x)
-        errors = [abs(wrap(psi + d - bearing)) for d in HEADING_CHANGES]
+        errors = [abs(wrap_angle(psi + d - bearing)) for d in HEADING_CHANGES]
         return int(np.argmin(errors))
 
     return control
@@ -49,7 +70,9 @@ class Trajectory:
 
     ``states`` rows are the plant state (x, y, V, ψ[, ψ̇]) at ``times``; ``commands``
     rows are (V_c, ψ_c) held from that sample on. ``arrival`` is the first sample time
-    inside the goal box (None if never); ``left_arena`` tells a failure.
+    inside the goal box (None if never); ``left_arena`` tells a failure; ``stopped`` is
+    the sample time V_c = 0 was first commanded (None if never); ``rest_inside``
+    whether the agent ended at rest (below 1% of its top speed) inside the goal box.
     """
 
     times: np.ndarray
@@ -57,10 +80,50 @@ class Trajectory:
     commands: np.ndarray
     arrival: float | None
     left_arena: bool
+    stopped: float | None = None
+    rest_inside: bool = False
 
     @property
     def time_to_goal(self) -> float:
         return math.inf if self.arrival is None else self.arrival
+
+
+def _goal_task(
+    plant: SpeedHeadingRobotParams,
+    reference: tuple[float, float],
+    goal_tolerance: float,
+    arena: float,
+    time_limit: float,
+) -> HeadingGoalTask:
+    """The navigation task of one agent and goal (its kernels command and score it)."""
+    return heading_task_for(
+        HeadingGoalTask(
+            goal=reference,
+            goal_tolerance=goal_tolerance,
+            arena=arena,
+            initial_x=(-arena, arena),  # unused: the start is the agent's own
+            initial_y=(-arena, arena),
+            max_time=time_limit,
+        ),
+        plant,
+    )
+
+
+def rests_inside(
+    model: SpeedHeadingRobotParams, state: np.ndarray, u: np.ndarray, tp: np.ndarray, h: float
+) -> bool:
+    """Whether ``model``, commanded ``u`` with V_c = 0 from ``state``, comes to rest in the box.
+
+    The speed of the speed-and-heading robot decays as e^{−t/τ_V} once V_c = 0, so
+    after 10 τ_V it has covered all but e^{−10} of its stopping distance.
+    """
+    coast = state.copy()
+    stop = np.array([0.0, u[1]])
+    hold_for(model)(
+        coast, stop, model.as_array(), 10.0 * model.tau_speed, h, work_array(coast.shape[0])
+    )
+    _, status = goal_evaluate(coast, tp)
+    return bool(status == GOAL)
 
 
 def simulate(
@@ -74,56 +137,72 @@ def simulate(
     arena: float = 10.0,
     h: float = DEFAULT_STEP,
     stop_at_arrival: bool = False,
+    stop: str = "entry",
+    model: SpeedHeadingRobotParams | None = None,
 ) -> Trajectory:
     """Drive ``plant`` from ``initial`` (x m, y m, ψ deg; at rest) toward ``goal``.
 
     With ``goal=None`` the agent is idle: commanded to stay at rest where it is.
     ``stop_at_arrival`` ends the simulation at the arrival (the supervisor's prediction);
     otherwise it runs to ``time_limit`` so the stop after arrival is recorded (the mission).
+    ``stop`` is the stop rule (see the module docstring); ``"inside"`` predicts the rest
+    point with ``model``, the agent's learned dynamics (``plant`` itself by default).
     """
+    _validate.one_of("stop", stop, STOPS)
     n_states = len(plant.state_names)
     state = np.zeros(n_states)
     state[0], state[1] = initial[0], initial[1]
     state[3] = math.radians(initial[2])
+    reference = goal if goal is not None else (initial[0], initial[1])
+    tp = _goal_task(plant, reference, goal_tolerance, arena, time_limit).as_array()
     params = plant.as_array()
     work = work_array(n_states)
     hold = hold_for(plant)
-    u = np.zeros(2)
-    psi_command = state[3]
-    steps = math.floor(time_limit / sample_time + 1e-9)
+    ctrl = np.array([state[3]])  # the heading command, held while stopped
+    u = np.array([0.0, state[3]])
     times = [0.0]
     states = [state.copy()]
     commands = []
     arrival: float | None = None
+    stopped: float | None = None
     left = False
-    for k in range(steps):
-        arrived = arrival is not None
-        if goal is None or arrived:
+    for k in range(samples_within(time_limit, sample_time)):
+        t_now = k * sample_time
+        if stopped is None and goal is not None and arrival is not None:
+            stopped = t_now  # the dissertation's stop, and the fallback of "inside"
+        if (
+            stopped is None
+            and goal is not None
+            and stop == "inside"
+            and rests_inside(model or plant, state, u, tp, h)
+        ):
+            stopped = t_now
+        if goal is None or stopped is not None:
             u[0] = 0.0
+            u[1] = ctrl[0]
         else:
             assert controller is not None
-            action = controller(float(state[0]), float(state[1]), wrap(float(state[3])))
-            psi_command = state[3] + HEADING_CHANGES[action]
-            u[0] = plant.max_speed
-        u[1] = psi_command
+            action = controller(float(state[0]), float(state[1]), wrap_angle(float(state[3])))
+            heading_command(action, state, ctrl, tp, u)
         commands.append(u.copy())
         hold(state, u, params, sample_time, h, work)
         t = (k + 1) * sample_time
         times.append(t)
         states.append(state.copy())
-        if (
-            goal is not None
-            and arrival is None
-            and (
-                abs(state[0] - goal[0]) <= goal_tolerance
-                and abs(state[1] - goal[1]) <= goal_tolerance
-            )
-        ):
+        _, status = goal_evaluate(state, tp) if goal is not None else (0.0, 0)
+        if status == GOAL and arrival is None:
             arrival = t
             if stop_at_arrival:
                 break
-        if abs(state[0]) > arena or abs(state[1]) > arena:
+        if status == BOUNDARY or abs(state[0]) > arena or abs(state[1]) > arena:
             left = True
             break
     commands.append(u.copy())
-    return Trajectory(np.array(times), np.array(states), np.array(commands), arrival, left)
+    rest_inside = (
+        goal is not None
+        and abs(state[2]) < AT_REST * plant.max_speed
+        and goal_evaluate(state, tp)[1] == GOAL
+    )
+    return Trajectory(
+        np.array(times), np.array(states), np.array(commands), arrival, left, stopped, rest_inside
+    )

@@ -62,7 +62,7 @@ def _policy_controller(
 
 
 def plan(
-    scenario: Scenario, profiles: dict[str, AgentProfile]
+    scenario: Scenario, profiles: dict[str, AgentProfile], stop: str = "inside"
 ) -> tuple[np.ndarray, dict[tuple[str, str], tuple[str, Controller]]]:
     """Predicted time to goal in s, shape (agents, goals), and the controller of each pair.
 
@@ -71,7 +71,8 @@ def plan(
     not reach the goal from this start within the time limit, the supervisor falls back to
     the pursuit law (:func:`~sdql.multiagent.simulate.pursuit`) and predicts with it: a
     supervisor that can simulate its agents does not send one on a policy it has just
-    seen fail. Unreachable pairs are ``inf``.
+    seen fail. Unreachable pairs are ``inf``. ``stop`` is the stop rule the agents will
+    fly with (see :mod:`sdql.multiagent.simulate`).
     """
     out = np.full((len(scenario.agents), len(scenario.goals)), math.inf)
     chosen: dict[tuple[str, str], tuple[str, Controller]] = {}
@@ -83,9 +84,10 @@ def plan(
             if policy is not None:
                 options.append(("policy", policy))
             options.append(("pursuit", pursuit(goal)))
+            learned = profile.learned_plant()
             for label, controller in options:
                 trajectory = simulate(
-                    profile.learned_plant(),
+                    learned,
                     profile.initial,
                     goal,
                     profile.sample_times[goal_name],
@@ -94,6 +96,7 @@ def plan(
                     scenario.goal_tolerance,
                     scenario.arena,
                     stop_at_arrival=True,
+                    stop=stop,
                 )
                 chosen[agent.name, goal_name] = (label, controller)
                 out[i, j] = trajectory.time_to_goal
@@ -102,9 +105,11 @@ def plan(
     return out, chosen
 
 
-def predict_times(scenario: Scenario, profiles: dict[str, AgentProfile]) -> np.ndarray:
+def predict_times(
+    scenario: Scenario, profiles: dict[str, AgentProfile], stop: str = "inside"
+) -> np.ndarray:
     """Predicted time to goal in s, shape (agents, goals); see :func:`plan`."""
-    return plan(scenario, profiles)[0]
+    return plan(scenario, profiles, stop)[0]
 
 
 def distances(scenario: Scenario) -> np.ndarray:
@@ -126,6 +131,7 @@ class Allocation:
     trajectories: dict[str, Trajectory]
     controllers: dict[str, str]
     controller_table: dict[str, str]
+    stop: str = "inside"
 
     def goal_to_agent(self, assignment: Assignment | None = None) -> dict[str, str]:
         a = self.assignment if assignment is None else assignment
@@ -139,6 +145,12 @@ class Allocation:
             for name, t in self.trajectories.items()
             if name in self.goal_to_agent().values()
         }
+
+    @property
+    def rest_inside(self) -> dict[str, bool]:
+        """Per assigned agent: whether it came to rest inside its goal box."""
+        assigned = self.goal_to_agent().values()
+        return {name: t.rest_inside for name, t in self.trajectories.items() if name in assigned}
 
     @property
     def mission_time(self) -> float:
@@ -162,6 +174,8 @@ class Allocation:
             "total_predicted": _finite(self.assignment.total),
             "mission_time_simulated": _finite(self.mission_time),
             "arrivals": self.arrivals,
+            "stop": self.stop,
+            "came_to_rest_inside": self.rest_inside,
             "controllers": self.controllers,
             "controllers_by_pair": self.controller_table,
             "distance_baseline": {
@@ -182,10 +196,18 @@ def _finite(value: float) -> float | None:
 
 
 def allocate(
-    scenario: Scenario, profiles: dict[str, AgentProfile], objective: str = "makespan"
+    scenario: Scenario,
+    profiles: dict[str, AgentProfile],
+    objective: str = "makespan",
+    stop: str = "inside",
 ) -> Allocation:
-    """Predict, assign and simulate one scenario."""
-    predicted, chosen = plan(scenario, profiles)
+    """Predict, assign and simulate one scenario.
+
+    ``stop`` is how the agents stop at their goals: ``"inside"`` (the default) commands
+    V_c = 0 once an agent's learned dynamics predict it comes to rest inside its goal box;
+    ``"entry"`` stops it on entering the box, as the dissertation does (it may coast out).
+    """
+    predicted, chosen = plan(scenario, profiles, stop)
     decision = assign(predicted, objective=objective)
     baseline = assign(distances(scenario), objective=objective)
     trajectories: dict[str, Trajectory] = {}
@@ -211,6 +233,9 @@ def allocate(
             scenario.time_limit,
             scenario.goal_tolerance,
             scenario.arena,
+            stop=stop,
+            # The supervisor decides when to stop from what it knows: the learned dynamics.
+            model=profiles[agent.name].learned_plant(),
         )
     controller_table = {f"{a}-{g}": label for (a, g), (label, _) in chosen.items()}
     return Allocation(
@@ -222,4 +247,5 @@ def allocate(
         trajectories,
         controllers,
         controller_table,
+        stop,
     )

@@ -69,7 +69,7 @@ from pettingzoo import ParallelEnv
 from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, hold_for, work_array
 from sdql.systems.speed_heading_robot import SpeedHeadingRobotParams
-from sdql.tasks.base import BOUNDARY, GOAL
+from sdql.tasks.base import BOUNDARY, GOAL, timed_out
 from sdql.tasks.navigation import (
     HeadingGoalTask,
     goal_evaluate,
@@ -80,8 +80,6 @@ from sdql.tasks.navigation import (
 
 #: Slack when checking that a sample time is a whole number of ticks (relative to a tick).
 _MULTIPLE_SLACK = 1e-9
-# Float slack when comparing the elapsed time with the limit (as in SampledDataEnv).
-_TIME_SLACK = 1e-9
 
 #: Names of the observation entries.
 OBS_NAMES = ("dx", "dy", "psi", "speed", "time_to_sample")
@@ -370,8 +368,8 @@ class MultiRobotWorld(ParallelEnv[str, np.ndarray, np.integer]):
         assigned = [name for name, spec in self.specs.items() if spec.goal is not None]
         if assigned and all(self._arrival[n] is not None or self._failed[n] for n in assigned):
             terminations = dict.fromkeys(live, True)  # the mission is complete
-        timed_out = now >= self.time_limit - _TIME_SLACK
-        truncations = {name: timed_out and not terminations[name] for name in live}
+        limit = timed_out(now, self.time_limit)
+        truncations = {name: limit and not terminations[name] for name in live}
 
         observations = {name: self._observe(name) for name in live}
         infos = {name: self._info(name, acting=acting[name]) for name in live}

@@ -26,14 +26,23 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
 
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     for name, traj in allocation.trajectories.items():
+        goal = assigned.get(name)
+        rest = (
+            "" if goal is None else (", at rest inside" if traj.rest_inside else ", ended outside")
+        )
         line = ax.plot(
             traj.states[:, 0],
             traj.states[:, 1],
             lw=1.5,
-            label=f"{name} → {assigned.get(name, 'idle')}",
+            label=f"{name} → {goal or 'idle'}{rest}",
         )[0]
         ax.plot(traj.states[0, 0], traj.states[0, 1], "o", mfc="none", color=line.get_color())
-        ax.plot(traj.states[-1, 0], traj.states[-1, 1], "*", color=line.get_color())
+        # Where it ended: a star inside its goal box, a cross outside it.
+        end = "*" if goal is None or traj.rest_inside else "X"
+        ax.plot(traj.states[-1, 0], traj.states[-1, 1], end, ms=9, color=line.get_color())
+        if traj.stopped is not None and goal is not None:
+            k = int(np.searchsorted(traj.times, traj.stopped))
+            ax.plot(traj.states[k, 0], traj.states[k, 1], "|", ms=10, color=line.get_color())
     for goal, (gx, gy) in scenario.goals.items():
         ax.add_patch(
             plt.Rectangle(
@@ -52,7 +61,7 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8)
-    ax.set_title(f"{scenario.name}: paths")
+    ax.set_title(f"{scenario.name}: paths (stop at {allocation.stop}; | where V_c = 0)")
     figs["paths"] = fig
 
     fig, axes = plt.subplots(3, 1, figsize=(6.5, 6), sharex=True)

@@ -18,7 +18,8 @@ float64 parameter array ``tp`` (built by the task dataclass's ``as_array``):
     :data:`BOUNDARY` with the task's boundary reward, never a silent value.
 
 The episode time limit is the task's ``max_time`` and is applied by the caller, which
-reports it as :data:`TIMEOUT`.
+reports it as :data:`TIMEOUT`, through :func:`timed_out` (every loop, environment and
+simulation uses it, so they all end an episode at the same sample).
 """
 
 from __future__ import annotations
@@ -40,6 +41,26 @@ BOUNDARY = 2
 TIMEOUT = 3
 
 OUTCOME_NAMES = {RUNNING: "running", GOAL: "goal", BOUNDARY: "boundary", TIMEOUT: "timeout"}
+
+#: Float slack of the time limit: 500 samples of 0.01 s reach t_f = 5 s although their
+#: float sum is 4.999999999999, and 0.07 / 0.01 counts 7 steps.
+TIME_SLACK = 1e-9
+
+
+@compiled.kernel(cache=True, inline=True)
+def timed_out(elapsed, limit):  # pragma: no cover - compiled
+    """Whether ``elapsed`` seconds of simulated time have reached the time limit."""
+    return elapsed >= limit - TIME_SLACK
+
+
+def samples_within(limit: float, sample_time: float) -> int:
+    """How many whole samples of ``sample_time`` fit in ``limit`` seconds."""
+    return math.floor(limit / sample_time + TIME_SLACK)
+
+
+def decisions_to_limit(limit: float, sample_time: float) -> int:
+    """How many decisions an episode of ``limit`` seconds takes before it times out."""
+    return math.ceil(limit / sample_time - TIME_SLACK)
 
 
 @compiled.kernel(cache=True, inline=True)
@@ -94,6 +115,14 @@ class Task(Protocol):
         ...
 
     def as_array(self) -> np.ndarray: ...
+
+
+# The names templates call a task's kernels by (see sdql.compiled): a template module
+# imports these, and problem_bindings binds them for one plant and task.
+task_reset = compiled.unbound("task_reset")
+task_observe = compiled.unbound("task_observe")
+task_command = compiled.unbound("task_command")
+task_evaluate = compiled.unbound("task_evaluate")
 
 
 def problem_bindings(plant: Any, task: Task) -> tuple[str, dict[str, Any]]:

@@ -1,6 +1,6 @@
 """Which plant states FODL and SODL learn, on which grids, and their results.
 
-The compiled side is :mod:`sdql.learn.dynamics_kernels`; this module validates the
+The compiled side is :mod:`sdql.learn.dynamics.kernels`; this module validates the
 choices, packs them into the arrays the loop reads, and reads the learned values back.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from sdql import _validate
-from sdql.learn.dynamics_kernels import RATE_SOURCES
+from sdql.learn.dynamics.kernels import RATE_SOURCES
 from sdql.learn.schedules import EpsilonSchedule
 
 #: τ grid of §4.3.1 in s.
@@ -55,7 +55,7 @@ class DynamicsState:
         SODL grids of ω_n in rad/s (> 0) and ζ (>= 0); the candidates are every pair.
     rate_source : str
         How SODL gets ṡ(0), which the RL state does not hold (see
-        :data:`~sdql.learn.dynamics_kernels.RATE_SOURCES`).
+        :data:`~sdql.learn.dynamics.kernels.RATE_SOURCES`).
     """
 
     name: str
@@ -211,7 +211,7 @@ def results(
     n_transitions: np.ndarray,
 ) -> dict[str, Any]:
     """``summary.json``'s ``dynamics``: grid argmax, refined estimate, V table, LS fit."""
-    from sdql.learn import identify, refine
+    from sdql.learn.dynamics import identify, refine
 
     out: dict[str, Any] = {}
     for i, s in enumerate(learning.states):

@@ -1,0 +1,170 @@
+"""The report's building blocks: a document rendered to Markdown and HTML, the claims
+checklist, and small formatting helpers."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import statistics
+from collections import Counter
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from sdql import _io
+
+
+def dissertation() -> dict[str, Any]:
+    """The dissertation's reported parameters and tables (the yardstick, never an output)."""
+    text = (resources.files("sdql.reproduction") / "dissertation.json").read_text("utf-8")
+    data: dict[str, Any] = json.loads(text)
+    return data
+
+
+def spread(values: list[Any]) -> str:
+    """The median [min, max] of the values that are not None (one value alone)."""
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "—"
+    med = statistics.median(vals)
+    if len(vals) == 1:
+        return f"{med:.4g}"
+    return f"{med:.4g} [{min(vals):.4g}, {max(vals):.4g}]"
+
+
+def mode(values: list[Any]) -> tuple[Any, int]:
+    """The most common value (compared as JSON) and how often it occurs."""
+    counts = Counter(json.dumps(v) for v in values)
+    key, n = counts.most_common(1)[0]
+    return json.loads(key), n
+
+
+class Document:
+    """Blocks rendered to both Markdown and HTML."""
+
+    def __init__(self) -> None:
+        self.blocks: list[tuple[str, Any]] = []
+
+    def h(self, level: int, text: str) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def p(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def table(self, head: list[str], rows: list[list[Any]]) -> None:
+        self.blocks.append(("table", (head, rows)))
+
+    def image(self, name: str, png: bytes, caption: str) -> None:
+        self.blocks.append(("img", (name, png, caption)))
+
+    def markdown(self) -> str:
+        out: list[str] = []
+        for kind, data in self.blocks:
+            if kind == "h":
+                out.append("#" * data[0] + " " + data[1])
+            elif kind == "p":
+                out.append(data)
+            elif kind == "table":
+                head, rows = data
+                out.append("| " + " | ".join(head) + " |")
+                out.append("|" + "---|" * len(head))
+                out.extend("| " + " | ".join(str(c) for c in row) + " |" for row in rows)
+            else:
+                out.append(f"![{data[2]}]({data[0]})")
+            out.append("")
+        return "\n".join(out)
+
+    def html(self) -> str:
+        out = [
+            "<!doctype html><meta charset='utf-8'><title>sdql reproduction</title>",
+            "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+            "img{max-width:100%}</style>",
+        ]
+        for kind, data in self.blocks:
+            if kind == "h":
+                out.append(f"<h{data[0]}>{html.escape(data[1])}</h{data[0]}>")
+            elif kind == "p":
+                out.append(f"<p>{html.escape(data)}</p>")
+            elif kind == "table":
+                head, rows = data
+                out.append(
+                    "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"
+                )
+                out.extend(
+                    "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>"
+                    for row in rows
+                )
+                out.append("</table>")
+            else:
+                b64 = base64.b64encode(data[1]).decode()
+                out.append(
+                    f"<figure><img src='data:image/png;base64,{b64}'>"
+                    f"<figcaption>{html.escape(data[2])}</figcaption></figure>"
+                )
+        return "\n".join(out)
+
+
+class Checklist:
+    """The dissertation's claims, each with how many seeds agree and, where not all do, why."""
+
+    def __init__(self) -> None:
+        self.rows: list[list[Any]] = []
+
+    def add(self, claim: str, agree: int, total: int, diagnosis: str) -> None:
+        verdict = "holds" if total and agree == total else ("partly" if agree else "does not hold")
+        self.rows.append([claim, f"{agree}/{total}", verdict, "" if agree == total else diagnosis])
+
+
+@dataclass
+class Report:
+    """What a section renders into: the document, the checklist, the dissertation's
+    values and the reproduction folder (run folders are read relative to it)."""
+
+    out: Path
+    doc: Document = field(default_factory=Document)
+    checks: Checklist = field(default_factory=Checklist)
+    ref: dict[str, Any] = field(default_factory=dissertation)
+
+    def figure(self, fig: Any, name: str, caption: str) -> None:
+        """Save ``fig`` as ``name`` in the reproduction folder and add it to the document."""
+        png = png_bytes(fig)
+        _io.atomic_write_bytes(self.out / name, png)
+        self.doc.image(name, png, caption)
+
+    def run_figures(self, folder: str, stem: str, caption: str) -> None:
+        """Greedy rollouts (and dynamics figures) of one run folder, saved and added."""
+        from sdql.experiments import runner
+        from sdql.plots.runs import dynamics_figures
+
+        learner, _ = runner.load_run(self.out / folder)
+        evaluation = learner.evaluate(20, keep=8)
+        figures = {"rollouts": evaluation.plot()}
+        for name, fig in dynamics_figures(learner).items():
+            if name.endswith("history") or name.endswith(f"_value_{learner.episodes_}"):
+                figures[name] = fig
+            else:
+                close(fig)
+        for name, fig in figures.items():
+            self.figure(fig, f"{stem}-{name}.png", f"{caption}: {name.replace('_', ' ')} (seed 0)")
+
+
+def png_bytes(fig: Any) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def close(fig: Any) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

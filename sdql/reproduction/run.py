@@ -1,0 +1,85 @@
+"""``sdql reproduce``: re-run the dissertation's experiments over seeds and collect every
+figure its tables report, for the report to set beside the paper's.
+
+Every number here comes from a run folder written by this command; the dissertation's
+values are read only by the report, from the copy shipped beside this module.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from sdql import _io
+from sdql.distribute import make_backend
+from sdql.errors import ConfigError, RunsFailed
+from sdql.experiments.sweep import check_folders, run
+from sdql.reproduction.contents import SECTIONS, experiments
+from sdql.reproduction.section import Collecting, Planning
+
+
+def reproduce(
+    names: list[str] | None,
+    seeds: int,
+    quick: bool,
+    out: Path,
+    address: str | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run, collect and write ``results.json``; return the results.
+
+    ``names`` picks experiments (configs, scenarios or studies; all by default). The
+    runs of every section go through :func:`sdql.experiments.sweep.run` on the backend
+    of ``address`` and ``workers`` (a local pool by default), so a reproduction resumes
+    like any sweep and its folder holds ``sweep.csv`` with one row per run.
+    """
+    known = experiments()
+    names = names or known
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"unknown experiment {unknown[0]!r}; choose from {', '.join(known)}")
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be an integer >= 1, got {seeds}")
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} is a file; give a folder path")
+    began = time.perf_counter()
+    planned = []
+    for section in SECTIONS:
+        asked = [n for n in section.experiments if n in names]
+        if asked:
+            planned.append((section, asked, section.plan(Planning(asked, seeds, quick, out))))
+    jobs = [spec for _, _, specs in planned for spec in specs]
+    check_folders(jobs)
+    results: dict[str, Any] = {}
+    with make_backend(address, workers) as backend:
+        rows = run(jobs, out, backend, progress, {"experiments": names, "quick": quick})
+        failed = [row for row in rows if row["status"] != "ok"]
+        if failed:
+            first = f"{failed[0]['run']}: {failed[0]['error']}"
+            raise RunsFailed(len(failed), len(rows), first, str(out / "sweep.csv"))
+        for section, asked, specs in planned:
+            results.update(section.collect(Collecting(specs, asked, seeds, quick, out, backend)))
+    results["meta"] = {
+        "experiments": names,
+        "seeds": seeds,
+        "quick": quick,
+        "runs": len(jobs),
+        "wall_time_s": time.perf_counter() - began,
+    }
+    _io.atomic_write_json(out / "results.json", serialisable(results))
+    return results
+
+
+def serialisable(results: dict[str, Any]) -> dict[str, Any]:
+    """The results without what only the report draws (keys starting with ``_``)."""
+
+    def strip(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: strip(v) for k, v in value.items() if not k.startswith("_")}
+        return value
+
+    out: dict[str, Any] = strip(results)
+    return out
