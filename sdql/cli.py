@@ -121,6 +121,11 @@ def _add_study_commands(sub: Any) -> None:
         action="store_true",
         help="a tenth of the episodes, fewer sample times, 2 seeds unless --seeds",
     )
+    repro.add_argument(
+        "--ablation",
+        action="store_true",
+        help="add the sensitivity study of the dissertation's silent choices (about 20 min)",
+    )
     repro.add_argument("--out", type=Path, default=Path("reproduction"), help="report folder")
     _add_backend_arguments(repro)
 
@@ -324,8 +329,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
     bar = _RunBar()
     try:
+        from sdql.reproduction.contents import experiments
+        from sdql.reproduction.sensitivity import SENSITIVITY
+
+        names = list(args.experiments) or None
+        if args.ablation:
+            names = [*(names or experiments(optional=False)), SENSITIVITY]
         results = reproduce(
-            args.experiments or None,
+            names,
             seeds,
             args.quick,
             args.out,

@@ -65,3 +65,35 @@ def test_unknown_experiment_exits_2(tmp_path, capsys):
     assert main(["reproduce", "no-such-experiment", "--out", str(tmp_path / "r")]) == 2
     assert capsys.readouterr().err.startswith("sdql: error: unknown experiment")
     assert not (tmp_path / "r").exists()
+
+
+def test_the_sensitivity_study_checks_each_claim_under_each_setting(tmp_path, monkeypatch):
+    from sdql.reproduction import sensitivity
+
+    # Two of the study's settings, one seed, quick episodes: the machinery, not the result.
+    monkeypatch.setattr(
+        sensitivity,
+        "SETTINGS",
+        {"default": [], "R = the episode's total": ["sdql.value_return=total"]},
+    )
+    out = tmp_path / "study"
+    results = reproduction.reproduce([sensitivity.SENSITIVITY], seeds=1, quick=True, out=out)
+    study = results[sensitivity.SENSITIVITY]
+    assert set(study) == {
+        "table_3_3",
+        "table_3_4",
+        "section_3_4_2",
+        "table_3_1_falls",
+        "table_3_1_grows",
+    }
+    for entry in study.values():
+        assert set(entry["settings"]) == {"default", "R = the episode's total"}
+        for outcome in entry["settings"].values():
+            assert len(outcome["seeds"]) == 1 and outcome["holds"] in (0, 1)
+    # The default is the plain reproduction's run: the same T as Table 3.3's own run.
+    default = study["table_3_3"]["settings"]["default"]["seeds"][0]
+    plain = reproduction.reproduce(["pendulum-quadratic"], seeds=1, quick=True, out=tmp_path / "p")
+    assert default["best_T"]["config"] == plain["pendulum-quadratic"]["seeds"][0]["best_T"]
+    text = reproduction.write(results, out)["markdown"].read_text()
+    assert "## Sensitivity study: the dissertation's silent choices" in text
+    assert "under the best setting of the sensitivity study" in text

@@ -33,6 +33,8 @@ DIAGNOSES = {
     "0.05 s steers as well at 0.08 s; the dissertation's 61% is not reproduced.",
     "shaping": "Success rises with T here (more episodes' worth of learning per decision) rather "
     "than falling; see the robot diagnosis.",
+    "grows": "f(T) multiplies an average reward that is already highest at the longest T "
+    "(fewer decisions per +100), so every f picks a long T.",
 }
 
 
@@ -178,10 +180,17 @@ def render_shaping(report: Report, results: dict[str, Any]) -> None:
     )
     falls, n = shaping_holds(study)
     report.checks.add(
-        "Success falls with T and the chosen T grows from f = 1 to T³ (Table 3.1)",
-        falls,
+        "Success falls with T under f = 1 (Table 3.1)", falls, n, DIAGNOSES["shaping"]
+    )
+    grows = [
+        [study[s]["best_T"][i] for s in ("none", "linear", "square", "cube") if s in study]
+        for i in range(n)
+    ]
+    report.checks.add(
+        "The chosen T grows from f = 1 to T³ (Table 3.1)",
+        sum(len(c) == 4 and c == sorted(c) and c[-1] > c[0] for c in grows),
         n,
-        DIAGNOSES["shaping"],
+        DIAGNOSES["grows"],
     )
 
 

@@ -3,7 +3,7 @@ experiments ``sdql reproduce`` runs and how the report shows them."""
 
 from __future__ import annotations
 
-from sdql.reproduction import beyond, chapter2, chapter3, chapter4, chapter5
+from sdql.reproduction import beyond, chapter2, chapter3, chapter4, chapter5, sensitivity
 from sdql.reproduction.section import Section
 
 SECTIONS: list[Section] = [
@@ -12,9 +12,16 @@ SECTIONS: list[Section] = [
     *chapter4.SECTIONS,
     *chapter5.SECTIONS,
     *beyond.SECTIONS,
+    *sensitivity.SECTIONS,
 ]
 
 
-def experiments() -> list[str]:
-    """Every experiment name ``sdql reproduce`` knows, in report order."""
-    return [name for section in SECTIONS for name in section.experiments]
+def experiments(optional: bool = True) -> list[str]:
+    """Every experiment name ``sdql reproduce`` knows, in report order (without the
+    optional sections' unless ``optional``)."""
+    return [
+        name
+        for section in SECTIONS
+        if optional or not section.optional
+        for name in section.experiments
+    ]

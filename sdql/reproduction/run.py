@@ -31,13 +31,14 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run, collect and write ``results.json``; return the results.
 
-    ``names`` picks experiments (configs, scenarios or studies; all by default). The
+    ``names`` picks experiments (configs, scenarios or studies; by default all but the
+    optional sensitivity study). The
     runs of every section go through :func:`sdql.experiments.sweep.run` on the backend
     of ``address`` and ``workers`` (a local pool by default), so a reproduction resumes
     like any sweep and its folder holds ``sweep.csv`` with one row per run.
     """
     known = experiments()
-    names = names or known
+    names = names or experiments(optional=False)
     unknown = [n for n in names if n not in known]
     if unknown:
         raise ConfigError(f"unknown experiment {unknown[0]!r}; choose from {', '.join(known)}")

@@ -57,6 +57,7 @@ class Section:
     plan: Callable[[Planning], list[RunSpec]]
     collect: Callable[[Collecting], dict[str, Any]]
     render: Callable[[Report, dict[str, Any]], None]
+    optional: bool = False  # run only when asked for (not by a plain ``sdql reproduce``)
 
 
 def quick_overrides(name: str, quick: bool) -> list[str]:
@@ -78,13 +79,15 @@ def plan_runs(
     grid: Grid | None = None,
     prefix: str | None = None,
     extra: dict[str, Any] | None = None,
+    overrides: list[str] | None = None,
 ) -> list[RunSpec]:
-    """Experiment ``name`` over ``grid`` × seeds, under ``runs/NAME/`` (or ``prefix``)."""
+    """Experiment ``name`` over ``grid`` × seeds, under ``runs/NAME/`` (or ``prefix``),
+    with ``overrides`` applied after the ``--quick`` ones."""
     return plan(
         name,
         [*(grid or []), seed_grid(planning.seeds)],
         None,
-        quick_overrides(name, planning.quick),
+        [*quick_overrides(name, planning.quick), *(overrides or [])],
         planning.out,
         f"runs/{name}/" if prefix is None else prefix,
         figures=False,

@@ -1,0 +1,224 @@
+"""The sensitivity study (``sdql reproduce --ablation``): the dissertation's silent
+choices, one at a time, on the Chapter 3 claims that do not hold by default.
+
+Each setting changes one choice from the dissertation-faithful default; every claim is
+run under every setting that applies to it, over the seeds, and checked as its
+checklist entry checks it. The report shows per claim what each setting does to the T
+chosen and its success, and the checklist gains each claim under the best setting
+found beside the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from sdql.experiments import config as cfg
+from sdql.experiments.sweep import Grid, RunSpec
+from sdql.reproduction.document import Report, spread
+from sdql.reproduction.section import Collecting, Planning, Section, plan_runs, summary_of
+
+SENSITIVITY = "sensitivity"
+
+#: The settings: one silent choice each, changed from the default (the first).
+SETTINGS: dict[str, list[str]] = {
+    "default": [],
+    "T in the k-NN state, k = 2, w_T = gap": ["sdql.share=knn", "learning.k=2"],
+    "k = 2, w_T = 2 gaps": ["sdql.share=knn", "learning.k=2", "sdql.sample_time_width=0.02"],
+    "k = 4, w_T = gap": ["sdql.share=knn", "learning.k=4"],
+    "k = 4, w_T = 2 gaps": ["sdql.share=knn", "learning.k=4", "sdql.sample_time_width=0.02"],
+    "k = 8, w_T = gap": ["sdql.share=knn", "learning.k=8"],
+    "k = 8, w_T = 2 gaps": ["sdql.share=knn", "learning.k=8", "sdql.sample_time_width=0.02"],
+    "ε_T = 0.3 (0.7 read as greedy)": ["sdql.epsilon=0.3"],
+    "R = the episode's total": ["sdql.value_return=total"],
+    "R = total per second": ["sdql.value_return=per_second"],
+    "ψ_c from the last command": ["task.heading_reference=command"],
+    "5 × the episodes": [],  # the episodes are set per config (see _overrides)
+}
+_ROBOT_ONLY = {"ψ_c from the last command"}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A Chapter 3 claim: its config, its grid per seed, and what holding means per seed."""
+
+    key: str
+    text: str
+    config: str
+    grid: Grid
+    holds: Callable[[dict[str, Any]], bool]  # on one seed's figures (see _figures)
+    robot: bool
+
+
+def _shaping_grows(f: dict[str, Any]) -> bool:
+    chosen = [f["best_T"][s] for s in ("none", "linear", "square", "cube")]
+    return chosen == sorted(chosen) and chosen[-1] > chosen[0]
+
+
+CLAIMS = [
+    Claim(
+        "table_3_3",
+        "Quadratic shaping picks a non-minimal T and balances (Table 3.3)",
+        "pendulum-quadratic",
+        [],
+        lambda f: f["best_T"]["config"] > 0.01 and f["success"]["config"] >= 0.8,
+        False,
+    ),
+    Claim(
+        "table_3_4",
+        "Robot SDQL picks a non-minimal T with ≈ 85% success (Table 3.4)",
+        "robot-sdql",
+        [],
+        lambda f: f["best_T"]["config"] > 0.01 and 0.75 <= f["success"]["config"] <= 0.95,
+        True,
+    ),
+    Claim(
+        "section_3_4_2",
+        "Fixed-T Q-learning degrades at a longer T (§3.4.2)",
+        "robot-qlearning-0.05",
+        [],
+        lambda f: f["by_T"]["config"]["0.08"] < f["by_T"]["config"]["0.05"] - 0.05,
+        True,
+    ),
+    Claim(
+        "table_3_1_falls",
+        "Success falls with T under f = 1 (Table 3.1)",
+        "reward-shaping-study",
+        [("sdql.shaping", ["none", "linear", "square", "cube"])],
+        lambda f: f["by_T"]["none"]["0.1"] < f["by_T"]["none"]["0.01"],
+        True,
+    ),
+]
+# The shaping study's runs also decide its second claim (no runs of their own).
+_GROWS = Claim(
+    "table_3_1_grows",
+    "The chosen T grows from f = 1 to T³ (Table 3.1)",
+    "reward-shaping-study",
+    [],
+    _shaping_grows,
+    True,
+)
+
+
+def _overrides(setting: str, config: str, quick: bool) -> list[str]:
+    if setting != "5 × the episodes":
+        return list(SETTINGS[setting])
+    episodes = cfg.load(config)["learning"]["episodes"]
+    base = max(300, episodes // 10) if quick else episodes
+    return [f"learning.episodes={5 * base}"]
+
+
+def plan(planning: Planning) -> list[RunSpec]:
+    if SENSITIVITY not in planning.experiments:
+        return []
+    specs: list[RunSpec] = []
+    for claim in CLAIMS:
+        for i, setting in enumerate(SETTINGS):
+            if setting in _ROBOT_ONLY and not claim.robot:
+                continue
+            specs += plan_runs(
+                planning,
+                claim.config,
+                claim.grid,
+                prefix=f"runs/{SENSITIVITY}/{claim.key}/setting{i}/",
+                extra={"experiment": SENSITIVITY, "claim": claim.key, "setting": setting},
+                overrides=_overrides(setting, claim.config, planning.quick),
+            )
+    return specs
+
+
+def _figures(specs: list[RunSpec]) -> dict[str, Any]:
+    """One seed's figures under one setting: per shaping of the grid (``config`` for the
+    config's own), the T chosen, the success there and the success by T."""
+    out: dict[str, Any] = {"best_T": {}, "success": {}, "by_T": {}}
+    for spec in specs:
+        s = summary_of(spec)
+        shaping = spec.labels.get("sdql.shaping", "config")
+        out["best_T"][shaping] = s["best_sample_time"]
+        out["success"][shaping] = s["evaluation"]["best"]["success_rate"]
+        out["by_T"][shaping] = {
+            t: ev["success_rate"] for t, ev in s["evaluation"].get("by_sample_time", {}).items()
+        }
+    return out
+
+
+def collect(collecting: Collecting) -> dict[str, Any]:
+    if not collecting.specs:
+        return {}
+    study: dict[str, Any] = {}
+    for claim in [*CLAIMS, _GROWS]:
+        runs = [
+            s for s in collecting.specs if s.extra["claim"] == claim.key.replace("grows", "falls")
+        ]
+        by_setting: dict[str, Any] = {}
+        for setting in dict.fromkeys(s.extra["setting"] for s in runs):
+            seeds = sorted({s.labels["run.seed"] for s in runs if s.extra["setting"] == setting})
+            figures = [
+                _figures(
+                    [
+                        s
+                        for s in runs
+                        if s.extra["setting"] == setting and s.labels["run.seed"] == seed
+                    ]
+                )
+                for seed in seeds
+            ]
+            by_setting[setting] = {
+                "seeds": figures,
+                "holds": sum(bool(claim.holds(f)) for f in figures),
+            }
+        study[claim.key] = {"claim": claim.text, "config": claim.config, "settings": by_setting}
+    return {SENSITIVITY: study}
+
+
+def best_setting(settings: dict[str, Any]) -> str:
+    """The setting under which the claim holds on the most seeds (the first among ties)."""
+    return max(settings, key=lambda name: settings[name]["holds"])
+
+
+def render(report: Report, results: dict[str, Any]) -> None:
+    if SENSITIVITY not in results:
+        return
+    doc = report.doc
+    doc.h(2, "Sensitivity study: the dissertation's silent choices")
+    doc.p(
+        "Each setting changes one choice the dissertation leaves open from the faithful "
+        "default, and each claim is checked under it on every seed, as its checklist entry "
+        "checks it. T chosen and success are per seed (f = 1 unless the claim says otherwise)."
+    )
+    for entry in results[SENSITIVITY].values():
+        doc.h(3, entry["claim"])
+        rows = []
+        for setting, r in entry["settings"].items():
+            seeds = r["seeds"]
+            shown = next(iter(seeds[0]["best_T"]))  # the config's own, or f = 1
+            rows.append(
+                [
+                    setting,
+                    [f["best_T"][shown] for f in seeds],
+                    spread([f["success"][shown] for f in seeds]),
+                    f"{r['holds']}/{len(seeds)}",
+                ]
+            )
+        doc.table(["setting", "T chosen per seed", "success at it", "claim holds"], rows)
+        best = best_setting(entry["settings"])
+        total = len(entry["settings"][best]["seeds"])
+        report.checks.add(
+            f"{entry['claim']}, under the best setting of the sensitivity study ({best})",
+            entry["settings"][best]["holds"],
+            total,
+            "no setting of the study made it hold on every seed; see the sensitivity tables",
+        )
+
+
+SECTIONS = [
+    Section(
+        "Sensitivity study: the dissertation's silent choices",
+        (SENSITIVITY,),
+        plan,
+        collect,
+        render,
+        optional=True,
+    )
+]
