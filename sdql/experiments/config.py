@@ -26,6 +26,7 @@ from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import SDQL
 from sdql.learn.selection import SELECTIONS, Workable
 from sdql.tasks.kinds import KINDS
+from sdql.tasks.kinds import lookup as lookup_kind
 from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS
 
 _TOP_KEYS = {
@@ -121,16 +122,17 @@ def _plant_sections(system_raw: dict[str, Any], task_raw: Any) -> tuple[dict, di
     """``[system]`` and ``[task]`` of a built-in plant, with every default filled in."""
     system_raw = dict(system_raw)
     kind = system_raw.pop("kind", None)
-    if not isinstance(kind, str) or kind not in KINDS:
+    if not isinstance(kind, str):
         kinds = ", ".join([*KINDS, "gymnasium"])
         raise ConfigError(f"system.kind must be one of {kinds}, got {kind!r}")
-    plant_cls, task_cls = KINDS[kind].plant, KINDS[kind].task
+    found = lookup_kind(kind)
+    plant_cls, task_cls = found.plant, found.task
     plant_fields = _fields(plant_cls)
     # Keys are checked against this kind's plant, so the message lists only its keys.
     _check_keys("system", system_raw, {"kind", *plant_fields})
     system = {"kind": kind, **{k: _to_python(v) for k, v in plant_fields.items()}, **system_raw}
 
-    derived = KINDS[kind].derived
+    derived = found.derived
     task_fields = {k: v for k, v in _fields(task_cls).items() if k not in derived}
     task_raw = _check_keys("task", task_raw, task_fields)
     for key, value in task_raw.items():
@@ -216,7 +218,8 @@ def expand_sample_times(value: Any) -> list[float]:
 def resolve(raw: dict[str, Any]) -> dict[str, Any]:
     """Validate a parsed config and fill in every default; raise :class:`ConfigError`."""
     try:
-        return _resolve(copy.deepcopy(raw))
+        with _validate.config_keys():
+            return _resolve(copy.deepcopy(raw))
     except ConfigError:
         raise
     except ValueError as error:
@@ -337,7 +340,7 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
 def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
     """The plant and task dataclasses of a resolved config."""
     system = dict(config["system"])
-    kind = KINDS[system.pop("kind")]
+    kind = lookup_kind(system.pop("kind"))
     plant_cls, task_cls = kind.plant, kind.task
     try:
         plant = plant_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in system.items()})
@@ -395,7 +398,13 @@ def _learner_options(config: dict[str, Any]) -> dict[str, Any]:
 
 def build_learner(config: dict[str, Any]) -> Any:
     """An untrained learner from a resolved config: :class:`~sdql.learn.SDQL` for a
-    built-in plant, :class:`~sdql.learn.GymSDQL` for ``system.kind = "gymnasium"``."""
+    built-in plant, :class:`~sdql.learn.GymSDQL` for ``system.kind = "gymnasium"``.
+    Its checks name config keys."""
+    with _validate.config_keys():
+        return _build_learner(config)
+
+
+def _build_learner(config: dict[str, Any]) -> Any:
     if is_gymnasium(config):
         from sdql.learn.gym_loop import GymSDQL
 

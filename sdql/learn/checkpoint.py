@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -46,8 +47,21 @@ def _legacy_names() -> dict[str, str]:
 
 
 def class_path(cls: type) -> str:
-    """``module:QualName`` of a class, the name a checkpoint stores."""
-    return f"{cls.__module__}:{cls.__qualname__}"
+    """``module:QualName`` of a class, the name a checkpoint stores.
+
+    A class of a script run as ``python script.py`` lives in ``__main__``, a name no
+    other process can import: it is stored under the script's own module name, which
+    imports wherever the script's folder is on ``sys.path``.
+    """
+    module = cls.__module__
+    if module == "__main__":
+        main = sys.modules["__main__"]
+        spec = getattr(main, "__spec__", None)
+        if spec is not None and spec.name:
+            module = spec.name
+        elif getattr(main, "__file__", None):
+            module = Path(str(main.__file__)).stem
+    return f"{module}:{cls.__qualname__}"
 
 
 def import_class(path: str, what: str) -> Any:

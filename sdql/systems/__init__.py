@@ -1,6 +1,6 @@
 """Continuous-time plants: compiled state derivatives with validated parameter dataclasses."""
 
-from sdql.systems.base import Plant
+from sdql.systems.base import Plant, PlantBase
 from sdql.systems.cartpole import CartPoleParams
 from sdql.systems.heading_robot import HeadingRobotParams
 from sdql.systems.planar_robot import PlanarRobotParams
@@ -11,5 +11,6 @@ __all__ = [
     "HeadingRobotParams",
     "PlanarRobotParams",
     "Plant",
+    "PlantBase",
     "SpeedHeadingRobotParams",
 ]

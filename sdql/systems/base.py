@@ -8,8 +8,9 @@ the Gymnasium environments and the supervisor's simulations all call the same co
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -39,3 +40,28 @@ class Plant(Protocol):
     def as_array(self) -> np.ndarray:
         """Parameters packed as a float64 array in the order ``derivative`` reads them."""
         ...
+
+
+class PlantBase:
+    """A base for a plant of your own: subclass it as a frozen dataclass.
+
+    Give the class ``state_names`` and ``input_names`` (class variables), one field per
+    physical parameter (floats), and a ``derivative`` property returning your compiled
+    ``f(state, u, params, out)``; ``as_array`` then packs the fields in their order,
+    which is the order ``params`` holds them in. Define ``fastest_rate`` (1/s) too if
+    you know it, and RK4 steps too long for the plant are refused (see
+    :func:`sdql.integrate.check_step`). See ``docs/your-own-system.md``.
+    """
+
+    state_names: ClassVar[tuple[str, ...]] = ()
+    input_names: ClassVar[tuple[str, ...]] = ()
+
+    @property
+    def derivative(self) -> Any:
+        raise NotImplementedError(f"{type(self).__name__} must define its derivative")
+
+    def as_array(self) -> np.ndarray:
+        if not dataclasses.is_dataclass(self):
+            raise TypeError(f"{type(self).__name__} must be a dataclass to pack its fields")
+        values = [getattr(self, f.name) for f in dataclasses.fields(self) if f.init]
+        return np.array(values, dtype=np.float64)

@@ -1,7 +1,17 @@
 """Control problems over the plants: rewards, termination, starts and f(T) shaping."""
 
 from sdql.tasks.balance import BalanceTask
-from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, RUNNING, TIMEOUT, Task, is_success
+from sdql.tasks.base import (
+    BOUNDARY,
+    GOAL,
+    OUTCOME_NAMES,
+    RUNNING,
+    TIMEOUT,
+    Task,
+    TaskBase,
+    is_success,
+)
+from sdql.tasks.kinds import Kind, register_system
 from sdql.tasks.navigation import HeadingGoalTask, PlanarGoalTask
 from sdql.tasks.shaping import SHAPING_FORMS, SHAPINGS, f_of_t
 
@@ -15,8 +25,11 @@ __all__ = [
     "TIMEOUT",
     "BalanceTask",
     "HeadingGoalTask",
+    "Kind",
     "PlanarGoalTask",
     "Task",
+    "TaskBase",
     "f_of_t",
     "is_success",
+    "register_system",
 ]

@@ -24,8 +24,9 @@ simulation uses it, so they all end an episode at the same sample).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -115,6 +116,43 @@ class Task(Protocol):
         ...
 
     def as_array(self) -> np.ndarray: ...
+
+
+class TaskBase:
+    """A base for a task of your own: subclass it as a frozen dataclass.
+
+    Give the class ``obs_names`` (one name per observation entry), ``n_actions``,
+    ``n_uniforms`` (initial-state draws per reset) and, when the controller keeps a
+    memory between decisions, ``n_ctrl`` (class variables), a ``max_time`` field (s),
+    a ``kernels`` property returning your four compiled functions ``(reset, observe,
+    command, evaluate)`` (see the module docstring), and, unless the task's numbers
+    are exactly its fields in order, an ``as_array`` of them. Reaching ``max_time``
+    is a failure unless ``success_on_timeout`` is true (a balancing task).
+    """
+
+    obs_names: ClassVar[tuple[str, ...]] = ()
+    n_actions: ClassVar[int] = 0
+    n_uniforms: ClassVar[int] = 0
+    n_ctrl: ClassVar[int] = 0
+    success_on_timeout: ClassVar[bool] = False
+
+    @property
+    def n_obs(self) -> int:
+        return len(self.obs_names)
+
+    @property
+    def action_labels(self) -> tuple[str, ...]:
+        return tuple(str(a) for a in range(self.n_actions))
+
+    @property
+    def kernels(self) -> tuple[Any, Any, Any, Any]:
+        raise NotImplementedError(f"{type(self).__name__} must define its four kernels")
+
+    def as_array(self) -> np.ndarray:
+        if not dataclasses.is_dataclass(self):
+            raise TypeError(f"{type(self).__name__} must be a dataclass to pack its fields")
+        values = [getattr(self, f.name) for f in dataclasses.fields(self) if f.init]
+        return np.array(values, dtype=np.float64)
 
 
 # The names templates call a task's kernels by (see sdql.compiled): a template module

@@ -93,12 +93,78 @@ KINDS: dict[str, Kind] = {
 }
 
 
-def register(kind: Kind) -> None:
+def register(kind: Kind) -> Kind:
     """Add a system kind (a plant of your own, with its task) under ``kind.name``."""
     existing = KINDS.get(kind.name)
     if existing is not None and existing != kind:
         raise ValueError(f"system kind {kind.name!r} is already registered for {existing.plant}")
     KINDS[kind.name] = kind
+    return kind
+
+
+def register_system(
+    name: str, plant: type, task: type, adapt: Callable[[Any, Any], Any] | None = None
+) -> Kind:
+    """Register a plant class and its task class as system kind ``name``.
+
+    Configs then name it ``system.kind = "NAME"`` in a process that has registered it,
+    or ``system.kind = "package.module:OBJECT"`` anywhere, with OBJECT the
+    :class:`Kind` this returns, or the plant class if it has a ``task_class``
+    attribute; an installed package can also offer it under the ``sdql.plants`` entry
+    point group. ``adapt(task, plant)`` fills in task fields the plant decides.
+    """
+    return register(Kind(name, plant, task, adapt=adapt))
+
+
+def lookup(name: str) -> Kind:
+    """The kind a config's ``system.kind`` names; ValueError listing the known ones.
+
+    A registered name, a ``package.module:OBJECT`` import path (a :class:`Kind`, or a
+    plant class with a ``task_class`` attribute), or the name of an ``sdql.plants``
+    entry point.
+    """
+    if name in KINDS:
+        return KINDS[name]
+    if ":" in name:
+        return register(_kind_of(_import(name), name))
+    from importlib.metadata import entry_points
+
+    for point in entry_points(group="sdql.plants"):
+        if point.name == name:
+            return register(_kind_of(point.load(), name))
+    known = ", ".join([*KINDS, "gymnasium"])
+    raise ValueError(
+        f"system.kind must be one of {known}, a package.module:Kind import path or an "
+        f"sdql.plants entry point, got {name!r}"
+    )
+
+
+def _import(path: str) -> Any:
+    import importlib
+
+    module_name, _, attribute = path.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+        for part in attribute.split("."):
+            obj = getattr(obj, part)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(
+            f"system.kind {path!r} cannot be imported ({error}); put the module on "
+            "sys.path or install the package that defines it"
+        ) from None
+    return obj
+
+
+def _kind_of(obj: Any, name: str) -> Kind:
+    if isinstance(obj, Kind):
+        return obj if obj.name == name else Kind(name, obj.plant, obj.task, obj.derived, obj.adapt)
+    task = getattr(obj, "task_class", None)
+    if isinstance(obj, type) and isinstance(task, type):
+        return Kind(name, obj, task)
+    raise ValueError(
+        f"system.kind {name!r} must name a sdql.tasks.kinds.Kind or a plant class with a "
+        f"task_class attribute, got {obj!r}"
+    )
 
 
 def class_names() -> dict[str, str]:
