@@ -6,9 +6,12 @@ and the value received, so a user can fix a config from the message alone.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import functools
 import math
 import numbers
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
 
 
@@ -117,3 +120,47 @@ def increasing_grid(name: str, value: Any) -> Any:
     if grid.size > 1 and not (np.diff(grid) > 0.0).all():
         raise ValueError(f"{name} must be strictly increasing, got {grid.tolist()}")
     return grid
+
+
+# --------------------------------------------------------------------------------------
+# Names in messages: config keys for configs, argument names for the Python API
+# --------------------------------------------------------------------------------------
+_CONFIG_KEYS: contextvars.ContextVar[bool] = contextvars.ContextVar("config_keys", default=False)
+
+
+@contextlib.contextmanager
+def config_keys() -> Iterator[None]:
+    """Within this block, checks name what they check by config key (``learning.alpha``);
+    outside it, constructors that use :func:`argument_names` name their own argument
+    (``alpha``). The config layer builds learners inside it."""
+    token = _CONFIG_KEYS.set(True)
+    try:
+        yield
+    finally:
+        _CONFIG_KEYS.reset(token)
+
+
+def argument_names(names: Mapping[str, str]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorate a constructor so its ValueErrors name its arguments, not config keys.
+
+    ``names`` maps a config key to the argument it comes from; the longest keys are
+    replaced first, so ``sdql.shaping_form`` is not read as ``sdql.shaping``.
+    """
+    keys = sorted(names, key=len, reverse=True)
+
+    def decorate(init: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(init)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return init(*args, **kwargs)
+            except ValueError as error:
+                if _CONFIG_KEYS.get() or type(error) is not ValueError:
+                    raise
+                message = str(error)
+                for key in keys:
+                    message = message.replace(key, names[key])
+                raise ValueError(message) from None
+
+        return wrapper
+
+    return decorate

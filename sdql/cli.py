@@ -103,7 +103,16 @@ def _add_learning_commands(sub: Any) -> None:
 
 
 def _add_study_commands(sub: Any) -> None:
-    """reproduce, sweep and range."""
+    """reproduce, sweep, range and grid suggest."""
+    grid = sub.add_parser("grid", help="help choosing a Q grid")
+    grid_sub = grid.add_subparsers(dest="grid_command", metavar="ACTION", parser_class=_Parser)
+    suggest = grid_sub.add_parser(
+        "suggest", help="propose learning.grid from random-policy rollouts of a config's system"
+    )
+    _add_config_arguments(suggest, "override a config value first")
+    suggest.add_argument("--episodes", type=int, default=200, help="rollouts (default 200)")
+    suggest.add_argument("--bins", type=int, default=9, help="bins per dimension (default 9)")
+    suggest.add_argument("--seed", type=int, default=0, help="seed of the rollouts")
     repro = sub.add_parser(
         "reproduce", help="re-run the dissertation and write a side-by-side report"
     )
@@ -214,6 +223,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from sdql.experiments import runner
 
     overrides = list(args.overrides)
+    # Every --set value is checked on its own first: a flag that sets the same key
+    # afterwards must not hide a bad value.
+    cfg.load(args.config, overrides)
     if args.episodes is not None:
         overrides.append(f"learning.episodes={args.episodes}")
     if args.seed is not None:
@@ -268,8 +280,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=2))
     else:
         low, high = result["success_ci95"]
+        policy = result["policy_sample_time"]
+        acting = (
+            ""
+            if policy == result["sample_time"]
+            else f" (acting with the policy learned at T = {policy:g} s, the best candidate; "
+            f"{result['sample_time']:g} s is not one)"
+        )
         print(
-            f"T = {result['sample_time']:g} s: success {100 * result['success_rate']:.1f}% "
+            f"T = {result['sample_time']:g} s{acting}: success {100 * result['success_rate']:.1f}% "
             f"(95% CI {100 * low:.1f}-{100 * high:.1f}%) over {result['episodes']} rollouts; "
             f"outcomes {result['outcomes']}"
         )
@@ -441,6 +460,20 @@ def _cmd_range(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_grid(args: argparse.Namespace) -> int:
+    from sdql.experiments import config as cfg
+    from sdql.experiments.grids import suggest
+
+    if args.grid_command != "suggest":
+        return _fail("grid takes an action: suggest NAME|FILE")
+    config = cfg.load(args.config, list(args.overrides))
+    proposal = suggest(config, episodes=args.episodes, bins=args.bins, seed=args.seed)
+    print(proposal.table())
+    print(f"from {proposal.samples} observations of a random policy; for [learning]:")
+    print(proposal.toml())
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sdql import bench
 
@@ -467,6 +500,7 @@ _COMMANDS: dict[str, Any] = {
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
     "range": _cmd_range,
+    "grid": _cmd_grid,
 }
 
 

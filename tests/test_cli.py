@@ -246,7 +246,11 @@ def test_evaluate_at_another_sample_time(trained_run, capsys):
     before = snapshot(out)
     assert main(["evaluate", str(out), "--sample-time", "0.08", "--episodes", "40"]) == 0
     text = capsys.readouterr().out
-    assert text.startswith("T = 0.08 s: success ")
+    # 0.08 s is not a candidate: the output says whose policy acted.
+    assert text.startswith(
+        "T = 0.08 s (acting with the policy learned at T = 0.05 s, the best candidate; "
+        "0.08 s is not one): success "
+    )
     assert "over 40 rollouts" in text
     assert main(["evaluate", str(out), "--sample-time", "0.08", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)

@@ -323,12 +323,12 @@ def test_grid_dimensions_must_match_the_observation():
     with pytest.raises(ValueError) as got:
         GymSDQL(gym.make(CARTPOLE), grid)
     assert str(got.value) == str(expected.value)
-    with pytest.raises(ValueError, match=r"learning\.grid must have 4 dimensions \(obs\[0\]"):
+    with pytest.raises(ValueError, match=r"^grid must have 4 dimensions \(obs\[0\]"):
         GymSDQL(gym.make("CartPole-v1"), grid, sample_times=(0.02,))
 
 
 def test_memory_budget_is_checked():
-    with pytest.raises(ValueError, match=r"learning\.grid gives a Q table"):
+    with pytest.raises(ValueError, match=r"^grid gives a Q table"):
         GymSDQL(gym.make(CARTPOLE), CARTPOLE_GRID, memory_budget=1000)
 
 
@@ -349,9 +349,9 @@ def test_spaces_are_checked():
 @pytest.mark.parametrize(
     ("sample_times", "name"),
     [
-        ((0.02, 0.03), r"sdql\.sample_times\[1\]"),
-        ((0.01,), r"sdql\.sample_times\[0\]"),
-        ((0.04, 0.0400001), r"sdql\.sample_times\[1\]"),
+        ((0.02, 0.03), r"sample_times\[1\]"),
+        ((0.01,), r"sample_times\[0\]"),
+        ((0.04, 0.0400001), r"sample_times\[1\]"),
     ],
 )
 def test_sample_times_must_be_multiples_of_the_inner_step(sample_times, name):
@@ -367,7 +367,7 @@ def test_inner_dt():
     assert learner.inner_steps_ == (2, 5)
     with pytest.raises(ValueError, match=r"inner_dt must be > 0"):
         GymSDQL(NoStepEnv(), grid, sample_times=(0.1,), inner_dt=-0.05)
-    with pytest.raises(ValueError, match=r"sdql\.sample_times\[0\] must be a whole multiple"):
+    with pytest.raises(ValueError, match=r"^sample_times\[0\] must be a whole multiple"):
         GymSDQL(NoStepEnv(), grid, sample_times=(0.1,), inner_dt=0.03)
     # An explicit inner_dt overrides the environment's dt.
     assert GymSDQL(SetPointEnv(), grid, sample_times=(0.1,), inner_dt=0.1).inner_steps_ == (1,)
@@ -381,7 +381,7 @@ def test_evaluate_and_predict_check_their_arguments():
         learner.predict(np.zeros(4), sample_time=0.06)
     with pytest.raises(ValueError, match="episodes must be an integer >= 1"):
         learner.evaluate(0)
-    with pytest.raises(ValueError, match=r"learning\.episodes must be an integer >= 0"):
+    with pytest.raises(ValueError, match=r"^episodes must be an integer >= 0"):
         learner.learn(-1)
     with pytest.raises(ValueError, match=r"observation of shape \(3,\)"):
         learner.predict(np.zeros(3))

@@ -408,13 +408,14 @@ def test_td_update_moves_the_knn_estimate_by_exactly_the_step(k):
 
 
 def test_grid_rejects_bad_shapes():
-    with pytest.raises(ValueError, match=r"learning\.grid\.bins\[1\]"):
+    # Named by QGrid's own arguments (a config names them learning.grid.bins, ...).
+    with pytest.raises(ValueError, match=r"^bins\[1\]"):
         QGrid((0.0, 0.0), (1.0, 1.0), (3, 1))
-    with pytest.raises(ValueError, match=r"learning\.grid\.high\[0\]"):
+    with pytest.raises(ValueError, match=r"^high\[0\]"):
         QGrid((1.0,), (1.0,), (3,))
-    with pytest.raises(ValueError, match=r"learning\.k"):
+    with pytest.raises(ValueError, match=r"^k must"):
         QGrid((0.0,), (1.0,), (3,), k=4)
-    with pytest.raises(ValueError, match=r"learning\.knn_widths\[0\]"):
+    with pytest.raises(ValueError, match=r"^widths\[0\]"):
         QGrid((0.0,), (1.0,), (3,), k=2, widths=(0.0,))
     with pytest.raises(ValueError, match="MiB budget"):
         QGrid((0.0, 0.0), (1.0, 1.0), (1000, 1000)).check_budget(10, 5, budget=1024**2)
@@ -536,7 +537,7 @@ def test_bad_schedules_name_the_key(value, name, key):
 
 
 def test_bad_schedule_in_the_learner_names_the_key():
-    with pytest.raises(ValueError, match=r"sdql\.epsilon\.start"):
+    with pytest.raises(ValueError, match=r"^epsilon_sample_time\.start"):
         planar(epsilon_sample_time={"schedule": "linear", "start": 2.0})
     with pytest.raises(ValueError, match=r"epsilon\.schedule"):
         EpsilonSchedule(schedule="step")
@@ -666,21 +667,22 @@ def test_sample_time_values_follow_eq_3_1(alpha_t):
 
 
 def test_sdql_rejects_bad_hyper_parameters():
+    # The Python API names the argument given (a config would say learning.alpha, ...).
     for kwargs, key in [
-        ({"alpha": 0.0}, r"learning\.alpha"),
-        ({"alpha": 1.5}, r"learning\.alpha"),
-        ({"gamma": 1.0}, r"learning\.gamma"),
-        ({"sample_times": ()}, r"sdql\.sample_times"),
-        ({"sample_times": (0.05, -0.1)}, r"sdql\.sample_times\[1\]"),
-        ({"shaping": "sextic"}, r"sdql\.shaping"),
-        ({"alpha_sample_time": 0.0}, r"sdql\.alpha"),
-        ({"h": 0.0}, r"learning\.h"),
+        ({"alpha": 0.0}, r"^alpha must"),
+        ({"alpha": 1.5}, r"^alpha must"),
+        ({"gamma": 1.0}, r"^gamma must"),
+        ({"sample_times": ()}, r"^sample_times must"),
+        ({"sample_times": (0.05, -0.1)}, r"^sample_times\[1\]"),
+        ({"shaping": "sextic"}, r"^shaping must"),
+        ({"alpha_sample_time": 0.0}, r"^alpha_sample_time must"),
+        ({"h": 0.0}, r"^h must"),
     ]:
         with pytest.raises(ValueError, match=key):
             planar(**kwargs)
-    with pytest.raises(ValueError, match=r"learning\.grid"):
+    with pytest.raises(ValueError, match=r"^grid must have 2 dimensions"):
         SDQL(PLANAR_PLANT, PLANAR_TASK, QGrid((0.0,), (1.0,), (3,)))
-    with pytest.raises(ValueError, match=r"learning\.episodes"):
+    with pytest.raises(ValueError, match=r"^episodes must"):
         planar().learn(-1)
     with pytest.raises(ValueError, match="sample_time"):
         planar().evaluate(5, policy_sample_time=0.3)

@@ -14,6 +14,7 @@ import io
 import json
 import os
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -145,32 +146,72 @@ def curves_csv(learner: SampledDataLearner) -> str:
 
 
 class _Progress:
-    """A progress bar on a terminal (episodes/s, current best T); silent otherwise.
+    """How a run shows its progress on stderr.
 
-    A workable search has no total known in advance (it ends when it decides), so its
+    ``"bar"``: a progress bar on a terminal (episodes/s, current best T), started once
+    the loop is compiled so its rate and ETA are the training's own; ``"lines"``: one
+    line at every checkpoint, for logs; ``"off"``: nothing (sweeps). Either way a line
+    first says how the compiled loop was had: compiled, or loaded from the cache. A
+    workable search has no total known in advance (it ends when it decides), so its
     bar counts episodes and shows the candidate being tried.
     """
 
-    def __init__(self, total: int | None, initial: int, enabled: bool):
-        self.bar = None
-        if enabled:
+    def __init__(self, mode: str, name: str, total: int | None, initial: int):
+        self.mode = mode
+        self.name = name
+        self.total = total
+        self.initial = initial
+        self.bar: Any = None
+        self.began = time.perf_counter()
+
+    def compiling(self) -> None:
+        if self.mode != "off":
+            print(f"{self.name}: compiling or loading the training loop...", file=sys.stderr)
+
+    def compiled(self, seconds: float, cache: dict[str, int]) -> None:
+        if self.mode != "off":
+            how = "compiled" if cache["misses"] else "loaded from the cache"
+            if not cache["misses"] and not cache["hits"]:
+                how = "already in memory"
+            print(f"{self.name}: training loop {how} in {seconds:.1f} s", file=sys.stderr)
+        if self.mode == "bar":
             from tqdm import tqdm
 
             self.bar = tqdm(
-                total=total, initial=initial, unit="ep", dynamic_ncols=True, file=sys.stderr
+                total=self.total,
+                initial=self.initial,
+                unit="ep",
+                dynamic_ncols=True,
+                file=sys.stderr,
             )
+        self.began = time.perf_counter()
+
+    def _where(self, learner: Any) -> dict[str, str]:
+        search = learner.search_
+        if search is not None and not search.finished:
+            return {
+                "trying_T": f"{learner.sample_times[search.current]:g}",
+                "workable_T": f"{learner.best_sample_time_:g}",
+            }
+        return {"best_T": f"{learner.best_sample_time_:g}"}
 
     def update(self, learner: Any) -> None:
         if self.bar is not None:
             self.bar.update(learner.episodes_ - self.bar.n)
-            search = learner.search_
-            if search is not None and not search.finished:
-                self.bar.set_postfix(
-                    trying_T=f"{learner.sample_times[search.current]:g}",
-                    workable_T=f"{learner.best_sample_time_:g}",
-                )
-            else:
-                self.bar.set_postfix(best_T=f"{learner.best_sample_time_:g}")
+            self.bar.set_postfix(**self._where(learner))
+
+    def checkpoint(self, learner: Any) -> None:
+        if self.mode != "lines":
+            return
+        done = learner.episodes_ - self.initial
+        rate = done / max(time.perf_counter() - self.began, 1e-9)
+        of = "" if self.total is None else f"/{self.total}"
+        where = ", ".join(f"{k} = {v} s" for k, v in self._where(learner).items())
+        print(
+            f"{self.name}: {learner.episodes_}{of} episodes, {rate:,.0f} episodes/s, {where}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def close(self) -> None:
         if self.bar is not None:
@@ -209,17 +250,25 @@ def _train(
     cache_before = compiled.cache_stats(learner.compiled_functions())
     total = config["learning"]["episodes"]
     every = config["run"]["checkpoint_every"]
+    if progress is None:
+        mode = "bar" if sys.stderr.isatty() else "lines"
+    else:
+        mode = "bar" if progress else "off"
     bar = _Progress(
-        None if learner.search_ is not None else total,
-        learner.episodes_,
-        sys.stderr.isatty() if progress is None else progress,
+        mode, config["name"], None if learner.search_ is not None else total, learner.episodes_
     )
+    bar.compiling()
+    began = time.perf_counter()
+    learner.learn(0)  # compiles (or loads) the loop now, so the bar measures training only
+    cache = compiled.cache_stats(learner.compiled_functions())
+    bar.compiled(time.perf_counter() - began, {k: cache[k] - cache_before[k] for k in cache})
     try:
         while (left := learner.episodes_left(total)) > 0:
             # Checkpoints fall on multiples of checkpoint_every, whatever the resume point.
             upto = min((learner.episodes_ // every + 1) * every, learner.episodes_ + left)
             learner.learn(upto - learner.episodes_, callback=bar.update, chunk=min(every, 200))
             save_checkpoint(learner, out)
+            bar.checkpoint(learner)
     finally:
         bar.close()
     if not (out / CHECKPOINT_FILE).exists():  # zero episodes left to run

@@ -95,6 +95,35 @@ COMMON_PARAMETERS = (
 )
 
 
+#: The config keys of the learners' checks, and the Python arguments they come from.
+ARGUMENT_NAMES = {
+    "sdql.sample_times": "sample_times",
+    "sdql.shaping_form": "shaping_form",
+    "sdql.shaping": "shaping",
+    "learning.alpha": "alpha",
+    "learning.gamma": "gamma",
+    "sdql.alpha": "alpha_sample_time",
+    "learning.epsilon": "epsilon",
+    "sdql.epsilon": "epsilon_sample_time",
+    "learning.grid": "grid",
+    "learning.k": "grid.k",
+    "learning.knn_widths": "grid.widths",
+    "learning.h": "h",
+    "learning.hold": "hold",
+    "learning.record_curves": "record_curves",
+    "sdql.selection": "selection",
+    "sdql.success_target": "selection.target",
+    "sdql.probe_episodes": "selection.probe_episodes",
+    "sdql.check_every": "selection.check_every",
+    "sdql.check_episodes": "selection.check_episodes",
+    "sdql.confirm_episodes": "selection.confirm_episodes",
+    "sdql.share": "share",
+    "sdql.sample_time_width": "sample_time_width",
+    "sdql.value_return": "value_return",
+    "learning.episodes": "episodes",
+}
+
+
 def common(arguments: dict[str, Any]) -> dict[str, Any]:
     """The common parameters among a subclass constructor's ``locals()``, for the base."""
     return {name: arguments[name] for name in COMMON_PARAMETERS}
@@ -352,6 +381,7 @@ class SampledDataLearner:
     def decisions_(self) -> int:
         return int(self.counters_[0])
 
+    @_validate.argument_names(ARGUMENT_NAMES)
     def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> Any:
         """Run up to ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
 

@@ -53,7 +53,7 @@ from sdql.envs.base import SampledDataEnv
 from sdql.envs.wrappers import SampleTimeWrapper
 from sdql.learn import kernels
 from sdql.learn import rng as _rng
-from sdql.learn.base import SampledDataLearner, common
+from sdql.learn.base import ARGUMENT_NAMES, SampledDataLearner, common
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import DEFAULT_MEMORY_BUDGET, QGrid, lookup_scratch
 from sdql.learn.records import Curves
@@ -150,6 +150,7 @@ class GymSDQL(SampledDataLearner):
     the environment again from its Gymnasium id, or takes ``env=``.
     """
 
+    @_validate.argument_names(ARGUMENT_NAMES)
     def __init__(
         self,
         env: gym.Env,

@@ -229,6 +229,14 @@ class QGrid:
     k: int = 1
     widths: tuple[float, ...] | None = None
 
+    @_validate.argument_names(
+        {
+            "learning.grid low, high and bins": "low, high and bins",
+            "learning.grid.": "",
+            "learning.knn_widths": "widths",
+            "learning.k": "k",
+        }
+    )
     def __post_init__(self) -> None:
         n = len(self.bins)
         if n == 0 or len(self.low) != n or len(self.high) != n:

@@ -17,7 +17,7 @@ from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, check_step
 from sdql.learn import checkpoint, kernels
 from sdql.learn import rng as _rng
-from sdql.learn.base import SampledDataLearner, common, with_room
+from sdql.learn.base import ARGUMENT_NAMES, SampledDataLearner, common, with_room
 from sdql.learn.dynamics import DynamicsLearning
 from sdql.learn.dynamics.kernels import TRANSITION_COLUMNS
 from sdql.learn.evaluation import Evaluation
@@ -75,6 +75,7 @@ class SDQL(SampledDataLearner):
         "dynamics_rng_state",
     )
 
+    @_validate.argument_names(ARGUMENT_NAMES)
     def __init__(
         self,
         plant: Any,

@@ -90,6 +90,15 @@ class Workable:
     check_episodes: int = 100
     confirm_episodes: int = 500
 
+    @_validate.argument_names(
+        {
+            "sdql.success_target": "target",
+            "sdql.probe_episodes": "probe_episodes",
+            "sdql.check_every": "check_every",
+            "sdql.check_episodes": "check_episodes",
+            "sdql.confirm_episodes": "confirm_episodes",
+        }
+    )
     def __post_init__(self) -> None:
         _validate.in_range("sdql.success_target", self.target, 0.0, 1.0, low_open=True)
         _validate.positive_int("sdql.probe_episodes", self.probe_episodes)
