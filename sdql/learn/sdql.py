@@ -289,10 +289,13 @@ class SDQL(SampledDataLearner):
         )
         factor = shaping_factor(shaping_code(self.shaping), run_t)
         ep = Episode(run_t, factor, form_code(self.shaping_form), 0.0, 0.0, 0.0, False, 0.0, False)
+        # Ray hands arrays over read-only (zero-copy from its object store), and the loop
+        # is compiled for writable tables: a read-only slice acts from a private copy.
+        q = self.q_table_ if self.q_table_.flags.writeable else self.q_table_.copy()
         self._loop()["greedy_rollouts"](
             self.problem(rounded_hold=False),
             self.lookup(),
-            self.q_table_,
+            q,
             self._acting,
             ep,
             _rng.new_state(stream),
