@@ -8,6 +8,8 @@ reader all read this table, so a plant is registered once.
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -96,10 +98,25 @@ KINDS: dict[str, Kind] = {
 def register(kind: Kind) -> Kind:
     """Add a system kind (a plant of your own, with its task) under ``kind.name``."""
     existing = KINDS.get(kind.name)
-    if existing is not None and existing != kind:
+    if existing is not None and existing != kind and not _same_source(existing, kind):
         raise ValueError(f"system kind {kind.name!r} is already registered for {existing.plant}")
     KINDS[kind.name] = kind
     return kind
+
+
+def _same_source(a: Kind, b: Kind) -> bool:
+    """Whether two kinds are one definition loaded twice: a script run as ``__main__``
+    and then imported by name (a checkpoint names its classes by module), or a module
+    reloaded. The later registration replaces the earlier one."""
+
+    def source(cls: type) -> tuple[str, str | None]:
+        file = getattr(sys.modules.get(cls.__module__), "__file__", None)
+        return cls.__qualname__, None if file is None else os.path.realpath(file)
+
+    return all(
+        source(x) == source(y) and source(x)[1] is not None
+        for x, y in ((a.plant, b.plant), (a.task, b.task))
+    )
 
 
 def register_system(
