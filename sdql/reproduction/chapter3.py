@@ -24,17 +24,32 @@ SHAPINGS = ["none", "linear", "square", "cube", "exp"]
 DIAGNOSES = {
     "constant": "V_T is an average of per-step rewards, and a longer T holds each decision "
     "longer through the states that earn the negative reward.",
-    "quadratic": "Multiplicative f(T) only rescales V_T: it favours a longer T only where that T's "
-    "average reward is already positive, and at T > 0.01 it is not. The dissertation's "
-    "positive V_T at every T exceed what Eq. 3.1 allows (reference NOTES item 1).",
-    "robot": "With τ_ψ = 0.2 s and 1 m/s every T ≤ 0.1 s is workable; longer T only shortens the "
-    "episode in decisions, so the average reward +100/steps and V_T rise with T.",
-    "degrade": "The heading command is taken from the measured heading, so a policy learned at "
-    "0.05 s steers as well at 0.08 s; the dissertation's 61% is not reproduced.",
-    "shaping": "Success rises with T here (more episodes' worth of learning per decision) rather "
-    "than falling; see the robot diagnosis.",
-    "grows": "f(T) multiplies an average reward that is already highest at the longest T "
-    "(fewer decisions per +100), so every f picks a long T.",
+    "quadratic": "Under the default each T learns in its own table, and SDQL stays at 0.01 s: "
+    "a multiplicative f(T) only rescales V_T, so it favours a longer T only where that T's "
+    "average reward is already positive, and at T > 0.01 s it is not. Training the longer T "
+    "more makes the claim hold: with T in the k-NN state (k >= 4) or 5 x the episodes, "
+    "quadratic shaping picks a longer T and balances (sensitivity study). The "
+    "dissertation's positive V_T at every T exceed what Eq. 3.1 allows (reference NOTES "
+    "item 1).",
+    "robot": "SDQL picks one of the longest candidates on every seed, as the dissertation's "
+    "non-minimal T; what varies is the success at it, which depends on how many episodes "
+    "ε_T left that T (below the ≈ 85% band on some seeds under the default, above it with "
+    "5 x the episodes). With τ_ψ = 0.2 s and 1 m/s every T ≤ 0.1 s is workable (see "
+    "the workable-range section), and a longer T only shortens the episode in decisions, so the "
+    "average reward +100/steps and V_T rise with T.",
+    "degrade": "A policy learned at 0.05 s keeps its success at 0.08 s under every setting "
+    "of the sensitivity study, the heading command taken from the last command included: "
+    "a hold of 0.08 s is well inside what this plant tolerates (its largest workable T is "
+    "far longer, see the workable-range section). The dissertation's drop is not "
+    "reproduced.",
+    "shaping": "Success at f = 1 rises with T under the default because one SDQL run gives "
+    "every T a similar share of its episodes, and a short T needs the most of them to carry "
+    "the goal's reward back over its many decisions; with 5 x the episodes every T ≤ 0.1 s succeeds alike (sensitivity "
+    "study), so no setting shows the fall the dissertation reports.",
+    "grows": "f = 1 already picks one of the longest T: V_T averages the reward per "
+    "decision, which fewer decisions per +100 raise, so f(T) has no room to push T "
+    "further. With R the total per second of episode (sensitivity study) that bias is "
+    "gone and the order appears on most seeds.",
 }
 
 
