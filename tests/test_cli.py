@@ -48,8 +48,10 @@ NAMES = [
     "robot-multistate",
     "fodl-sample-times",
     "sodl-sample-times",
-    # Beyond the dissertation: a Gymnasium environment sdql did not write
+    # Beyond the dissertation: Gymnasium environments sdql did not write
     "cartpole-v1",
+    "mountaincar-v0",
+    "acrobot-v1",
 ]
 COARSE = "planar-robot-coarse"
 RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}
