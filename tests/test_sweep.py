@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ray import local_ray
 
 from sdql import distribute
 from sdql.cli import main
@@ -140,23 +141,13 @@ def test_the_in_process_backend_gives_the_same_table(local_sweep, tmp_path):
 
 
 def test_a_local_ray_instance_gives_the_same_table(local_sweep, tmp_path):
-    ray = pytest.importorskip("ray")
-    ray.init(
-        address="local",
-        num_cpus=2,
-        object_store_memory=80 * 1024**2,
-        include_dashboard=False,
-        log_to_driver=False,
-    )
-    try:
+    with local_ray():
         out = tmp_path / "ray"
         backend = distribute.RayBackend()  # the instance this test started
         rows = sw.sweep(
             "pendulum-constant", sw.parse_grid(GRID), 2, TINY, out, backend=backend, figures=False
         )
         assert backend.describe().startswith("ray")
-    finally:
-        ray.shutdown()
     assert rows == tables(local_sweep)[1]
     assert tables(out) == tables(local_sweep)
     # The Ray workers loaded the loop the sweep compiled ahead; none compiled it again.
