@@ -44,7 +44,8 @@ DIAGNOSES = {
     "reproduced.",
     "shaping": "Success at f = 1 rises with T under the default because one SDQL run gives "
     "every T a similar share of its episodes, and a short T needs the most of them to carry "
-    "the goal's reward back over its many decisions; with 5 x the episodes every T ≤ 0.1 s succeeds alike (sensitivity "
+    "the goal's reward back over its many decisions. With 5 x the episodes the short T "
+    "catch up to within a few points of the long ones but do not pass them (sensitivity "
     "study), so no setting shows the fall the dissertation reports.",
     "grows": "f = 1 already picks one of the longest T: V_T averages the reward per "
     "decision, which fewer decisions per +100 raise, so f(T) has no room to push T "
