@@ -13,16 +13,15 @@ import csv
 import io
 import json
 import shutil
-import signal
 import subprocess
 import sys
-import time
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _process import kill_when
 
 from sdql import __version__
 from sdql.cli import main
@@ -494,22 +493,6 @@ def train_cmd(out: Path, episodes: int, every: int, *extra: str) -> list[str]:
 
 def temporary_files(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name not in RUN_FILES)
-
-
-def kill_when(proc: subprocess.Popen, ready, what: str, timeout: float = 120.0) -> None:
-    """SIGKILL ``proc`` as soon as ``ready()`` is true; fail if it ends first."""
-    deadline = time.monotonic() + timeout
-    try:
-        while not ready():
-            assert proc.poll() is None, f"the process ended before {what}"
-            assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
-            time.sleep(0.0005)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 @pytest.fixture(scope="module")

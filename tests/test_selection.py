@@ -12,16 +12,15 @@ range study writes its table, figure and JSON and names the largest workable T.
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from _process import kill_when
 from _refusal import assert_refused, nothing_written, run_cli
 
 from sdql.cli import main
@@ -249,17 +248,7 @@ def test_a_killed_workable_run_resumes_bit_identical(tmp_path):
     killed, reference = tmp_path / "killed", tmp_path / "reference"
     argv = [sys.executable, "-m", "sdql", "train", CONFIG, *WORKABLE, "--out", str(killed)]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    try:
-        while not (killed / "checkpoint.npz").exists():
-            assert proc.poll() is None, "the run ended before its first checkpoint"
-            assert time.monotonic() < deadline
-            time.sleep(0.001)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    kill_when(proc, (killed / "checkpoint.npz").exists, "first checkpoint")
     assert not (killed / "summary.json").exists()
     assert main(["train", CONFIG, *WORKABLE, "--out", str(killed), "--resume"]) == 0
     assert main(["train", CONFIG, *WORKABLE, "--out", str(reference)]) == 0

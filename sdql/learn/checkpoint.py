@@ -10,7 +10,6 @@ import path, ``package.module:Class``).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import sys
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from sdql import _io
+from sdql.tasks.kinds import import_object
 
 #: Version of the checkpoint layout; a different one is refused on load.
 FORMAT_VERSION = 2
@@ -68,19 +68,7 @@ def import_class(path: str, what: str) -> Any:
     """The class named ``module:QualName`` (or a legacy bare name); ValueError if missing."""
     if ":" not in path:
         path = _legacy_names().get(path, path)
-    module_name, _, qualname = path.partition(":")
-    if not module_name or not qualname:
-        raise ValueError(f"{what} {path!r} is not a module:Class import path")
-    try:
-        obj: Any = importlib.import_module(module_name)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-    except (ImportError, AttributeError) as error:
-        raise ValueError(
-            f"{what} {path!r} cannot be imported ({error}); install or put on sys.path the "
-            "module that defines it"
-        ) from None
-    return obj
+    return import_object(path, what)
 
 
 def dataclass_to_dict(obj: Any) -> dict[str, Any]:

@@ -143,7 +143,7 @@ def lookup(name: str) -> Kind:
     if name in KINDS:
         return KINDS[name]
     if ":" in name:
-        return register(_kind_of(_import(name), name))
+        return register(_kind_of(import_object(name, "system.kind"), name))
     from importlib.metadata import entry_points
 
     for point in entry_points(group="sdql.plants"):
@@ -156,17 +156,20 @@ def lookup(name: str) -> Kind:
     )
 
 
-def _import(path: str) -> Any:
+def import_object(path: str, what: str) -> Any:
+    """The object a ``package.module:Qual.Name`` path names; ValueError naming ``what``."""
     import importlib
 
-    module_name, _, attribute = path.partition(":")
+    module_name, _, qualname = path.partition(":")
+    if not module_name or not qualname:
+        raise ValueError(f"{what} {path!r} is not a package.module:Name import path")
     try:
         obj: Any = importlib.import_module(module_name)
-        for part in attribute.split("."):
+        for part in qualname.split("."):
             obj = getattr(obj, part)
     except (ImportError, AttributeError) as error:
         raise ValueError(
-            f"system.kind {path!r} cannot be imported ({error}); put the module on "
+            f"{what} {path!r} cannot be imported ({error}); put the module on "
             "sys.path or install the package that defines it"
         ) from None
     return obj
