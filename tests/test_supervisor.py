@@ -146,6 +146,16 @@ def test_every_mission_reaches_every_assigned_goal_within_the_limit(name):
     assert result["mission_time_simulated"] == max(result["arrivals"].values())
 
 
+def test_fly_refuses_an_unknown_policy_mode_before_writing(tmp_path):
+    from sdql.multiagent.mission import fly
+
+    scenario = sc.load("homogeneous-sim1")
+    out = tmp_path / "mission"
+    with pytest.raises(ValueError, match="policy must be one of 'per-goal', 'goal-relative'"):
+        fly(scenario, true_profiles(scenario), out, policy="goal_relative")
+    assert not out.exists()
+
+
 def test_heterogeneous_sim3_sends_the_faster_agent_although_the_slow_one_is_closer():
     from sdql.multiagent.supervisor import allocate, distances
 

@@ -8,7 +8,7 @@ import io
 from pathlib import Path
 from typing import Any
 
-from sdql import _io
+from sdql import _io, _validate
 from sdql.errors import ConfigError
 from sdql.multiagent import profiles as prof
 from sdql.multiagent.scenario import Scenario
@@ -90,6 +90,7 @@ def fly(
     stop: str = "inside",
 ) -> Allocation:
     """Assign and fly the mission; write ``allocation.json`` and the figures into ``out``."""
+    _validate.one_of("policy", policy, POLICIES)
     if policy == "goal-relative":
         profiles = goal_relative(profiles)
     allocation = allocate(scenario, profiles, objective=objective, stop=stop)

@@ -11,7 +11,6 @@ sample_times = {G1 = T, ...}}``, a profile written by hand instead of trained.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -215,7 +214,3 @@ def load(name_or_path: str) -> Scenario:
     raw = read_toml_file(path, "scenario file")
     origin = str(path)
     return parse(raw, origin)
-
-
-def heading_rad(initial: tuple[float, float, float]) -> float:
-    return math.radians(initial[2])
