@@ -272,17 +272,20 @@ def killed(base, reference) -> dict:
         attempts.append(Attempt(plan, at, files, episodes_in(folder)))
 
     def at_random_in_training() -> Trigger:
-        # A random fraction of the training this attempt has left, at the reference's
-        # measured rate; never later than 80% of its checkpoints, in case it runs faster.
+        # A random fraction of the training this attempt has left: in time at the
+        # reference's measured rate once the reference has ended (its rate is known only
+        # then), and in checkpoints at the latest, so the kill lands even when this
+        # attempt trains faster than the reference or before the reference ends.
         fraction = rng.uniform(0.05, 0.8)
         left = TOTAL - (episodes_in(folder) or 0)
 
         def trigger(w: Watch, now: float) -> bool:
             start = w.started_training()
-            if start is None or not reference.done:  # its rate is measured at its end
+            if start is None:
                 return False
-            due = start + fraction * reference.training * left / TOTAL
-            return now >= due or w.changes["checkpoint.npz"] >= 0.8 * left / EVERY
+            if reference.done and now >= start + fraction * reference.training * left / TOTAL:
+                return True
+            return w.changes["checkpoint.npz"] >= fraction * left / EVERY
 
         return trigger
 
