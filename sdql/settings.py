@@ -629,6 +629,12 @@ class GymnasiumSystem:
         Optional(Anything("an integer >= 2, or one per action dimension"), "left out"),
         "bins per dimension of a Box action space (gymnasium.wrappers.DiscretizeAction)",
     )
+    compiled: bool = setting(
+        False,
+        BOOLEAN,
+        "run the environment's compiled twin in the compiled loop (CartPole-v1, "
+        "MountainCar-v0, Acrobot-v1; see sdql.envs.twins)",
+    )
 
 
 @dataclass(frozen=True)

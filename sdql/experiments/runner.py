@@ -529,6 +529,11 @@ def save_figures(learner: SampledDataLearner, out: Path) -> None:
         _io.atomic_write_bytes(folder / f"{stem}.png", buffer.getvalue())
 
 
+def _env_stepped(learner: Any) -> bool:
+    """Whether a learner's plant steps are environment steps, not RK4 steps."""
+    return not isinstance(learner, SDQL) or hasattr(learner.plant, "hold_bindings")
+
+
 def summarize(learner: SampledDataLearner, config: dict[str, Any]) -> dict[str, Any]:
     return {
         "format_version": FORMAT_VERSION,
@@ -547,8 +552,9 @@ def summarize(learner: SampledDataLearner, config: dict[str, Any]) -> dict[str, 
         "selection": learner.selection_summary(),
         "episodes": learner.episodes_,
         "decisions": learner.decisions_,
-        # A plant step is an RK4 step in the compiled loop, an environment step in Gymnasium.
-        ("rk4_steps" if isinstance(learner, SDQL) else "env_steps"): int(
+        # A plant step is an RK4 step in the compiled loop, an environment step in
+        # Gymnasium and in a Gymnasium twin (a plant that holds T itself).
+        ("env_steps" if _env_stepped(learner) else "rk4_steps"): int(
             learner.counters_[PLANT_STEPS]
         ),
         "wall_time_s": learner.wall_time_s_,

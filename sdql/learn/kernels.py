@@ -717,7 +717,7 @@ def pair_for(plant: Any, task: Any, hold: str = "exact") -> dict[str, compiled.C
     label, bindings = problem_bindings(plant, task)
     return compiled.specialise(
         [pair_start, pair_step],
-        {**bindings, "plant_hold": HOLD_TEMPLATES[hold]},
+        {"plant_hold": HOLD_TEMPLATES[hold], **bindings},  # a twin's own hold wins
         f"{label}_{hold}",
         signatures={"pair_start": PAIR_START_SIGNATURE, "pair_step": PAIR_STEP_SIGNATURE},
     )

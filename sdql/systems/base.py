@@ -76,7 +76,10 @@ class PlantBase:
 def check_plant(plant: Any) -> None:
     """Refuse a plant that lacks what the loop reads (state and input names, a compiled
     derivative of four arguments, a float parameter array) with a
-    :class:`~sdql.errors.UserCodeError` naming the class and the field or function."""
+    :class:`~sdql.errors.UserCodeError` naming the class and the field or function.
+
+    A built-in discrete-time plant (a Gymnasium twin, :mod:`sdql.systems.gym_twins`)
+    has ``hold_bindings`` instead of a derivative: its hold of T is its own."""
     owner = type(plant).__name__
     for name in ("state_names", "input_names"):
         names = getattr(plant, name, None)
@@ -85,14 +88,15 @@ def check_plant(plant: Any) -> None:
                 f"{owner}.{name} must be a non-empty tuple of names (a class variable), "
                 f"got {names!r}"
             )
-    try:
-        derivative = plant.derivative
-    except (AttributeError, NotImplementedError):
-        raise UserCodeError(
-            f"{owner} has no derivative: give it a property returning the compiled "
-            "f(state, u, params, out)"
-        ) from None
-    compiled.check_kernel(owner, "derivative", derivative, DERIVATIVE_ARGUMENTS)
+    if not hasattr(plant, "hold_bindings"):  # a discrete-time plant holds T itself
+        try:
+            derivative = plant.derivative
+        except (AttributeError, NotImplementedError):
+            raise UserCodeError(
+                f"{owner} has no derivative: give it a property returning the compiled "
+                "f(state, u, params, out)"
+            ) from None
+        compiled.check_kernel(owner, "derivative", derivative, DERIVATIVE_ARGUMENTS)
     values = np.asarray(plant.as_array())
     if values.ndim != 1 or values.dtype != np.float64:
         raise UserCodeError(

@@ -249,7 +249,11 @@ def compile_failure(plant: Any, task: Any, error: Exception) -> UserCodeError:
         "command": (index, vector, vector, vector, vector),
         "evaluate": (vector, vector),
     }
-    roles = [(type(plant).__name__, "derivative", plant.derivative)]
+    roles = (
+        []
+        if hasattr(plant, "hold_bindings")
+        else [(type(plant).__name__, "derivative", plant.derivative)]
+    )
     roles += [
         (type(task).__name__, role, fn)
         for (role, _), fn in zip(TASK_KERNELS, task.kernels, strict=True)
@@ -288,8 +292,10 @@ def problem_bindings(plant: Any, task: Task) -> tuple[str, dict[str, Any]]:
     ``derivative`` and the task's four kernels.
     """
     reset, observe, command, evaluate = task.kernels
+    # A discrete-time plant (a Gymnasium twin) brings its own hold in place of RK4's.
+    plant_bindings = getattr(plant, "hold_bindings", None)
     bindings = {
-        "derivative": plant.derivative,
+        **(plant_bindings if plant_bindings is not None else {"derivative": plant.derivative}),
         "task_reset": reset,
         "task_observe": observe,
         "task_command": command,

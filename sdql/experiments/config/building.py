@@ -59,6 +59,9 @@ def stated(config: dict[str, Any], learner: Any) -> dict[str, Any]:
     if not is_gymnasium(config):
         return config
     config = {**config, "learning": dict(config["learning"]), "task": dict(config["task"])}
+    if config["system"]["compiled"]:  # a twin states its own rule
+        config["task"]["success"] = learner.task.success_rule
+        return config
     if config["learning"]["grid"] is None:
         grid = learner.grid
         config["learning"]["grid"] = {
@@ -194,6 +197,8 @@ def build_learner(config: dict[str, Any]) -> Any:
     The config is already checked (:func:`~.validation.resolve`); what needs the
     environment is checked here, naming config keys, before the learner is built once.
     """
+    if is_gymnasium(config) and config["system"]["compiled"]:
+        return _twin_learner(config)
     if is_gymnasium(config):
         from sdql.learn.gym_loop import GymSDQL, env_step, time_limit
 
@@ -237,6 +242,51 @@ def build_learner(config: dict[str, Any]) -> Any:
         learner.q_table_[0] = trained.q_table_[best]
         learner.v_sample_time_[0] = trained.v_sample_time_[best]
     return learner
+
+
+def _twin_learner(config: dict[str, Any]) -> SDQL:
+    """The SDQL of ``system.compiled = true``: the environment's compiled twin
+    (:mod:`sdql.envs.twins`), its steps the integration step ``h`` and the holds whole
+    multiples of them, checked here with messages naming config keys."""
+    from sdql.envs import twins
+    from sdql.learn.gym_loop import _inner_steps
+
+    system, task_config = config["system"], config["task"]
+    try:
+        twins.check_version()
+        if system["action_bins"] is not None:
+            raise ValueError("system.action_bins: a compiled twin's actions are discrete already")
+        plant, task = twins.twin(system["id"], system["kwargs"], system["inner_dt"])
+        rule = task_config["success"]
+        if rule not in ("auto", task.success_rule):
+            raise ValueError(
+                f"task.success = {rule!r} has no compiled twin: the twin of {system['id']} "
+                f"states success as {task.success_rule!r}; set system.compiled = false for "
+                "another rule"
+            )
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    step = float(system["inner_dt"] or type(plant).env_dt or 0.0)  # twin() refused neither
+    if config["learning"]["grid"] is None:
+        raise ConfigError(
+            "learning.grid is required: a table of low, high and bins per observation "
+            f"dimension ({', '.join(task.obs_names)})"
+        )
+    arguments = learner_arguments(config, SDQL.settings_groups)
+    arguments["h"] = step  # one step of the environment
+    if config["sdql"]["sample_times"] == settings.AUTO:
+        limit_name = "max_episode_steps × inner_dt"
+        arguments["sample_times"] = auto_candidates(
+            config, step, float(task.max_time), limit_name, step
+        )
+    try:
+        for i, sample_time in enumerate(arguments["sample_times"]):
+            _inner_steps(sample_time, step, f"sdql.sample_times[{i}]")
+        SDQL.check_settings(plant, task, arguments, name=settings.config_key)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    grid = arguments.pop("grid")
+    return SDQL(plant, task, grid, **arguments)
 
 
 def with_frozen_policy(config: dict[str, Any], trained: SDQL) -> dict[str, Any]:
