@@ -140,7 +140,7 @@ def save_checkpoint(learner: SampledDataLearner, out: Path) -> None:
 
 def curves_csv(learner: SampledDataLearner) -> str:
     c = learner.curves_
-    times = np.asarray(learner.sample_times)[c["sample_time_index"]]
+    times = np.asarray(learner.sample_times)[np.asarray(c["sample_time_index"], dtype=np.intp)]
     buffer = io.StringIO()
     buffer.write("episode,sample_time,average_reward,steps,outcome\n")
     for i in range(learner.episodes_):
