@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 import sdql  # noqa: F401 - registers the environments
-from sdql.learn import SDQL, EpsilonSchedule, QGrid
+from sdql.distribute import PoolBackend, SerialBackend
+from sdql.learn import SDQL, EpsilonSchedule, QGrid, gym_loop
+from sdql.learn import sdql as sdql_module
 from sdql.learn.gym_loop import GymSDQL, _episode_end
 from sdql.systems import CartPoleParams
 from sdql.tasks import BOUNDARY, GOAL, TIMEOUT, BalanceTask
@@ -154,6 +156,104 @@ def test_evaluate_matches_compiled_sdql():
         for (sa, aa), (sb, ab) in zip(a.trajectories, b.trajectories, strict=True):
             assert np.array_equal(sa, sb)
             assert np.array_equal(aa, ab)
+
+
+def assert_same_evaluation(a: Any, b: Any) -> None:
+    assert a.sample_time == b.sample_time
+    for name in ("outcomes", "successes", "steps", "returns", "primitive_steps"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.state_names == b.state_names
+    assert len(a.trajectories) == len(b.trajectories)
+    for (sa, aa), (sb, ab) in zip(a.trajectories, b.trajectories, strict=True):
+        assert np.array_equal(sa, sb)
+        assert np.array_equal(aa, ab)
+
+
+def test_evaluation_blocks_match_compiled_sdqls(monkeypatch):
+    """Past one block, GymSDQL draws its blocks' seeds as SDQL does."""
+    monkeypatch.setattr(sdql_module, "EVALUATION_BLOCK", 3)
+    monkeypatch.setattr(gym_loop, "EVALUATION_BLOCK", 3)
+    kwargs = EQUIVALENCE_CASES["table"]
+    compiled = SDQL(CartPoleParams(), FIXED_START, CARTPOLE_GRID, **kwargs).learn(40)
+    python = GymSDQL(gym.make(CARTPOLE, task=FIXED_START), CARTPOLE_GRID, **kwargs).learn(40)
+    assert_same_evaluation(compiled.evaluate(8, seed=2, keep=5), python.evaluate(8, seed=2, keep=5))
+
+
+class MapSpy(SerialBackend):
+    """A SerialBackend that counts its map calls."""
+
+    maps = 0
+
+    def map(self, fn, items, progress=None):
+        self.maps += 1
+        return super().map(fn, items, progress)
+
+
+class PoolSpy(PoolBackend):
+    """A PoolBackend that counts the tasks it shares out."""
+
+    tasks = 0
+
+    def map(self, fn, items, progress=None):
+        self.tasks += len(items)
+        return super().map(fn, items, progress)
+
+
+SET_POINT_ID = "sdql-test/SetPoint-v0"
+
+
+@pytest.fixture(scope="module")
+def set_point_id():
+    gym.register(SET_POINT_ID, entry_point=SetPointEnv, max_episode_steps=60)
+    yield SET_POINT_ID
+    gym.registry.pop(SET_POINT_ID)
+
+
+def test_evaluate_fans_out_with_the_same_result(monkeypatch, set_point_id):
+    """Same seed, same evaluation, whatever the backend; workers make the env again."""
+    monkeypatch.setattr(gym_loop, "EVALUATION_BLOCK", 7)
+    # max_episode_steps given to make (not the registry's 60) must reach the workers.
+    env = gym.make(set_point_id, max_episode_steps=25)
+    grid = QGrid((-1.0,), (1.0,), (21,))
+    learner = GymSDQL(env, grid, sample_times=(0.05, 0.1), epsilon=0.3, seed=1).learn(40)
+    assert gym_loop.rebuild_spec(env)["kwargs"] == {"max_episode_steps": 25}
+    generator = env.unwrapped.np_random.bit_generator.state
+    here = learner.evaluate(20, seed=3, keep=9)
+    assert here.n == 20 and len(here.trajectories) == 9
+    assert here.steps.max() <= 25  # the limit given to make, not the registry's 60
+    assert len(set(here.outcomes.tolist())) > 1  # a non-trivial comparison
+    spy = MapSpy()
+    with PoolSpy(2) as pool:
+        pooled = learner.evaluate(20, seed=3, keep=9, backend=pool)
+    assert pool.tasks == 3  # blocks of 7, 7 and 6, each made again in a worker
+    assert_same_evaluation(here, pooled)
+    assert_same_evaluation(here, learner.evaluate(20, seed=3, keep=9, backend=spy))
+    assert spy.maps == 0  # a SerialBackend: the blocks run here, on the learner's env
+    # Evaluating, here or in workers, leaves the training env's generator alone.
+    assert env.unwrapped.np_random.bit_generator.state == generator
+    # Another seed, another evaluation.
+    assert not np.array_equal(here.returns, learner.evaluate(20, seed=4).returns)
+
+
+def test_env_without_spec_is_evaluated_in_process(monkeypatch):
+    monkeypatch.setattr(gym_loop, "EVALUATION_BLOCK", 5)
+    env = gym.wrappers.TimeLimit(SetPointEnv(), 30)
+    assert gym_loop.rebuild_spec(env) is None
+    learner = GymSDQL(env, QGrid((-1.0,), (1.0,), (21,)), sample_times=(0.05,), seed=2).learn(20)
+
+    class NoMap(PoolBackend):
+        def map(self, fn, items, progress=None):
+            raise AssertionError("an env without a spec must not be shared out")
+
+    here = learner.evaluate(12, seed=0)
+    assert_same_evaluation(here, learner.evaluate(12, seed=0, backend=NoMap(2)))
+
+
+def test_wrapper_without_recorded_arguments_is_not_rebuilt(set_point_id):
+    env = ResetSpy(gym.make(set_point_id))  # a plain gym.Wrapper records no arguments
+    assert gym_loop.rebuild_spec(env) is None
+    spec = gym_loop.rebuild_spec(gym.make(set_point_id))
+    assert spec is not None and spec["id"] == set_point_id
 
 
 def test_training_is_unchanged_by_chunks_and_evaluations():

@@ -41,6 +41,7 @@ GOAL (terminated, success), BOUNDARY (terminated, no success) or TIMEOUT (trunca
 
 from __future__ import annotations
 
+import copy
 import json
 from collections.abc import Mapping
 from typing import Any, NamedTuple, cast
@@ -49,6 +50,7 @@ import gymnasium as gym
 import numpy as np
 
 from sdql import _validate, settings
+from sdql.distribute import SerialBackend
 from sdql.envs.base import SampledDataEnv
 from sdql.envs.spaces import remake
 from sdql.envs.success import THRESHOLD_KEYS
@@ -59,6 +61,7 @@ from sdql.learn.base import SampledDataLearner
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import QGrid, lookup_scratch
 from sdql.learn.records import FIXED, PLANT_STEPS, Curves, Episode
+from sdql.learn.sdql import EVALUATION_BLOCK
 from sdql.learn.selection import parse as parse_selection
 from sdql.settings import Namer, argument_name
 from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, TIMEOUT
@@ -216,6 +219,16 @@ class GymSDQL(SampledDataLearner):
     :class:`~sdql.learn.base.SampledDataLearner`. :meth:`save` stores the environment's
     generator, so a learner loaded and trained on continues exactly; :meth:`load` makes
     the environment again from its Gymnasium id, or takes ``env=``.
+
+    :meth:`evaluate` draws its rollouts in blocks of
+    :data:`~sdql.learn.sdql.EVALUATION_BLOCK`, each with its own seeds, and a ``backend``
+    shares them out as it does SDQL's: each worker makes the environment again with
+    ``gymnasium.make`` from its spec (id, arguments, ``max_episode_steps`` and the
+    wrappers recorded in ``env.spec``), so the same seed gives the same evaluation with
+    or without a backend. An environment ``gymnasium.make`` cannot rebuild (made
+    without it, with arguments JSON cannot hold, or wrapped afterwards in a wrapper that
+    does not record its arguments) is evaluated in this process, block after block,
+    whatever the backend; so is an evaluation of one block.
     """
 
     inner_dt: float | None  # settings this class reads (see sdql.settings)
@@ -476,16 +489,61 @@ class GymSDQL(SampledDataLearner):
     def _rollouts(
         self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int, backend: Any
     ) -> Evaluation:
-        # One pass in this process (the environment is not shared out). The stream
-        # seeds the tie-breaking and, through a child, the environment's first reset;
-        # the environment's generator is restored afterwards, so evaluating between
-        # calls of learn does not change the training. ``sample_time`` must be a whole
-        # multiple of inner_dt when the environment is wrapped.
+        # Rollouts are drawn in blocks of EVALUATION_BLOCK as SDQL draws them: block 0
+        # from the stream, block b from its b-th spawned child; each block seeds its
+        # tie-breaking and, through a child of its own stream, its environment's first
+        # reset. So the result is the same whether the blocks run here or in workers
+        # (which make the environment again from its spec), and evaluations of up to
+        # one block are unchanged from before blocks existed. ``sample_time`` must be a
+        # whole multiple of inner_dt when the environment is wrapped.
+        self._reset_options(run_t, "sample_time")  # checked here, before any worker
+        n_blocks = -(-episodes // EVALUATION_BLOCK)
+        streams = [stream, *stream.spawn(n_blocks - 1)]
+        sizes = [min(EVALUATION_BLOCK, episodes - b * EVALUATION_BLOCK) for b in range(n_blocks)]
+        keeps = [max(0, min(size, keep - b * EVALUATION_BLOCK)) for b, size in enumerate(sizes)]
+        spec = None
+        if backend is not None and not isinstance(backend, SerialBackend) and n_blocks > 1:
+            spec = rebuild_spec(self.env)
+        if spec is None:  # in this process, on this learner's own environment
+            base = self.env.unwrapped
+            saved_generator = base.np_random  # evaluating must not change the training
+            try:
+                parts = [
+                    self._rollout_block(i_t, run_t, size, block_stream, block_keep)
+                    for size, block_stream, block_keep in zip(sizes, streams, keeps, strict=True)
+                ]
+            finally:
+                base.np_random = saved_generator
+            return Evaluation.concatenate(parts)
+        slim = self._for_rollouts()
+        blocks = [
+            (slim, spec, i_t, run_t, size, block_stream, block_keep)
+            for size, block_stream, block_keep in zip(sizes, streams, keeps, strict=True)
+        ]
+        parts = []
+        for b, outcome in enumerate(backend.map(_rollout_block, blocks)):
+            if not outcome.ok:
+                raise RuntimeError(f"evaluation block {b} failed: {outcome.error}")
+            parts.append(outcome.value)
+        return Evaluation.concatenate(parts)
+
+    def _for_rollouts(self) -> GymSDQL:
+        # What a worker needs for greedy rollouts: the tables and settings, not the
+        # environment (it makes its own from the spec) or the learning curves.
+        slim = copy.copy(self)
+        slim.env = cast(gym.Env, None)
+        slim._runner = cast(gym.Env, None)
+        slim.curves_ = {k: v[:0] for k, v in self.curves_.items()}
+        return slim
+
+    def _rollout_block(
+        self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int
+    ) -> Evaluation:
+        """``episodes`` greedy rollouts on this learner's environment, seeded by ``stream``."""
         options = self._reset_options(run_t, "sample_time")
         greedy = self._episode_record(run_t, 0.0, False)
         rng = _rng.new_state(stream)
         env_seed: int | None = _seed_int(stream)
-        keep = min(keep, episodes)
         outcomes = np.zeros(episodes, dtype=np.int64)
         successes = np.zeros(episodes, dtype=bool)
         steps = np.zeros(episodes, dtype=np.int64)
@@ -493,23 +551,19 @@ class GymSDQL(SampledDataLearner):
         primitive_steps = np.zeros(episodes, dtype=np.int64)
         hold_counts = np.zeros(len(self.sample_times), dtype=np.int64)
         trajectories: list[tuple[np.ndarray, np.ndarray]] = []
+        for i in range(episodes):
+            states: list[np.ndarray] | None = [] if i < keep else None
+            acts: list[int] | None = [] if i < keep else None
+            primitive = [0]
+            n, total, outcome, success, _ = self._episode(
+                i_t, greedy, options, env_seed, rng, states, acts, hold_counts, primitive
+            )
+            primitive_steps[i] = primitive[0]
+            env_seed = None
+            outcomes[i], successes[i], steps[i], returns[i] = outcome, success, n, total
+            if states is not None and acts is not None:
+                trajectories.append((np.array(states), np.array(acts, dtype=np.int64)))
         base = self.env.unwrapped
-        saved_generator = base.np_random
-        try:
-            for i in range(episodes):
-                states: list[np.ndarray] | None = [] if i < keep else None
-                acts: list[int] | None = [] if i < keep else None
-                primitive = [0]
-                n, total, outcome, success, _ = self._episode(
-                    i_t, greedy, options, env_seed, rng, states, acts, hold_counts, primitive
-                )
-                primitive_steps[i] = primitive[0]
-                env_seed = None
-                outcomes[i], successes[i], steps[i], returns[i] = outcome, success, n, total
-                if states is not None and acts is not None:
-                    trajectories.append((np.array(states), np.array(acts, dtype=np.int64)))
-        finally:
-            base.np_random = saved_generator
         if self._sampled_data:
             state_names = tuple(cast(SampledDataEnv, base).plant.state_names)
         else:
@@ -571,3 +625,29 @@ class GymSDQL(SampledDataLearner):
                 )
                 generator.bit_generator.state = saved["bit_generator"]
                 self.env.unwrapped.np_random = generator
+
+
+def rebuild_spec(env: gym.Env) -> dict[str, Any] | None:
+    """What a worker needs to make ``env`` again (``_env_spec`` plus its
+    ``max_episode_steps``), or None when ``gymnasium.make`` cannot rebuild it: an
+    environment made without ``gymnasium.make``, with arguments JSON cannot hold, or
+    wrapped afterwards in a wrapper that does not record its arguments."""
+    spec = _env_spec(env)
+    if spec is None or any(kwargs is None for _, kwargs in spec["wrappers"]):
+        return None
+    steps = getattr(env.spec, "max_episode_steps", None)
+    if steps is not None:
+        spec["kwargs"]["max_episode_steps"] = int(steps)
+    return spec
+
+
+def _rollout_block(
+    block: tuple[GymSDQL, dict[str, Any], int, float, int, Any, int],
+) -> Evaluation:
+    """One block of :meth:`GymSDQL.evaluate` in a worker (module level, so workers can
+    run it), on an environment made again from its spec."""
+    slim, spec, i_t, run_t, episodes, stream, keep = block
+    learner = copy.copy(slim)
+    learner.env = remake(spec["id"], dict(spec["kwargs"]), spec["wrappers"])
+    learner._validate()
+    return learner._rollout_block(i_t, run_t, episodes, stream, keep)
