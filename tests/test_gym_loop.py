@@ -9,6 +9,7 @@ validation with SDQL's messages.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 import sdql  # noqa: F401 - registers the environments
+from sdql.cli import main
 from sdql.distribute import PoolBackend, SerialBackend
 from sdql.learn import SDQL, EpsilonSchedule, QGrid, gym_loop
 from sdql.learn import sdql as sdql_module
@@ -233,6 +235,20 @@ def test_evaluate_fans_out_with_the_same_result(monkeypatch, set_point_id):
     assert env.unwrapped.np_random.bit_generator.state == generator
     # Another seed, another evaluation.
     assert not np.array_equal(here.returns, learner.evaluate(20, seed=4).returns)
+
+
+def test_cli_evaluate_shares_a_gym_run_out(monkeypatch, tmp_path, capsys):
+    """``sdql evaluate --workers`` on a Gymnasium run folder: the same numbers."""
+    monkeypatch.setattr(gym_loop, "EVALUATION_BLOCK", 6)
+    run = str(tmp_path / "run")
+    assert main(["train", "mountaincar-v0", "--episodes", "5", "--no-eval", "--out", run]) == 0
+    capsys.readouterr()
+    printed = []
+    for workers in ("2", "1"):
+        assert main(["evaluate", run, "--episodes", "14", "--workers", workers, "--json"]) == 0
+        printed.append(json.loads(capsys.readouterr().out))
+    assert printed[0] == printed[1]
+    assert printed[0]["episodes"] == 14
 
 
 def test_env_without_spec_is_evaluated_in_process(monkeypatch):
