@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 
-from scipy.stats import beta
-
 
 def lower_bound(successes: int, n: int, level: float) -> float:
     """The one-sided Clopper–Pearson lower bound L_level(successes, n) (0 for no rollouts)."""
     if n <= 0 or successes <= 0:
         return 0.0
+    from scipy.stats import beta  # imported here: scipy.stats adds about 1 s to every command
+
     return float(beta.ppf(level, successes, n - successes + 1))
 
 
