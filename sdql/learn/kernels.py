@@ -140,7 +140,8 @@ def pair_step(
 
 
 # The dynamics channels, bound to FODL/SODL's kernels or, for a run without dynamics
-# learning, to the no-ops below, so such a run compiles none of FODL/SODL.
+# learning, to the no-ops below, so such a run compiles none of FODL/SODL. The no-ops
+# are inlined: compiled on their own, the five took about 0.6 s of a fresh compile.
 dyn_basis = compiled.unbound("dyn_basis")
 dyn_begin = compiled.unbound("dyn_begin")
 dyn_predict = compiled.unbound("dyn_predict")
@@ -148,27 +149,27 @@ dyn_observe = compiled.unbound("dyn_observe")
 dyn_end = compiled.unbound("dyn_end")
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(inline=True)
 def _no_basis(dyn, sample_time, basis):  # pragma: no cover - compiled
     return None
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(inline=True)
 def _no_begin(dyn, state, scratch):  # pragma: no cover - compiled
     return None
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(inline=True)
 def _no_predict(dyn, state, u, sample_time, epsilon, scratch, choice, basis):  # pragma: no cover
     return None
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(inline=True)
 def _no_observe(dyn, state, u, sample_time, learn, scratch, choice):  # pragma: no cover
     return None
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(inline=True)
 def _no_end(dyn):  # pragma: no cover - compiled
     return None
 
@@ -436,18 +437,49 @@ def choose_fixed(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, start
     return i_t, decide(q_rows, idx, ep.epsilon, rng, q_now), 1
 
 
-# The decision, bound per loop variant: in a loop that holds one T per episode (the
-# value and workable rules) its hold is the constant one step, so the inner loop of
-# primitive steps compiles to the straight one-step body; left general, that loop cost
-# a fixed-T run about 10% of its CPU time.
+@compiled.kernel(inline=True)
+def learn_fixed(
+    rule,
+    q_rows,
+    idx,
+    idx_next,
+    starts,
+    n,
+    action,
+    reward,
+    bootstrap,
+    ep,
+    n_cells,
+    gains,
+    q_now,
+    q_next,
+):
+    """:func:`learn_primitive` in a loop that holds one T per episode, where ``rule`` is
+    always FIXED: :func:`learn_step` alone, when ``ep.learn``."""  # pragma: no cover
+    if ep.learn:
+        learn_step(q_rows, idx, idx_next, action, reward, bootstrap, ep, q_now, q_next)
+
+
+# The decision and its update, bound per loop variant: in a loop that holds one T per
+# episode (the value and workable rules) its hold is the constant one step, so the inner
+# loop of primitive steps compiles to the straight one-step body; left general, that
+# loop cost a fixed-T run about 10% of its CPU time. Its update is the one-step TD
+# update alone, so such a loop compiles none of the per-state updates (learn_sub_step
+# and what it inlines took about a fifth of a fresh compile of run_episode).
 hold_choice = compiled.unbound("hold_choice")
+hold_learn = compiled.unbound("hold_learn")
 
 
 @compiled.kernel(inline=True, allocates=True, cache=True)
 def decision_arrays(k, n_actions, ep):
     """The scratch of the decisions: estimates, rows, and a hold's states and gains
     (for the compiled loop and, called from Python, the Gymnasium path)."""  # pragma: no cover
-    longest = 1 if ep.rule == FIXED else ep.holds.max()
+    # The longest hold by a loop: ``ep.holds.max()`` compiles numba's reduction, about
+    # 0.8 s of a fresh compile of the loop.
+    longest = 1
+    if ep.rule != FIXED:
+        for j in range(ep.holds.shape[0]):
+            longest = max(longest, ep.holds[j])
     return (
         np.zeros(n_actions),
         np.zeros(n_actions),
@@ -555,7 +587,7 @@ def run_episode(problem, lookup, q, i_t, ep, rng, traj_states, traj_actions, dyn
             total += reward
             locate(lookup, low, spacing, bins, strides, obs, i_locate, idx_next, dist, pos, cell, odo, near, d)  # fmt: skip
             bootstrap = status != GOAL and status != BOUNDARY  # a timeout bootstraps
-            learn_primitive(rule, q_rows, idx, idx_next, starts, n, action, reward, bootstrap, ep, n_cells, gains, q_now, q_next)  # fmt: skip
+            hold_learn(rule, q_rows, idx, idx_next, starts, n, action, reward, bootstrap, ep, n_cells, gains, q_now, q_next)  # fmt: skip
             idx, idx_next = idx_next, idx
             if status != RUNNING:
                 break
@@ -684,10 +716,10 @@ def greedy_rollouts(problem, lookup, q, i_t, ep, rng, rollouts, dyn):
             rollouts.traj_len[i] = min(primitive, ta.shape[0])
 
 
-#: ``hold_choice`` of a loop variant, by whether holds are chosen per state.
+#: ``hold_choice`` and ``hold_learn`` of a loop variant, by whether holds are chosen per state.
 HOLD_BINDINGS = {
-    False: {"hold_choice": choose_fixed},
-    True: {"hold_choice": choose_hold},
+    False: {"hold_choice": choose_fixed, "hold_learn": learn_fixed},
+    True: {"hold_choice": choose_hold, "hold_learn": learn_primitive},
 }
 
 
