@@ -11,6 +11,11 @@ Baselines, each measured in the same run and reported as a ratio:
   loop over the Gymnasium environment (which itself steps the compiled plant), on the
   same episodes; ``plain_python_*``: :mod:`sdql.bench.reference_loop`, the algorithm
   as plain Python with a Python RK4.
+* ``gym_twins``: per shipped Gymnasium config with a compiled twin (CartPole-v1,
+  MountainCar-v0, Acrobot-v1), episodes and environment steps per second of training
+  through the Python path (GymSDQL on the installed environment) and through the twin
+  (``system.compiled = true``), the same episodes and seed, and their ratio; see
+  :func:`gym_twins`.
 * ``compile_time_s``: fresh processes' compile times split by part (the layer bound to
   the plant and task, the shared loop's training and rollout entries): on an empty
   numba cache (``cold``), a new (plant, task) pair once the shared loop is cached
@@ -34,6 +39,7 @@ import numpy as np
 
 from sdql.bench import profile
 from sdql.integrate import DEFAULT_STEP, hold_for, work_array
+from sdql.learn.records import PLANT_STEPS
 from sdql.systems import CartPoleParams
 
 #: The workload: the dissertation's pendulum SDQL (Table 3.3's config).
@@ -168,6 +174,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "ns_per_decision": per_decision,
         "breakdown_ns": parts,
         "compile_time_s": compile_times(),
+        "gym_twins": gym_twins(quick),
         "train_wall_time_s": train_s,
         "python_loop_episodes": python_episodes,
         "python_loop_decisions_per_s": python_rate,
@@ -177,6 +184,48 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "plain_python_rk4_steps_per_s": plain["rk4_steps_per_s"],
         "plain_python_speedup": compiled_rate / plain["decisions_per_s"],
     }
+
+
+#: The configs :func:`gym_twins` times, and the fixed T (their env steps) it trains at.
+TWIN_CONFIGS = {"cartpole-v1": 0.02, "mountaincar-v0": 8.0, "acrobot-v1": 0.2}
+
+
+def gym_twins(quick: bool = False) -> dict[str, Any]:
+    """Training speed of each Gymnasium twin against the Python path, measured here.
+
+    Both learners of a config train the same episodes from the same seed at one fixed T
+    (:data:`TWIN_CONFIGS`), after a warm-up that compiles what they run; the twin's time
+    is the best of three fresh learners, so a one-off dispatch does not count against it.
+    Their episodes differ in their initial states (the environment's generator against
+    the learner's), so the ratio is taken per environment step as well as per episode.
+    """
+    from sdql.experiments import config as cfg
+
+    episodes = 20 if quick else 200
+    out: dict[str, Any] = {"episodes": episodes}
+    for name, sample_time in TWIN_CONFIGS.items():
+        sets = [f"sdql.sample_times=[{sample_time:g}]", "sdql.selection=value"]
+        rates: dict[str, dict[str, float]] = {}
+        for label, extra in (("python", []), ("twin", ["system.compiled=true"])):
+            config = cfg.load(name, [*sets, *extra])
+            cfg.build_learner(config).learn(2)  # compile outside the timing
+            best: dict[str, float] = {}
+            for _ in range(1 if label == "python" else 3):
+                learner = cfg.build_learner(config)
+                began = time.perf_counter()
+                learner.learn(episodes)
+                seconds = time.perf_counter() - began
+                steps = int(learner.counters_[PLANT_STEPS])
+                if not best or seconds < best["seconds"]:
+                    best = {"seconds": seconds, "episodes_per_s": episodes / seconds,
+                            "env_steps_per_s": steps / seconds}  # fmt: skip
+            rates[label] = best
+        out[name] = {
+            **{f"{label}_{k}": v for label, r in rates.items() for k, v in r.items() if k != "seconds"},
+            "episodes_speedup": rates["twin"]["episodes_per_s"] / rates["python"]["episodes_per_s"],
+            "env_steps_speedup": rates["twin"]["env_steps_per_s"] / rates["python"]["env_steps_per_s"],
+        }  # fmt: skip
+    return out
 
 
 def dynamics_overhead(quick: bool = False) -> dict[str, Any]:
