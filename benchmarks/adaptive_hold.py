@@ -45,7 +45,9 @@ TARGET = 0.95
 CONFIDENCE = 0.95
 
 #: Candidates (s; Gymnasium holds are whole env steps), the decision costs swept, greedy
-#: checks every ``check`` episodes of ``check_rollouts``, final rollouts per run.
+#: checks every ``check`` episodes of ``check_rollouts``, final rollouts per run, and
+#: settings of every run (``sets``: the Gymnasium systems run their compiled twins,
+#: bit for bit the installed environments, see ``tests/test_twins.py``).
 SYSTEMS: dict[str, dict[str, Any]] = {
     "pendulum-constant": {
         "budget": 3,
@@ -64,25 +66,28 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "rollouts": 500,
     },
     "mountaincar-v0": {
-        "budget": 1,
-        "times": [4.0, 8.0, 16.0, 32.0, 48.0],
-        "costs": [1.0, 4.0],
+        "budget": 3,
+        "sets": ["system.compiled=true"],
+        "times": [4.0, 8.0, 16.0, 32.0, 48.0, 64.0, 96.0],
+        "costs": [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0],
         "check": 500,
         "check_rollouts": 50,
         "rollouts": 200,
     },
     "cartpole-v1": {
         "budget": 3,
+        "sets": ["system.compiled=true"],
         "times": [0.02, 0.04, 0.08, 0.16],
-        "costs": [0.5],
+        "costs": [0.5, 1.0, 2.0],
         "check": 1000,
         "check_rollouts": 50,
         "rollouts": 200,
     },
     "acrobot-v1": {
         "budget": 3,
+        "sets": ["system.compiled=true"],
         "times": [0.2, 0.4, 0.8, 1.6],
-        "costs": [1.0],
+        "costs": [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0],
         "check": 500,
         "check_rollouts": 50,
         "rollouts": 200,
@@ -98,7 +103,7 @@ def one_run(
     system: str, spec: dict[str, Any], seed: int, sets: list[str], episodes: int
 ) -> dict[str, Any]:
     """Train one learner, checking its greedy success as it goes, then evaluate it."""
-    learner = build_learner(load(system, [f"run.seed={seed}", *sets]))
+    learner = build_learner(load(system, [f"run.seed={seed}", *spec.get("sets", []), *sets]))
     if learner.search_ is not None:  # the workable rule spends its own budget
         episodes = learner.episodes_left(episodes)
     first_held: int | None = None
@@ -142,9 +147,11 @@ def _method(
 ) -> list[dict[str, Any]]:
     """``seeds`` runs; one fixed-T run trains the config's episodes, the workable rule
     within its default budget of 3 of them, and the per-state rules ``spec["budget"]``
-    of them (3, the workable rule's budget; 1 on MountainCar-v0, measured first, when
-    this machine could not yet afford more Python-stepped episodes)."""
+    of them (3, the workable rule's budget). A per-state rule's ε schedule is stretched
+    by the same factor (:func:`stretched_epsilon`)."""
     episodes = int(load(system)["learning"]["episodes"]) * (spec["budget"] if per_state else 1)
+    if per_state:
+        sets = [*sets, *stretched_epsilon(system, spec["budget"])]
     runs = []
     for seed in range(seeds):
         run = one_run(system, spec, seed, sets, episodes)
@@ -155,6 +162,21 @@ def _method(
         )
         runs.append(run)
     return runs
+
+
+def stretched_epsilon(system: str, factor: int) -> list[str]:
+    """The override that stretches a config's decaying ε over ``factor`` times its
+    episodes, so that a rule trained ``factor`` times as long decays ε over the same
+    share of its training as one fixed-T run (and does not spend the rest at ε = 0); a
+    constant ε needs none."""
+    epsilon = load(system)["learning"]["epsilon"]
+    if not isinstance(epsilon, dict) or factor == 1:
+        return []
+    table = {**epsilon, "episodes": int(epsilon["episodes"]) * factor}
+    items = ", ".join(
+        f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {v!r}" for k, v in table.items()
+    )
+    return [f"learning.epsilon={{ {items} }}"]
 
 
 def _gamma(system: str) -> float:
@@ -208,6 +230,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         "confidence": CONFIDENCE,
         "truth": truth,
         "per_state_gamma": gamma,
+        "per_state_sets": stretched_epsilon(system, spec["budget"]),
         "fixed": fixed,
         "methods": methods,
         "spec": spec,
@@ -413,7 +436,16 @@ def render(results: list[dict[str, Any]]) -> str:
             f"Candidates {', '.join(f'{t:g}' for t in result['candidates'])}; {result['seeds']} seeds; "
             f"training episodes: a fixed-T run the config's, the workable rule up to 3 times "
             f"that, the per-state rules {_times_that(result['spec']['budget'])}; per-state γ {result['per_state_gamma']:.4g} "
-            f"per primitive step of {min(result['candidates']):g}.",
+            f"per primitive step of {min(result['candidates']):g}"
+            + "".join(
+                f"; the per-state rules with `{item}`"
+                for item in result.get("per_state_sets", [])
+            )
+            + (
+                f"; every run with `{'`, `'.join(result['spec']['sets'])}`."
+                if result["spec"].get("sets")
+                else "."
+            ),
             "",
             "| method | greedy success (95% interval) | seeds at target | decisions mean / median "
             "| primitive steps | episodes until target held (median) | wall s (median) |",
