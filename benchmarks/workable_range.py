@@ -79,6 +79,8 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # keeps the points next to the from-scratch truth (50) within 10%.
         "grid": _steps(1.0, [16, 17, 18, 20, 22, 24, 26, 28, 30, 32, 36, 40, 45, 48, 50, 54, 60]),
         "rules": ("workable", "auto"),
+        # The compiled twin: MountainCar-v0 bit for bit (tests/test_twins.py), ~100× faster.
+        "overrides": ["system.compiled=true"],
     },
     "cartpole": {
         "config": "cartpole-v1",
@@ -218,6 +220,40 @@ def _gaps_below(r: dict[str, Any], hold: Any) -> list[str]:
     ]
 
 
+def _earlier(r: dict[str, Any]) -> dict[str, Any]:
+    """What a stored result measured, kept when its system is measured again another way."""
+    return {
+        "overrides": r.get("overrides", []),
+        "largest_workable": r["largest_workable"],
+        "seeds": r["range"]["seeds"],
+        "rules": {
+            rule: {"exact": v["exact"], "neighbour": v["neighbour"], "n": len(v["seeds"])}
+            for rule, v in r["rules"].items()
+        },
+    }
+
+
+def _overrides_note(r: dict[str, Any], hold: Any) -> list[str]:
+    lines = []
+    if r.get("overrides"):
+        lines.append(f"Every run here with `{'`, `'.join(r['overrides'])}`.")
+    e = r.get("earlier")
+    if e is not None:
+        how = f"`{'`, `'.join(e['overrides'])}`" if e["overrides"] else "the config as shipped"
+        truth = "none" if e["largest_workable"] is None else hold(e["largest_workable"])
+        scores = "; ".join(
+            f"{rule} within one grid step on {v['exact'] + v['neighbour']}/{v['n']} "
+            f"({v['exact']} exact)"
+            for rule, v in e["rules"].items()
+        )
+        lines.append(
+            f"An earlier measurement with {how} ({e['seeds']} seeds, the same seeds and "
+            f"grid, initial states from another generator) found the truth at {truth}; "
+            f"{scores}."
+        )
+    return [*lines, ""] if lines else []
+
+
 def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
     times, seeds, step = r["sample_times"], r["range"]["seeds"], r.get("hold_step")
     hold = hold_text(step)
@@ -238,6 +274,7 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         f"fixed-T run.{where} Largest workable T (ground truth, trained from scratch): "
         f"**{truth}**.",
         "",
+        *_overrides_note(r, hold),
         *_spacing_note(times, SYSTEMS.get(name, {}).get("grid", times), hold),
         *_added_note(r, hold),
         *_truth_spacing(r, hold),
@@ -445,13 +482,19 @@ def main() -> int:
                     results[name] = partial
             else:
                 s = SYSTEMS[name]
-                extra = [*EVALUATION] + (
+                if name in results and results[name].get("overrides", []) != s.get("overrides", []):
+                    results[name] = {**results[name], "earlier": _earlier(results[name])}
+                extra = [*EVALUATION, *s.get("overrides", [])] + (
                     [] if args.episodes is None else [f"learning.episodes={args.episodes}"]
                 )
+                earlier = results.get(name, {}).get("earlier")
                 results[name] = ws.compare(
                     s["config"], s["ladder"], args.seeds, args.out / name, backend, extra,
                     range_times=s["grid"], rules=s["rules"],
                 )  # fmt: skip
+                results[name]["overrides"] = s.get("overrides", [])
+                if earlier is not None:
+                    results[name]["earlier"] = earlier
             print(f"{name}: done after {time.perf_counter() - began:.0f} s", flush=True)
         if args.bench and "pendulum" in results and not args.render_only:
             timing = bench(args.out / "bench-range", args.seeds, backend, results["pendulum"])
