@@ -70,7 +70,7 @@ def twin_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     u[0] = float(action)
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel  # not cached on its own: it reaches all_finite of another module
 def twin_evaluate(state, tp):  # pragma: no cover - compiled
     """The held steps' summed reward, and the termination the hold ended at."""
     n = state.shape[0]
