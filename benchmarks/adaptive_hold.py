@@ -547,6 +547,8 @@ def hold_map_figure(result: dict[str, Any]) -> None:
         "sdql.selection=adaptive",
         f"sdql.decision_cost={best['name'].split('cost ')[1]}",
         "run.seed=0",
+        *result["spec"].get("sets", []),
+        *result.get("per_state_sets", []),
     ]
     learner = build_learner(load(system, sets))
     learner.learn(int(load(system)["learning"]["episodes"]) * result["spec"]["budget"])
