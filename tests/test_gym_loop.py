@@ -148,16 +148,7 @@ def test_evaluate_matches_compiled_sdql():
         {"sample_time": 0.04, "seed": 5, "keep": 2},
         {"sample_time": 0.03, "policy_sample_time": 0.08},
     ):
-        a = compiled.evaluate(4, **run)
-        b = python.evaluate(4, **run)
-        assert a.sample_time == b.sample_time
-        for name in ("outcomes", "successes", "steps", "returns"):
-            assert np.array_equal(getattr(a, name), getattr(b, name)), name
-        assert a.state_names == b.state_names
-        assert len(a.trajectories) == len(b.trajectories)
-        for (sa, aa), (sb, ab) in zip(a.trajectories, b.trajectories, strict=True):
-            assert np.array_equal(sa, sb)
-            assert np.array_equal(aa, ab)
+        assert_same_evaluation(compiled.evaluate(4, **run), python.evaluate(4, **run))
 
 
 def assert_same_evaluation(a: Any, b: Any) -> None:

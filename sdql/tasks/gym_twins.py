@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from sdql import compiled
-from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, all_finite
+from sdql.tasks.base import BOUNDARY, GOAL, RUNNING, TaskBase, all_finite
 
 # Layout of the task array: the rewards of a step and of a terminating step, the
 # status of a termination, the draws and state entries of a reset, whether a reset
@@ -81,13 +81,10 @@ def twin_evaluate(state, tp):  # pragma: no cover - compiled
     return reward, (int(tp[_END_STATUS]) if ended != 0.0 else RUNNING)
 
 
-class TwinTask:
+class TwinTask(TaskBase):
     """What the three twin tasks share (a frozen dataclass with a ``max_time`` field)."""
 
-    obs_names: ClassVar[tuple[str, ...]] = ()
-    n_actions: ClassVar[int] = 0
     n_ctrl: ClassVar[int] = 1
-    success_on_timeout: ClassVar[bool] = False
     #: The success rule of ``[task] success`` that this task states.
     success_rule: ClassVar[str] = "terminated"
     step_reward: ClassVar[float] = -1.0
@@ -96,17 +93,8 @@ class TwinTask:
     #: The reset: U[low, high] per drawn entry, ``low`` for the rest.
     reset_low: ClassVar[tuple[float, ...]] = ()
     reset_high: ClassVar[tuple[float, ...]] = ()
-    n_uniforms: ClassVar[int] = 0
     single: ClassVar[bool] = False
     max_time: float
-
-    @property
-    def n_obs(self) -> int:
-        return len(self.obs_names)
-
-    @property
-    def action_labels(self) -> tuple[str, ...]:
-        return tuple(str(a) for a in range(self.n_actions))
 
     @property
     def kernels(self) -> tuple[Any, Any, Any, Any]:
