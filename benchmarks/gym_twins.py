@@ -134,6 +134,16 @@ def render(result: dict[str, Any]) -> str:
             )
             + "."
         )
+        if all(success.values()):
+            from scipy.stats import fisher_exact
+
+            counts = [
+                [sum(x >= 0.95 for x in v), sum(x < 0.95 for x in v)] for v in success.values()
+            ]
+            lines.append(
+                f"Fisher's exact test of the seeds at ≥ 95% on the two paths: p = "
+                f"{fisher_exact(counts).pvalue:.2f} (a small p would say the paths differ)."
+            )
         lines.append("")
     return "\n".join(lines)
 
