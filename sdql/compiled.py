@@ -75,6 +75,7 @@ from sdql.errors import UserCodeError
 
 _TEMPLATE = "__sdql_template__"
 _UNBOUND = "__sdql_unbound__"
+_INLINE = "__sdql_inline__"
 
 
 def _nrt_flag() -> dict[str, Any]:
@@ -119,15 +120,21 @@ def kernel(
     return decorate if fn is None else decorate(fn)
 
 
-def template(fn: Callable[..., Any] | None = None, *, allocates: bool = True) -> Any:
+def template(
+    fn: Callable[..., Any] | None = None, *, allocates: bool = True, inline: bool = False
+) -> Any:
     """Mark ``fn`` as a template: compiled only through :func:`specialise`.
 
     ``@template(allocates=False)`` compiles the clone like a :func:`kernel`, without
-    reference counting; the function may then create no array.
+    reference counting; the function may then create no array. ``inline=True`` inlines
+    the clone into its callers (numba's ``inline="always"``), as for a kernel; an entry
+    point is compiled on its own all the same.
     """
 
     def mark(f: Callable[..., Any]) -> Callable[..., Any]:
         setattr(f, _TEMPLATE, True if allocates else "leaf")
+        if inline:
+            setattr(f, _INLINE, True)
         return f
 
     return mark if fn is None else mark(fn)
@@ -320,6 +327,9 @@ def _key(functions: Sequence[Any], bound: Mapping[str, Any]) -> str:
     digest.update(numba.__version__.encode())
     for fn in reachable([*functions, *bound.values()]):
         digest.update(f"{fn.__module__}.{fn.__qualname__}".encode())
+        digest.update(
+            f"template={getattr(fn, _TEMPLATE, None)} inline={getattr(fn, _INLINE, False)}".encode()
+        )
         _code_key(fn.__code__, digest)
         for entry in _frozen(fn):
             digest.update(entry.encode())
@@ -393,7 +403,9 @@ def specialise(
             if fn.__name__ in signatures and id(fn) in entry_ids:
                 clones[id(fn)] = Callback(clone, signatures[fn.__name__], cache)
             else:
-                options = NO_NRT if getattr(fn, _TEMPLATE) == "leaf" else {}
+                options = dict(NO_NRT) if getattr(fn, _TEMPLATE) == "leaf" else {}
+                if getattr(fn, _INLINE, False) and id(fn) not in entry_ids:
+                    options["inline"] = "always"
                 clones[id(fn)] = numba.njit(cache=cache and id(fn) in entry_ids, **options)(clone)
             namespaces.append(namespace)
         # Every name that refers to a reached template or a placeholder now refers to the

@@ -74,7 +74,7 @@ def substeps(sample_time, h):  # pragma: no cover - compiled
     return max(n, 1)
 
 
-@compiled.template(allocates=False)
+@compiled.template(allocates=False, inline=True)
 def rk4_step(state, u, params, dt, work):
     """One classical RK4 step of length ``dt`` in place (Eq. 2.11–2.15)."""  # pragma: no cover
     k1 = work[0]
@@ -99,7 +99,7 @@ def rk4_step(state, u, params, dt, work):
         state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@compiled.template(allocates=False)
+@compiled.template(allocates=False, inline=True)
 def advance_inplace(state, u, params, sample_time, h, work):
     """Hold ``u`` for ``sample_time`` seconds, integrating ``state`` in place.
 

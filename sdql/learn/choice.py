@@ -8,7 +8,7 @@ from sdql import compiled
 from sdql.learn import rng as _rng
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(cache=True, inline=True)
 def largest(values):  # pragma: no cover - compiled
     """``np.max(values)`` (NaN if any entry is NaN) without creating an iterator."""
     best = values[0]
@@ -23,7 +23,7 @@ def largest(values):  # pragma: no cover - compiled
     return best
 
 
-@compiled.kernel
+@compiled.kernel(inline=True)
 def greedy(values, n, rng):  # pragma: no cover - compiled
     """Index of the largest of ``values[:n]``, ties broken uniformly at random."""
     best = values[0]
@@ -43,7 +43,7 @@ def greedy(values, n, rng):  # pragma: no cover - compiled
     return choice
 
 
-@compiled.kernel
+@compiled.kernel(inline=True)
 def epsilon_greedy(values, n, epsilon, rng):  # pragma: no cover - compiled
     """Alg. 2.2: a uniformly random index with probability ε, else :func:`greedy`."""
     if epsilon > 0.0 and _rng.uniform(rng) < epsilon:

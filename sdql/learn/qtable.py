@@ -197,7 +197,7 @@ def _block_search(obs, low, spacing, sigma, bins, strides, k, idx, dist, pos, ne
         radius += 1
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel(cache=True, inline=True)
 def estimate(q_slice, idx, k, n_actions, out):  # pragma: no cover - compiled
     """Write the k-NN average Q(s, ·) over the neighbours ``idx[:k]`` into ``out``."""
     inv_k = 1.0 / k
