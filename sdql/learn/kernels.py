@@ -18,6 +18,7 @@ or k > 1 variant, TD update) are compiled functions of their own, so the Gymnasi
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,22 @@ N_SIZES = 7
 
 # The hold of T the step callback runs: advance_inplace, or the rounded hold.
 plant_hold = compiled.unbound("plant_hold")
+# The plant's number of states, bound per pair to a constant (:func:`state_count`), so
+# the step callback's state arrays have a length known when it compiles: the RK4 loops
+# over the states are then unrolled, with no checks of the length at run time.
+pair_n_states = compiled.unbound("pair_n_states")
+
+
+@functools.cache
+def state_count(n_states: int) -> Any:
+    """A compiled function of no arguments that returns ``n_states`` (one per count, so
+    a pair's specialisation is made once per process)."""
+
+    def n_states_constant():  # pragma: no cover - compiled
+        return n_states
+
+    return compiled.kernel(inline=True)(n_states_constant)
+
 
 _F = nbtypes.float64[::1]
 _I = nbtypes.int64[::1]
@@ -119,7 +136,7 @@ def pair_step(
     state before the hold, ``out`` the constant reward r_c and the RK4 steps; returns
     the status."""  # pragma: no cover - compiled
     sizes = carray(sizes_p, N_SIZES)
-    n_states = sizes[0]
+    n_states = pair_n_states()  # = sizes[0], known when the pair compiles
     state = carray(state_p, n_states)
     prev_state = carray(prev_p, n_states)
     ctrl = carray(ctrl_p, sizes[2])
@@ -840,7 +857,11 @@ def pair_for(plant: Any, task: Any, hold: str = "exact") -> dict[str, compiled.C
     label, bindings = problem_bindings(plant, task)
     return compiled.specialise(
         [pair_start, pair_step],
-        {"plant_hold": HOLD_TEMPLATES[hold], **bindings},  # a twin's own hold wins
+        {
+            "plant_hold": HOLD_TEMPLATES[hold],
+            "pair_n_states": state_count(len(plant.state_names)),
+            **bindings,  # a twin's own hold wins
+        },
         f"{label}_{hold}",
         signatures={"pair_start": PAIR_START_SIGNATURE, "pair_step": PAIR_STEP_SIGNATURE},
     )
