@@ -92,6 +92,23 @@ def _nrt_flag() -> dict[str, Any]:
 #: The options that compile a function without reference counting (see :func:`kernel`).
 NO_NRT: dict[str, Any] = _nrt_flag()
 
+
+def _inner_flag() -> dict[str, Any]:
+    """numba's ``no_cpython_wrapper=True`` where this numba has it, else nothing: a clone
+    that only compiled code calls then compiles no wrapper for calls from Python, which
+    for a function of many records took a good part of its compile time."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+
+        has = hasattr(CPUTargetOptions, "no_cpython_wrapper")
+        return {"no_cpython_wrapper": True} if has else {}
+    except ImportError:
+        return {}
+
+
+#: The options of a clone that is not an entry point (see :func:`specialise`).
+INNER: dict[str, Any] = _inner_flag()
+
 _made: dict[tuple[Any, ...], dict[str, Any]] = {}
 _lock = threading.RLock()
 
@@ -404,8 +421,10 @@ def specialise(
                 clones[id(fn)] = Callback(clone, signatures[fn.__name__], cache)
             else:
                 options = dict(NO_NRT) if getattr(fn, _TEMPLATE) == "leaf" else {}
-                if getattr(fn, _INLINE, False) and id(fn) not in entry_ids:
-                    options["inline"] = "always"
+                if id(fn) not in entry_ids:
+                    options.update(INNER)
+                    if getattr(fn, _INLINE, False):
+                        options["inline"] = "always"
                 clones[id(fn)] = numba.njit(cache=cache and id(fn) in entry_ids, **options)(clone)
             namespaces.append(namespace)
         # Every name that refers to a reached template or a placeholder now refers to the

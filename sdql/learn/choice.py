@@ -23,7 +23,7 @@ def largest(values):  # pragma: no cover - compiled
     return best
 
 
-@compiled.kernel(inline=True)
+@compiled.kernel
 def greedy(values, n, rng):  # pragma: no cover - compiled
     """Index of the largest of ``values[:n]``, ties broken uniformly at random."""
     best = values[0]
@@ -43,7 +43,7 @@ def greedy(values, n, rng):  # pragma: no cover - compiled
     return choice
 
 
-@compiled.kernel(inline=True)
+@compiled.kernel
 def epsilon_greedy(values, n, epsilon, rng):  # pragma: no cover - compiled
     """Alg. 2.2: a uniformly random index with probability ε, else :func:`greedy`."""
     if epsilon > 0.0 and _rng.uniform(rng) < epsilon:

@@ -533,75 +533,7 @@ def pair_sizes(problem, n_ctrl):
 
 
 @compiled.template
-def episode_arrays(problem, lookup, n_actions, rules, dyn):
-    """The arrays an episode runs on, made once for a run of episodes and cleared by
-    :func:`episode_loop` at each start: ``(plant, sizes, decision, scratch, dyn_arrays)``
-    with ``plant`` the state, previous state, controller memory, input, observation,
-    initial-state draws, RK4 work and the step callback's out; ``sizes`` those the pair
-    callbacks read; ``decision`` :func:`decision_arrays` (for ``rules.rule`` and
-    ``rules.holds``, an Episode's or a Hyper's); ``scratch``
-    :func:`~sdql.learn.qtable.lookup_scratch`; ``dyn_arrays`` the dynamics channels'
-    scratch, choices and basis."""  # pragma: no cover - compiled
-    n_states = problem.n_states
-    plant = (np.zeros(n_states), np.zeros(n_states), np.zeros(max(problem.n_ctrl, 1)),
-             np.zeros(problem.n_inputs), np.zeros(problem.n_obs), np.zeros(problem.n_uniforms),
-             np.empty((5, n_states)), np.zeros(2))  # fmt: skip
-    n_channels = dyn.spec.shape[0]
-    dyn_arrays = (
-        np.zeros((n_channels, SCRATCH_COLUMNS)),
-        np.zeros(n_channels, dtype=np.int64),
-        np.zeros((n_channels, dyn.candidates.shape[1], 4)),
-    )
-    return (
-        plant,
-        pair_sizes(problem, plant[2].shape[0]),
-        decision_arrays(lookup.k, n_actions, rules),
-        lookup_scratch(lookup.k, lookup.bins.shape[0]),
-        dyn_arrays,
-    )
-
-
-@compiled.kernel(inline=True)
-def _clear(a):  # pragma: no cover - compiled
-    """Zero a one-dimensional array in place."""
-    for i in range(a.shape[0]):
-        a[i] = 0
-
-
-@compiled.kernel(inline=True)
-def _clear_rows(a):  # pragma: no cover - compiled
-    """Zero a two-dimensional array in place."""
-    for i in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            a[i, j] = 0
-
-
-@compiled.kernel(inline=True)
-def clear_episode_arrays(arrays):  # pragma: no cover - compiled
-    """Every array of :func:`episode_arrays` back to zeros, as a fresh episode's (the
-    RK4 work and ``sizes`` excepted: written before they are read)."""
-    plant, _, decision, scratch, dyn_arrays = arrays
-    state, prev_state, ctrl, u, obs, uniforms, _, out = plant
-    q_now, q_next, idx, idx_next, starts, gains, q_joint = decision
-    dist, pos, cell, odo, near, d = scratch
-    dyn_scratch, dyn_choice, dyn_basis_ = dyn_arrays
-    for a in (state, prev_state, ctrl, u, obs, uniforms, out, q_now, q_next, q_joint):
-        _clear(a)
-    for b in (idx, idx_next, cell, odo, near, dyn_choice):
-        _clear(b)
-    for c in (dist, pos, d):
-        _clear(c)
-    _clear_rows(starts)
-    _clear_rows(gains)
-    _clear_rows(dyn_scratch)
-    for ch in range(dyn_basis_.shape[0]):
-        _clear_rows(dyn_basis_[ch])
-
-
-@compiled.template
-def run_episode(
-    problem, lookup, q, i_t, ep, rng, traj_states, traj_actions, dyn, hold_counts, arrays
-):
+def run_episode(problem, lookup, q, i_t, ep, rng, traj_states, traj_actions, dyn, hold_counts):
     """Run one episode at ``ep.sample_time`` (candidate ``i_t`` of the Q table ``q``);
     update ``q`` in place when ``ep.learn``.
 
@@ -613,45 +545,47 @@ def run_episode(
     ``traj_actions.shape[0]`` primitive steps are recorded (state before each, last one
     after); ``hold_counts[j]`` counts the decisions that held candidate j. The dynamics
     channels predict every primitive step and, when ``ep.learn_dyn``, learn (Alg. 4.1-4.4).
-    ``arrays`` are :func:`episode_arrays`', cleared here first.
 
+    This makes the episode's arrays; :func:`episode_loop` runs it on them.
     Returns ``(decisions, primitive steps, total shaped reward, final status, RK4 steps)``.
     """  # pragma: no cover - compiled
-    q_rows = q.reshape((q.shape[0] * q.shape[1], q.shape[2]))  # the rows of every candidate
-    clear_episode_arrays(arrays)
+    n_actions = q.shape[2]
+    q_rows = q.reshape((q.shape[0] * q.shape[1], n_actions))  # the rows of every candidate
+    n_states = problem.n_states
+    k = lookup.k
+    state, prev_state = np.zeros(n_states), np.zeros(n_states)
+    ctrl, u = np.zeros(max(problem.n_ctrl, 1)), np.zeros(problem.n_inputs)
+    obs, uniforms = np.zeros(problem.n_obs), np.zeros(problem.n_uniforms)
+    work, out = np.empty((5, n_states)), np.zeros(2)
+    sizes = pair_sizes(problem, ctrl.shape[0])
+    q_now, q_next, idx, idx_next, starts, gains, q_joint = decision_arrays(k, n_actions, ep)
+    dist, pos, cell, odo, near, d = lookup_scratch(k, lookup.bins.shape[0])
+    n_channels = dyn.spec.shape[0]
+    dyn_scratch = np.zeros((n_channels, SCRATCH_COLUMNS))
+    dyn_choice = np.zeros(n_channels, dtype=np.int64)
+    dyn_basis_ = np.zeros((n_channels, dyn.candidates.shape[1], 4))
     return episode_loop(
-        problem, lookup, q_rows, i_t, ep, rng, traj_states, traj_actions, dyn, hold_counts, arrays
+        problem, lookup, q_rows, i_t, ep, rng, traj_states, traj_actions, dyn, hold_counts,
+        state, prev_state, ctrl, u, obs, uniforms, work, out, sizes,
+        q_now, q_next, idx, idx_next, starts, gains, q_joint,
+        dist, pos, cell, odo, near, d, dyn_scratch, dyn_choice, dyn_basis_,
     )  # fmt: skip
 
 
 @compiled.template(allocates=False)
 def episode_loop(
-    problem,
-    lookup,
-    q_rows,
-    i_t,
-    ep,
-    rng,
-    traj_states,
-    traj_actions,
-    dyn,
-    hold_counts,
-    arrays,
-):
-    """The episode of :func:`run_episode` on its cleared :func:`episode_arrays`.
+    problem, lookup, q_rows, i_t, ep, rng, traj_states, traj_actions, dyn, hold_counts,
+    state, prev_state, ctrl, u, obs, uniforms, work, out, sizes,
+    q_now, q_next, idx, idx_next, starts, gains, q_joint,
+    dist, pos, cell, odo, near, d, dyn_scratch, dyn_choice, dyn_basis_,
+):  # fmt: skip
+    """The episode of :func:`run_episode`, on the arrays it made (passed one by one:
+    passed as tuples, they took seconds more of numba's compile time).
 
     Compiled without reference counting: in the loop, every array passed or swapped
-    would otherwise cost atomic count updates that numba cannot prune (measured at
-    about a fifth of a pendulum decision).
+    would otherwise cost atomic count updates that numba cannot prune.
     """  # pragma: no cover - compiled
-    plant, sizes, decision, scratch, dyn_arrays = arrays
-    state, prev_state, ctrl, u, obs, uniforms, work, out = plant
-    q_now, q_next, idx, idx_next, starts, gains, q_joint = decision
-    dist, pos, cell, odo, near, d = scratch
-    dyn_scratch, dyn_choice, dyn_basis_ = dyn_arrays
     n_states = problem.n_states
-    # Record fields read once: each read of an array field in the loop would cost a
-    # reference-count update (an atomic operation) that numba cannot prune there.
     tp, params, h, max_time = problem.task, problem.params, problem.h, problem.max_time
     low, spacing, bins, strides = lookup.low, lookup.spacing, lookup.bins, lookup.strides
     sample_time, rule, n_cells = ep.sample_time, ep.rule, lookup.n_cells
@@ -722,7 +656,6 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
     no_actions = np.zeros(0, dtype=np.int64)
     # Decisions per hold are counted in evaluations, not in training.
     hold_counts = np.zeros(hyper.holds.shape[0], dtype=np.int64)
-    arrays = episode_arrays(problem, lookup, learned.q.shape[2], hyper, dyn)
     for episode in range(start, stop):
         i_t = choose_sample_time(hyper, learned, episode, candidate)
         sample_time = hyper.sample_times[i_t]
@@ -751,7 +684,6 @@ def train_episodes(problem, lookup, hyper, learned, curves, dyn, start, stop, ca
             no_actions,
             dyn,
             hold_counts,
-            arrays,
         )
         end_episode(hyper, learned, curves, episode, i_t, total, steps, status, rk4)
         if episode < dyn.history.shape[0]:  # loops: a slice copy compiles shape checks
@@ -805,7 +737,6 @@ def greedy_rollouts(problem, lookup, q, i_t, ep, rng, rollouts, dyn):
     no_states = np.zeros((0, problem.n_states))
     no_actions = np.zeros(0, dtype=np.int64)
     n_keep = rollouts.traj_states.shape[0]
-    arrays = episode_arrays(problem, lookup, q.shape[2], ep, dyn)
     for i in range(rollouts.outcomes.shape[0]):
         if i < n_keep:
             ts = rollouts.traj_states[i]
@@ -814,7 +745,7 @@ def greedy_rollouts(problem, lookup, q, i_t, ep, rng, rollouts, dyn):
             ts = no_states
             ta = no_actions
         steps, primitive, total, status, _ = run_episode(
-            problem, lookup, q, i_t, ep, rng, ts, ta, dyn, rollouts.hold_counts, arrays
+            problem, lookup, q, i_t, ep, rng, ts, ta, dyn, rollouts.hold_counts
         )
         rollouts.outcomes[i] = status
         rollouts.steps[i] = steps

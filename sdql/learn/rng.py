@@ -21,7 +21,7 @@ def _rotl(x, k):  # pragma: no cover - compiled
     return (x << uint64(k)) | (x >> uint64(64 - k))
 
 
-@compiled.kernel(cache=True, inline=True)
+@compiled.kernel(cache=True)
 def next_u64(state):  # pragma: no cover - compiled
     """Advance ``state`` in place and return the next 64 random bits."""
     result = _rotl(state[1] * uint64(5), 7) * uint64(9)
@@ -35,13 +35,13 @@ def next_u64(state):  # pragma: no cover - compiled
     return result
 
 
-@compiled.kernel(cache=True, inline=True)
+@compiled.kernel(cache=True)
 def uniform(state):  # pragma: no cover - compiled
     """A float64 uniform on [0, 1) with 53 random bits."""
     return float(next_u64(state) >> uint64(11)) * _SHIFT_53
 
 
-@compiled.kernel(cache=True, inline=True)
+@compiled.kernel(cache=True)
 def integer(state, n):  # pragma: no cover - compiled
     """An integer uniform on [0, n) (n >= 1); the modulo bias is below 2**-40 for n < 2**24."""
     # int64 explicitly: numba would unify a uint64 with int64 indices as float64.
