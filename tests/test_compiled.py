@@ -16,6 +16,7 @@ import pkgutil
 import subprocess
 import sys
 import textwrap
+import types
 from pathlib import Path
 
 import pytest
@@ -194,7 +195,9 @@ def test_the_key_covers_every_file_the_loop_reaches():
     _, bindings = problem_bindings(CartPoleParams(), BalanceTask())
     shared = kernels.DYNAMICS_BINDINGS[True].values()
     pair = [kernels.pair_start, kernels.pair_step, kernels.advance_inplace]
-    reached = compiled.reachable_sources([kernels.train_episodes, *shared, *pair, *bindings.values()])
+    reached = compiled.reachable_sources(
+        [kernels.train_episodes, *shared, *pair, *bindings.values()]
+    )
     files = {"/".join(p.parts[-2:]) for p in reached}
     # The loop, the integrator, the lookup, the generator, the choice, the dynamics
     # kernels and their closed forms, the plant and the task with its helpers.
@@ -246,7 +249,7 @@ def test_specialise_refuses_a_missing_binding_and_a_plain_function():
 
     with pytest.raises(
         ValueError,
-        match="pair_step calls plant_hold, task_command, task_evaluate, task_observe, which",
+        match="pair_step calls pair_n_states, plant_hold, task_command, task_evaluate, task_observe",
     ):
         compiled.specialise([kernels.pair_step], {"derivative": object()}, "x")
     with pytest.raises(TypeError, match=r"not marked with sdql\.compiled\.template"):
@@ -351,3 +354,27 @@ def test_cache_info_and_clear_prune_older_specialisations(tmp_path, capsys, monk
     assert cli.main(["cache", "clear", "--all"]) == 0
     assert "removed 3 entries" in capsys.readouterr().out
     assert list(folder.iterdir()) == []
+
+
+def test_the_key_covers_how_a_template_is_compiled():
+    # The same code compiled with reference counting, without it, or inlined into its
+    # callers is different machine code: each must have its own cache entry.
+    def body(x):  # pragma: no cover - compiled
+        return x + 1
+
+    def copy():
+        return types.FunctionType(body.__code__, body.__globals__, "body")
+
+    plain = compiled.template(copy())
+    leaf = compiled.template(copy(), allocates=False)
+    inlined = compiled.template(copy(), allocates=False, inline=True)
+    keys = {compiled._key([fn], {}) for fn in (plain, leaf, inlined)}
+    assert len(keys) == 3
+    assert compiled._key([compiled.template(copy())], {}) == compiled._key([plain], {})
+
+
+def test_a_pair_binds_its_state_count_once_per_count():
+    from sdql.learn import kernels
+
+    assert kernels.state_count(4) is kernels.state_count(4)
+    assert kernels.state_count(4)() == 4 and kernels.state_count(6)() == 6
