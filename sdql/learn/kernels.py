@@ -416,45 +416,6 @@ def choose_hold(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, starts
 
 
 @compiled.kernel(inline=True)
-def learn_primitive(
-    rule,
-    q_rows,
-    idx,
-    idx_next,
-    starts,
-    n,
-    action,
-    reward,
-    bootstrap,
-    ep,
-    n_cells,
-    gains,
-    q_now,
-    q_next,
-):
-    """After primitive step ``n`` of a hold, either rule: :func:`learn_step` (FIXED), or
-    the state noted in ``starts[n]`` and :func:`learn_sub_step`; no update unless
-    ``ep.learn``."""  # pragma: no cover - compiled
-    if rule == FIXED:
-        if ep.learn:
-            learn_step(q_rows, idx, idx_next, action, reward, bootstrap, ep, q_now, q_next)
-        return
-    for j in range(idx_next.shape[0]):
-        starts[n, j] = idx_next[j]
-    if ep.learn:
-        learn_sub_step(
-            rule, q_rows, starts, n, action, reward, bootstrap, ep, n_cells, gains, q_now
-        )
-
-
-@compiled.kernel(inline=True)
-def choose_fixed(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, starts):
-    """:func:`choose_hold` in a loop that holds one T per episode: one primitive step, so
-    the compiled hold loop is the straight one-step body."""  # pragma: no cover - compiled
-    return i_t, decide(q_rows, idx, ep.epsilon, rng, q_now), 1
-
-
-@compiled.kernel(inline=True)
 def learn_fixed(
     rule,
     q_rows,
@@ -475,6 +436,46 @@ def learn_fixed(
     always FIXED: :func:`learn_step` alone, when ``ep.learn``."""  # pragma: no cover
     if ep.learn:
         learn_step(q_rows, idx, idx_next, action, reward, bootstrap, ep, q_now, q_next)
+
+
+@compiled.kernel(inline=True)
+def learn_primitive(
+    rule,
+    q_rows,
+    idx,
+    idx_next,
+    starts,
+    n,
+    action,
+    reward,
+    bootstrap,
+    ep,
+    n_cells,
+    gains,
+    q_now,
+    q_next,
+):
+    """After primitive step ``n`` of a hold, either rule: :func:`learn_step` (FIXED), or
+    the state noted in ``starts[n]`` and :func:`learn_sub_step`; no update unless
+    ``ep.learn``."""  # pragma: no cover - compiled
+    if rule == FIXED:
+        learn_fixed(
+            rule, q_rows, idx, idx_next, starts, n, action, reward, bootstrap, ep, n_cells, gains, q_now, q_next
+        )  # fmt: skip
+        return
+    for j in range(idx_next.shape[0]):
+        starts[n, j] = idx_next[j]
+    if ep.learn:
+        learn_sub_step(
+            rule, q_rows, starts, n, action, reward, bootstrap, ep, n_cells, gains, q_now
+        )
+
+
+@compiled.kernel(inline=True)
+def choose_fixed(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, starts):
+    """:func:`choose_hold` in a loop that holds one T per episode: one primitive step, so
+    the compiled hold loop is the straight one-step body."""  # pragma: no cover - compiled
+    return i_t, decide(q_rows, idx, ep.epsilon, rng, q_now), 1
 
 
 # The decision and its update, bound per loop variant: in a loop that holds one T per
