@@ -661,3 +661,16 @@ def test_refused_resume_leaves_a_stale_temporary_file_alone(run_copy):
     )
     assert_one_error_line(code, stdout, stderr, "learning.alpha")
     assert snapshot(folder) == before
+
+
+@pytest.mark.expensive
+def test_bench_quick_reports_every_figure():
+    # sdql bench is run by hand, not by the default suite (it times fresh processes):
+    # this keeps its code paths working. Nothing about speed is asserted.
+    from sdql import bench
+
+    result = bench.run(quick=True)
+    for key in ("train_to_ceiling", "python_loop_speedup", "compile_time_s", "gym_twins"):
+        assert key in result, key
+    for name in bench.TWIN_CONFIGS:
+        assert result["gym_twins"][name]["env_steps_speedup"] > 0

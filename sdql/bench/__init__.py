@@ -138,7 +138,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
 
     def python_learner() -> GymSDQL:
         env = gym.make("sdql/CartPole-v0", params=learner.plant, task=learner.task, h=learner.h)
-        return GymSDQL(env, learner.grid, **learner.shared_settings())
+        return GymSDQL(env, **learner.shared_settings())  # the grid is a common setting
 
     python_learner().learn(2)  # compiles the shared update functions for Python calls
     python = python_learner()
