@@ -4,7 +4,8 @@ Baselines, each measured in the same run and reported as a ratio:
 
 * ``ceiling_*``: Eq. 3.39 integrated by a scalar RK4 with no arrays and no learning
   (:mod:`sdql.bench.profile`), the fastest any loop could take its RK4 steps;
-  ``train_to_ceiling`` is the training loop's RK4 steps per second over it, and
+  ``train_to_ceiling`` is the training loop's RK4 steps per second (the best of three fresh
+  learners, as the ceiling is the best of three runs) over it, and
   ``breakdown_ns`` times each part of one decision.
 * ``rk4_only_*``: the loop's own array-based hold of T, with no learning.
 * ``python_loop_*``: :class:`~sdql.learn.GymSDQL`, the same algorithm as a Python
@@ -121,10 +122,15 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
 
     warm = cfg.build_learner(config)
     warm.learn(5)  # compiles the loop for this plant and task
-    learner = cfg.build_learner(config)
-    began = time.perf_counter()
-    learner.learn(episodes)
-    train_s = time.perf_counter() - began
+    # The best of three fresh learners (the same episodes each), as the ceiling is the
+    # best of three of its runs: one slow run on a shared machine is not the loop's speed.
+    runs = []
+    for _ in range(3):
+        learner = cfg.build_learner(config)
+        began = time.perf_counter()
+        learner.learn(episodes)
+        runs.append(time.perf_counter() - began)
+    train_s = min(runs)
 
     rk4_steps = 2_000_000 if quick else 10_000_000
     rk4_only = _rk4_only(rk4_steps)
@@ -176,6 +182,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "compile_time_s": compile_times(),
         "gym_twins": gym_twins(quick),
         "train_wall_time_s": train_s,
+        "train_wall_time_s_of_each_run": runs,
         "python_loop_episodes": python_episodes,
         "python_loop_decisions_per_s": python_rate,
         "compiled_decisions_per_s_same_episodes": compiled_rate,
