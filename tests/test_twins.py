@@ -120,3 +120,14 @@ def test_mountaincar_twin_truncates_at_its_step_limit_inside_a_hold():
     assert evaluation.steps.max() <= math.ceil(200 / 64)
     assert learner.task.max_time == pytest.approx(200.0)
     assert learner.rk4_steps_ <= 20 * 200
+
+
+def test_grid_suggest_on_a_twin_rolls_the_environment_itself():
+    # The twin is its environment bit for bit, so the proposal is the Python path's.
+    argv = ["grid", "suggest", "cartpole-v1", "--episodes", "20"]
+    code, twin_out, _ = run_cli([*argv, "--set", "system.compiled=true"])
+    assert code == 0
+    code, env_out, _ = run_cli(argv)
+    assert code == 0
+    assert twin_out.splitlines()[-1] == env_out.splitlines()[-1]  # the grid = {...} line
+    assert twin_out.splitlines()[-1].startswith("grid = {")

@@ -76,6 +76,9 @@ def _environment(config: dict[str, Any]) -> Any:
     """The config's system as a Gymnasium environment at its smallest candidate T."""
     from sdql.envs import SampledDataEnv, SampleTimeWrapper
 
+    if cfg.is_gymnasium(config) and config["system"]["compiled"]:
+        # A compiled twin is its environment bit for bit: roll the environment itself.
+        config = {**config, "system": {**config["system"], "compiled": False}}
     learner = cfg.build_learner(config)
     t = min(learner.sample_times)
     if isinstance(learner, GymSDQL):
