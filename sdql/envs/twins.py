@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from sdql import compiled
+from sdql.integrate import work_array
 from sdql.systems.gym_twins import TWINS, TwinPlant, twin_hold
 from sdql.tasks.base import RUNNING
 from sdql.tasks.gym_twins import TWIN_TASKS, TwinTask
@@ -42,10 +43,11 @@ def check_version(installed: str | None = None) -> None:
 
 def twin(
     env_id: str, kwargs: dict[str, Any] | None = None, step: float | None = None
-) -> tuple[TwinPlant, TwinTask]:
-    """The plant and task twinning ``gymnasium.make(env_id, **kwargs)``, whose steps
-    last ``step`` s (default: the env's own ``tau`` or ``dt``); ValueError naming the
-    config key for an id without a twin or a ``gymnasium.make`` argument it lacks."""
+) -> tuple[TwinPlant, TwinTask, float]:
+    """The plant and task twinning ``gymnasium.make(env_id, **kwargs)`` and the length
+    in s of its step (``step``, default the env's own ``tau`` or ``dt``); ValueError
+    naming the config key for an id without a twin or a ``gymnasium.make`` argument it
+    lacks."""
     if env_id not in TWINS:
         raise ValueError(
             f"system.compiled = true needs system.id in {sorted(TWINS)}, got {env_id!r}"
@@ -62,7 +64,7 @@ def twin(
     step = plant_cls.env_dt if step is None else step
     if step is None:
         raise ValueError(f"system.inner_dt must be given: {env_id} has no dt")
-    return plant, TWIN_TASKS[env_id](max_time=plant.max_steps * step)
+    return plant, TWIN_TASKS[env_id](max_time=plant.max_steps * step), float(step)
 
 
 def stepper(plant: TwinPlant) -> Any:
@@ -105,7 +107,7 @@ def compare(
     (a test gives it a perturbed one)."""
     from sdql.envs.wrappers import SampleTimeWrapper
 
-    own, task = twin(env_id, step=1.0)
+    own, task, _ = twin(env_id, step=1.0)
     plant = own if plant is None else plant
     env = SampleTimeWrapper(gym.make(env_id), hold)
     base: Any = env.unwrapped  # its state is the twin's, entry for entry
@@ -114,7 +116,7 @@ def compare(
     params, tp = plant.as_array(), task.as_array()
     n_env = len(plant.env_state_names)
     state = np.zeros(len(plant.state_names))
-    work = np.zeros((5, state.size))
+    work = work_array(state.size)
     u, ctrl = np.zeros(1), np.zeros(1)
     obs = np.zeros(task.n_obs)
     actions = np.random.default_rng(seed)
@@ -132,7 +134,7 @@ def compare(
         if env_seed is not None:  # reset(seed) seeds np_random afresh before it draws
             draws, _ = gym.utils.seeding.np_random(env_seed)
         else:
-            draws = copy.deepcopy(env.unwrapped.np_random)
+            draws = copy.deepcopy(base.np_random)
         env_obs, _ = env.reset(seed=env_seed)
         reset(draws.random(task.n_uniforms), tp, state, ctrl)
         observe(state, state, ctrl, 1.0, tp, obs)

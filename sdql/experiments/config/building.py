@@ -256,7 +256,7 @@ def _twin_learner(config: dict[str, Any]) -> SDQL:
         twins.check_version()
         if system["action_bins"] is not None:
             raise ValueError("system.action_bins: a compiled twin's actions are discrete already")
-        plant, task = twins.twin(system["id"], system["kwargs"], system["inner_dt"])
+        plant, task, step = twins.twin(system["id"], system["kwargs"], system["inner_dt"])
         rule = task_config["success"]
         if rule not in ("auto", task.success_rule):
             raise ValueError(
@@ -266,7 +266,6 @@ def _twin_learner(config: dict[str, Any]) -> SDQL:
             )
     except ValueError as error:
         raise ConfigError(str(error)) from None
-    step = float(system["inner_dt"] or type(plant).env_dt or 0.0)  # twin() refused neither
     if config["learning"]["grid"] is None:
         raise ConfigError(
             "learning.grid is required: a table of low, high and bins per observation "
