@@ -50,9 +50,9 @@ CONFIDENCE = 0.95
 #: bit for bit the installed environments, see ``tests/test_twins.py``).
 SYSTEMS: dict[str, dict[str, Any]] = {
     "pendulum-constant": {
-        "budget": 3,
+        "budget": 10,
         "times": [0.04, 0.08, 0.12, 0.16, 0.24, 0.32, 0.48],
-        "costs": [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0],
+        "costs": [0.5, 1.0, 2.0, 4.0, 8.0, 12.0, 16.0, 24.0, 32.0],
         "check": 1000,
         "check_rollouts": 100,
         "rollouts": 500,
@@ -73,6 +73,7 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "check": 500,
         "check_rollouts": 50,
         "rollouts": 200,
+        "floor": True,
     },
     "cartpole-v1": {
         "budget": 3,
@@ -86,8 +87,8 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     "acrobot-v1": {
         "budget": 3,
         "sets": ["system.compiled=true"],
-        "times": [0.2, 0.4, 0.8, 1.6],
-        "costs": [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0],
+        "times": [0.2, 0.4, 0.8, 1.6, 2.4, 3.2],
+        "costs": [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0],
         "check": 500,
         "check_rollouts": 50,
         "rollouts": 200,
@@ -147,8 +148,9 @@ def _method(
 ) -> list[dict[str, Any]]:
     """``seeds`` runs; one fixed-T run trains the config's episodes, the workable rule
     within its default budget of 3 of them, and the per-state rules ``spec["budget"]``
-    of them (3, the workable rule's budget). A per-state rule's ε schedule is stretched
-    by the same factor (:func:`stretched_epsilon`)."""
+    of them (3, the workable rule's budget, unless a system's sweep showed that more
+    training lets a higher decision cost reach the target). A per-state rule's ε
+    schedule is stretched by the same factor (:func:`stretched_epsilon`)."""
     episodes = int(load(system)["learning"]["episodes"]) * (spec["budget"] if per_state else 1)
     if per_state:
         sets = [*sets, *stretched_epsilon(system, spec["budget"])]
@@ -183,15 +185,164 @@ def _gamma(system: str) -> float:
     return float(load(system)["learning"]["gamma"])
 
 
+# ------------------------------------------------- the fewest decisions any policy can make
+#: MountainCar-v0's reset: position uniform in [-0.6, -0.4], at rest (gymnasium 1.4.0).
+MOUNTAINCAR_STARTS = (-0.6, -0.4)
+
+
+def fewest_decisions(candidates: list[float], n_starts: int = 41, depth: int = 3) -> dict[str, Any]:
+    """MountainCar-v0 on its compiled twin: from each of ``n_starts`` evenly spaced
+    starts, the fewest holds (any of the 3 actions, any candidate length in env steps)
+    that reach the goal within the step limit, searched exhaustively up to ``depth``
+    holds; and, for any hold lengths at all, whether one decision (held to the step
+    limit) or two decisions (a first hold of
+    1 … limit - 1 steps, then a second to the limit) reach it. A floor for every
+    policy, learned or not: no rule over these candidates makes fewer decisions."""
+    import itertools
+
+    from sdql.envs.twins import stepper, twin
+    from sdql.integrate import work_array
+
+    plant, _, _ = twin("MountainCar-v0", step=1.0)  # candidates in env steps
+    hold, params = stepper(plant), plant.as_array()
+    limit = int(params[0])
+    work, u = work_array(len(plant.state_names)), np.zeros(1)
+
+    def reaches(x0: float, plan: Any) -> bool:
+        state = np.zeros(len(plant.state_names))
+        state[0] = x0
+        for action, steps in plan:
+            u[0] = action
+            hold(state, u, params, float(steps), 1.0, work)
+            if state[-1] == 1.0:  # the goal (the twin's "ended")
+                return True
+            if state[-3] >= limit:  # the step limit
+                return False
+        return False
+
+    starts = np.linspace(*MOUNTAINCAR_STARTS, n_starts)
+    pairs = [(a, h) for h in candidates for a in range(3)]
+    fewest: list[int | None] = []
+    one_any: list[bool] = []
+    two_any: list[bool] = []
+    for x0 in starts:
+        found = None
+        for d in range(1, depth + 1):
+            if any(reaches(x0, plan) for plan in itertools.product(pairs, repeat=d)):
+                found = d
+                break
+        fewest.append(found)
+        one_any.append(any(reaches(x0, [(a, limit)]) for a in range(3)))
+        two_any.append(
+            any(
+                reaches(x0, [(a1, h1), (a2, limit)])
+                for a1 in range(3)
+                for a2 in range(3)
+                for h1 in range(1, limit)
+            )
+        )
+    return {
+        "starts": starts.tolist(),
+        "depth": depth,
+        "fewest": fewest,
+        "one_decision_any_hold": one_any,
+        "two_decisions_any_hold": two_any,
+    }
+
+
+def floor_lines(result: dict[str, Any]) -> list[str]:
+    """Sentences from :func:`fewest_decisions`, against the fixed T*'s decisions."""
+    floor = result.get("floor")
+    if floor is None:
+        return []
+    fewest, n = floor["fewest"], len(floor["starts"])
+    low, high = MOUNTAINCAR_STARTS
+    counts = {d: sum(f == d for f in fewest) for d in sorted({f for f in fewest if f})}
+    unreached = sum(f is None for f in fewest)
+    lines = [
+        f"The fewest decisions any policy can make (every plan of up to {floor['depth']} holds "
+        f"over these candidates and the 3 actions, on the compiled twin, from {n} starts "
+        f"evenly spaced over the reset's positions {low:g} … {high:g} at rest): "
+        + ", ".join(f"{d} from {c} starts" for d, c in counts.items())
+        + (f", more than {floor['depth']} from {unreached}" if unreached else "")
+        + "."
+    ]
+    if not unreached:
+        mean = float(np.mean(fewest))
+        truth = table(result)[1]["truth_row"]
+        if truth is not None:
+            ratio = mean / truth["decisions_mean"]
+            lines[0] += (
+                f" Their mean, {mean:.2f}, is {ratio:.2f}x the fixed T*'s "
+                f"{truth['decisions_mean']:.1f} decisions: "
+                + (
+                    "no policy over these candidates can make 0.7x."
+                    if ratio > 0.7
+                    else "0.7x is within reach of a policy over these candidates."
+                )
+            )
+    one, two = sum(floor["one_decision_any_hold"]), sum(floor["two_decisions_any_hold"])
+    lines.append(
+        f"With holds of any length, one decision reaches the goal from {one} of the {n} "
+        f"starts and two from {two} ({two / n:.0%})."
+    )
+    return ["", *lines]
+
+
+def budget_lines(result: dict[str, Any]) -> list[str]:
+    """What the per-state rules reached when trained another number of episodes."""
+    lines = []
+    for other in sorted(result.get("other_budgets", []), key=lambda b: b["budget"]):
+        rows = {k: row(k, v) for k, v in other["methods"].items()}
+        reaching = [r for k, r in rows.items() if k.startswith("adaptive") and r["all_seeds"]]
+        best = min(reaching, key=lambda r: r["decisions_mean"]) if reaching else None
+        tempo = rows.get("temporl")
+        text = (
+            "no decision cost reached the target on every seed"
+            if best is None
+            else f"adaptive's fewest at the target was {best['decisions_mean']:.1f} decisions "
+            f"({best['name'].split(', ')[1]}, {best['success']:.1%})"
+        )
+        if tempo is not None:
+            text += f", TempoRL's {tempo['decisions_mean']:.1f} ({tempo['success']:.1%})"
+        lines.append(
+            f"- The per-state rules trained {other['budget']} times the config's episodes instead: "
+            f"{text}; by cost: "
+            + "; ".join(
+                f"{k.split(', ')[1]}: {r['success']:.1%}, {r['seeds_at_target']}/"
+                f"{result['seeds']}, {r['decisions_mean']:.1f}"
+                for k, r in rows.items()
+                if k.startswith("adaptive")
+            )
+            + "."
+        )
+    return ["", *lines] if lines else []
+
+
 def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> dict[str, Any]:
     """Every method on ``system``; the runs of an ``earlier`` result of the same
-    candidates and seeds are kept (so a longer cost sweep adds only its new costs)."""
+    candidates and seeds are kept (so a longer cost sweep adds only its new costs), the
+    per-state rules' only if they trained the same budget."""
     spec = SYSTEMS[system]
     times = spec["times"]
     level = 1.0 - CONFIDENCE
     if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
         earlier = None
     old = earlier or {"fixed": {}, "methods": {}}
+    other_budgets = [] if earlier is None else earlier.get("other_budgets", [])
+    if earlier is not None and earlier["spec"]["budget"] != spec["budget"]:
+        # the per-state rules trained another budget (kept beside, for the doc); the
+        # fixed T and the workable rule (which spends its own) did not
+        per_state = {k: v for k, v in old["methods"].items() if k != "workable rule"}
+        other_budgets = [
+            *(
+                b
+                for b in other_budgets
+                if b["budget"] not in (earlier["spec"]["budget"], spec["budget"])
+            ),
+            {"budget": earlier["spec"]["budget"], "methods": per_state},
+        ]
+        old = {**old, "methods": {"workable rule": old["methods"]["workable rule"]}}
     fixed = {}
     for t in times:
         fixed[f"{t:g}"] = old["fixed"].get(f"{t:g}") or _method(
@@ -234,6 +385,8 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         "fixed": fixed,
         "methods": methods,
         "spec": spec,
+        "floor": fewest_decisions(times) if spec.get("floor") else None,
+        "other_budgets": other_budgets,
     }
 
 
@@ -280,6 +433,16 @@ def table(result: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any]]
     }
 
 
+def _longer_share(result: dict[str, Any], cost: str, truth: float) -> float:
+    """The share of an adaptive run's evaluated decisions that hold longer than ``truth``."""
+    pooled: dict[float, int] = {}
+    for run in result["methods"][f"adaptive, {cost}"]:
+        for hold, count in (run["holds"] or {}).items():
+            pooled[float(hold)] = pooled.get(float(hold), 0) + count
+    total = sum(pooled.values())
+    return sum(c for h, c in pooled.items() if h > truth * (1 + 1e-9)) / total if total else 0.0
+
+
 def verdicts(result: dict[str, Any]) -> list[str]:
     _, key = table(result)
     system = result["system"]
@@ -301,6 +464,16 @@ def verdicts(result: dict[str, Any]) -> list[str]:
             f"episode against {truth['decisions_mean']:.1f} at the fixed T* = {result['truth']:g}, "
             f"{ratio:.2f}x ({'meets' if ratio <= 0.7 else 'misses'} the 0.7x target"
             f"{'' if truth['all_seeds'] else '; the fixed T* itself reaches the target on ' + str(truth['seeds_at_target']) + ' of ' + str(result['seeds']) + ' seeds'})."
+        )
+        # decisions per episode are the episode's time over the mean hold
+        t_min = min(result["candidates"])
+        held = best["primitive_mean"] * t_min / best["decisions_mean"]
+        truth_held = truth["primitive_mean"] * t_min / truth["decisions_mean"]
+        longer = _longer_share(result, best["name"].split(", ")[1], result["truth"])
+        lines.append(
+            f"{system}: its mean hold is {held:.3g} against the fixed T*'s {truth_held:.3g}, "
+            f"over {best['primitive_mean']:.1f} primitive steps per episode against "
+            f"{truth['primitive_mean']:.1f}; {longer:.0%} of its decisions hold longer than T*."
         )
     fewer = best["decisions_mean"] <= temporl["decisions_mean"]
     lines.append(
@@ -438,8 +611,7 @@ def render(results: list[dict[str, Any]]) -> str:
             f"that, the per-state rules {_times_that(result['spec']['budget'])}; per-state γ {result['per_state_gamma']:.4g} "
             f"per primitive step of {min(result['candidates']):g}"
             + "".join(
-                f"; the per-state rules with `{item}`"
-                for item in result.get("per_state_sets", [])
+                f"; the per-state rules with `{item}`" for item in result.get("per_state_sets", [])
             )
             + (
                 f"; every run with `{'`, `'.join(result['spec']['sets'])}`."
@@ -488,6 +660,8 @@ def render(results: list[dict[str, Any]]) -> str:
                 f"{t} → {np.median([r['success'] for r in runs]):.1%}" for t, runs in fixed.items()
             )
             + ".",
+            *floor_lines(result),
+            *budget_lines(result),
             "",
         ]
     missing = [system for system in SYSTEMS if system not in {r["system"] for r in results}]
@@ -594,6 +768,8 @@ def main(argv: list[str] | None = None) -> int:
         earlier = next((r for r in results if r["system"] == system), None)
         results = [r for r in results if r["system"] != system]
         results.append(measure(system, args.seeds, earlier))
+        order = list(SYSTEMS)
+        results.sort(key=lambda r: order.index(r["system"]) if r["system"] in order else len(order))
         out.write_text(json.dumps(results, indent=1, default=float))  # after each system
         out.with_suffix(".md").write_text(render(results))
     return 0

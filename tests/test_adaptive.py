@@ -267,3 +267,42 @@ def test_a_hold_map_spans_the_dimensions_where_the_greedy_hold_varies_most():
     assert greedy.shape == (CELLS + 1,)
     assert greedy[4] == learner.predict_hold([4.0])[0]
     hold_map(learner)  # a 1-D state draws too
+
+
+def test_the_benchmarks_floor_finds_the_fewest_holds_a_mountaincar_plan_needs():
+    """The floor the adaptive benchmark states for MountainCar-v0. From -0.45 at rest,
+    32 steps of "left" then "right" reaches the goal after 93 steps (an independent
+    replay of the env's equations, below), so two holds of [32, 96] suffice there; one
+    hold never climbs; from -0.6 no two-hold plan of these lengths does."""
+    import importlib.util
+    import math
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "adaptive_hold.py"
+    spec = importlib.util.spec_from_file_location("adaptive_hold", path)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules["adaptive_hold"] = module
+    try:
+        spec.loader.exec_module(module)  # type: ignore[union-attr]
+        floor = module.fewest_decisions([32.0, 96.0], n_starts=5, depth=2)
+    finally:
+        del sys.modules["adaptive_hold"]
+
+    def replay(x: float, left: int) -> int | None:  # MountainCarEnv.step, written out
+        v = 0.0
+        for t in range(200):
+            force = -1 if t < left else 1
+            v = min(max(v + force * 0.001 - math.cos(3 * x) * 0.0025, -0.07), 0.07)
+            x = min(max(x + v, -1.2), 0.6)
+            v = 0.0 if x == -1.2 and v < 0 else v
+            if x >= 0.5:
+                return t + 1
+        return None
+
+    assert floor["starts"] == pytest.approx([-0.6, -0.55, -0.5, -0.45, -0.4])
+    assert replay(-0.45, 32) == 93
+    assert floor["fewest"][3] == 2
+    assert floor["fewest"][0] is None  # more than two holds of 32 or 96 from -0.6
+    assert not any(floor["one_decision_any_hold"])
+    assert floor["two_decisions_any_hold"][3]
