@@ -269,6 +269,16 @@ def test_a_hold_map_spans_the_dimensions_where_the_greedy_hold_varies_most():
     hold_map(learner)  # a 1-D state draws too
 
 
+def test_a_hold_map_cuts_the_other_dimensions_where_it_was_learned_most():
+    from sdql.plots.holds import map_cut
+
+    holds = np.full((4, 5, 3, 6), np.nan)  # mapped over dimensions 0 and 2
+    holds[:, 1, :, 4] = 1.0  # one plane learned everywhere ...
+    holds[0, 2, 0, 2] = 2.0  # ... another at a single point; the middle (2, 3) never
+    assert map_cut(holds, 0, 2) == {1: 1, 3: 4}
+    assert map_cut(holds[:, 0, :, 0], 0, 1) == {}  # nothing else to cut
+
+
 def test_the_benchmarks_floor_finds_the_fewest_holds_a_mountaincar_plan_needs():
     """The floor the adaptive benchmark states for MountainCar-v0. From -0.45 at rest,
     32 steps of "left" then "right" reaches the goal after 93 steps (an independent

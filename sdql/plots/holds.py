@@ -50,10 +50,24 @@ def map_dimensions(names: Sequence[str], holds: np.ndarray) -> tuple[int, int]:
     return int(order[0]), int(order[1])
 
 
+def map_cut(holds: np.ndarray, a: int, b: int) -> dict[int, int]:
+    """Where the dimensions other than ``a`` and ``b`` sit in a hold map: at the grid
+    points whose (a, b) plane holds the most learned points (the first such). Their
+    middle points may be a plane no state visits: Acrobot's cosines and sines at the
+    middle of [-1, 1] are no angle at all."""
+    others = [d for d in range(holds.ndim) if d not in (a, b)]
+    if not others:
+        return {}
+    learned = np.isfinite(np.moveaxis(holds, (a, b), (0, 1))).sum(axis=(0, 1))
+    best = np.unravel_index(int(np.argmax(learned)), learned.shape)
+    return {d: int(i) for d, i in zip(others, best, strict=True)}
+
+
 def hold_map(learner: Any, panels: int = 4) -> Any:
     """The greedy hold over two observation dimensions (see :func:`map_dimensions`).
-    The others sit at their middle grid point, except that with (x, y) the first other
-    dimension (a robot's heading) gets ``panels`` panels across its grid."""
+    The others sit where that plane was learned most (:func:`map_cut`), except that
+    with (x, y) the first other dimension (a robot's heading) gets ``panels`` panels
+    across its grid."""
     import matplotlib.pyplot as plt
 
     holds = greedy_holds(learner)
@@ -66,7 +80,7 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
         lows, highs = list(grid.low), list(grid.high)
     a, b = map_dimensions(names, holds)
     others = [d for d in range(holds.ndim) if d not in (a, b)]
-    cuts: list[dict[int, int]] = [{d: holds.shape[d] // 2 for d in others}]
+    cuts: list[dict[int, int]] = [map_cut(holds, a, b)]
     if names[a] == "x" and others:
         sweep = others[0]
         steps = np.linspace(0, holds.shape[sweep] - 1, min(panels, holds.shape[sweep]))
