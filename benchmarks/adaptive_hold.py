@@ -67,7 +67,17 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     },
     "mountaincar-v0": {
         "budget": 3,
-        "sets": ["system.compiled=true"],
+        # The config's 20 x 20 grid puts every start (-0.6 ... -0.4, at rest) in a few
+        # cells, one greedy plan each, while the fewest holds that reach the goal change
+        # inside them (see fewest_decisions): measured, the per-state rules' greedy
+        # failures were the starts near that change. Every method here runs a 40 x 40
+        # grid, with the ten times the episodes (and ε decay) it needs from scratch.
+        "sets": [
+            "system.compiled=true",
+            "learning.grid={ low = [-1.2, -0.07], high = [0.6, 0.07], bins = [40, 40] }",
+            "learning.episodes=30000",
+            'learning.epsilon={ schedule = "linear", start = 0.1, end = 0.0, episodes = 25000 }',
+        ],
         "times": [4.0, 8.0, 16.0, 32.0, 48.0, 64.0, 96.0],
         "costs": [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0],
         "check": 500,
@@ -151,7 +161,7 @@ def _method(
     of them (3, the workable rule's budget, unless a system's sweep showed that more
     training lets a higher decision cost reach the target). A per-state rule's ε
     schedule is stretched by the same factor (:func:`stretched_epsilon`)."""
-    episodes = int(load(system)["learning"]["episodes"]) * (spec["budget"] if per_state else 1)
+    episodes = int(learning_of(system)["episodes"]) * (spec["budget"] if per_state else 1)
     if per_state:
         sets = [*sets, *stretched_epsilon(system, spec["budget"])]
     runs = []
@@ -166,12 +176,18 @@ def _method(
     return runs
 
 
+def learning_of(system: str) -> dict[str, Any]:
+    """The ``[learning]`` section every run of ``system`` starts from: its config with the
+    system's ``sets``."""
+    return dict(load(system, SYSTEMS[system].get("sets", []))["learning"])
+
+
 def stretched_epsilon(system: str, factor: int) -> list[str]:
     """The override that stretches a config's decaying ε over ``factor`` times its
     episodes, so that a rule trained ``factor`` times as long decays ε over the same
     share of its training as one fixed-T run (and does not spend the rest at ε = 0); a
     constant ε needs none."""
-    epsilon = load(system)["learning"]["epsilon"]
+    epsilon = learning_of(system)["epsilon"]
     if not isinstance(epsilon, dict) or factor == 1:
         return []
     table = {**epsilon, "episodes": int(epsilon["episodes"]) * factor}
@@ -182,7 +198,7 @@ def stretched_epsilon(system: str, factor: int) -> list[str]:
 
 
 def _gamma(system: str) -> float:
-    return float(load(system)["learning"]["gamma"])
+    return float(learning_of(system)["gamma"])
 
 
 # ------------------------------------------------- the fewest decisions any policy can make
@@ -321,12 +337,16 @@ def budget_lines(result: dict[str, Any]) -> list[str]:
 
 def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> dict[str, Any]:
     """Every method on ``system``; the runs of an ``earlier`` result of the same
-    candidates and seeds are kept (so a longer cost sweep adds only its new costs), the
+    candidates, seeds and settings are kept (so a longer cost sweep adds only its new costs), the
     per-state rules' only if they trained the same budget."""
     spec = SYSTEMS[system]
     times = spec["times"]
     level = 1.0 - CONFIDENCE
-    if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
+    if earlier is not None and (
+        earlier["candidates"] != times
+        or earlier["seeds"] != seeds
+        or earlier["spec"].get("sets") != spec.get("sets")
+    ):
         earlier = None
     old = earlier or {"fixed": {}, "methods": {}}
     other_budgets = [] if earlier is None else earlier.get("other_budgets", [])
@@ -725,7 +745,7 @@ def hold_map_figure(result: dict[str, Any]) -> None:
         *result.get("per_state_sets", []),
     ]
     learner = build_learner(load(system, sets))
-    learner.learn(int(load(system)["learning"]["episodes"]) * result["spec"]["budget"])
+    learner.learn(int(learning_of(system)["episodes"]) * result["spec"]["budget"])
     FIGURES.mkdir(parents=True, exist_ok=True)
     fig = hold_map(learner)
     fig.savefig(FIGURES / f"{system}-hold-map.png", dpi=90, bbox_inches="tight")
