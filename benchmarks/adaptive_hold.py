@@ -53,6 +53,8 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "budget": 10,
         "times": [0.04, 0.08, 0.12, 0.16, 0.24, 0.32, 0.48],
         "costs": [0.5, 1.0, 2.0, 4.0, 8.0, 12.0, 16.0, 24.0, 32.0],
+        # the costs nearest T*'s decisions at budget 10, trained longer
+        "longer": {"budgets": [30, 100], "costs": [12.0, 16.0]},
         "check": 1000,
         "check_rollouts": 100,
         "rollouts": 500,
@@ -308,6 +310,7 @@ def floor_lines(result: dict[str, Any]) -> list[str]:
 def budget_lines(result: dict[str, Any]) -> list[str]:
     """What the per-state rules reached when trained another number of episodes."""
     lines = []
+    truth = table(result)[1]["truth_row"]
     for other in sorted(result.get("other_budgets", []), key=lambda b: b["budget"]):
         rows = {k: row(k, v) for k, v in other["methods"].items()}
         reaching = [r for k, r in rows.items() if k.startswith("adaptive") and r["all_seeds"]]
@@ -317,7 +320,13 @@ def budget_lines(result: dict[str, Any]) -> list[str]:
             "no decision cost reached the target on every seed"
             if best is None
             else f"adaptive's fewest at the target was {best['decisions_mean']:.1f} decisions "
-            f"({best['name'].split(', ')[1]}, {best['success']:.1%})"
+            f"({best['name'].split(', ')[1]}, {best['success']:.1%}"
+            + (
+                ""
+                if truth is None
+                else f"; {best['decisions_mean'] / truth['decisions_mean']:.3f}x the fixed T*'s {truth['decisions_mean']:.2f}"
+            )
+            + ")"
         )
         if tempo is not None:
             text += f", TempoRL's {tempo['decisions_mean']:.1f} ({tempo['success']:.1%})"
@@ -393,6 +402,18 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         key = f"adaptive, cost {cost:g}"
         sets = [*per_state, "sdql.selection=adaptive", f"sdql.decision_cost={cost:g}"]
         methods[key] = old["methods"].get(key) or _method(system, spec, seeds, sets, True)
+    for budget in spec.get("longer", {}).get("budgets", []):  # does more training help?
+        kept = next((b for b in other_budgets if b["budget"] == budget), None)
+        other_budgets = [b for b in other_budgets if b["budget"] != budget]
+        longer = {**spec, "budget": budget}
+        runs = {}
+        for cost in spec["longer"]["costs"]:
+            key = f"adaptive, cost {cost:g}"
+            sets = [*per_state, "sdql.selection=adaptive", f"sdql.decision_cost={cost:g}"]
+            runs[key] = (kept or {"methods": {}})["methods"].get(key) or _method(
+                system, longer, seeds, sets, True
+            )
+        other_budgets.append({"budget": budget, "methods": runs})
     return {
         "system": system,
         "candidates": times,
