@@ -9,9 +9,9 @@ environment step is the same compiled integrator and task code the training uses
 from __future__ import annotations
 
 import math
+import pickle
 import re
 import warnings
-import pickle
 
 import gymnasium as gym
 import numpy as np
