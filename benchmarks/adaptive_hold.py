@@ -86,6 +86,8 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "check_rollouts": 50,
         "rollouts": 200,
         "floor": True,
+        # the default cost, which misses the target at budget 3, trained longer
+        "longer": {"budgets": [10], "costs": [0.0]},
     },
     "cartpole-v1": {
         "budget": 3,
@@ -317,7 +319,7 @@ def budget_lines(result: dict[str, Any]) -> list[str]:
         best = min(reaching, key=lambda r: r["decisions_mean"]) if reaching else None
         tempo = rows.get("temporl")
         text = (
-            "no decision cost reached the target on every seed"
+            "no cost measured reached the target on every seed"
             if best is None
             else f"adaptive's fewest at the target was {best['decisions_mean']:.1f} decisions "
             f"({best['name'].split(', ')[1]}, {best['success']:.1%}"
