@@ -215,9 +215,9 @@ def fewest_decisions(candidates: list[float], n_starts: int = 41, depth: int = 3
     starts, the fewest holds (any of the 3 actions, any candidate length in env steps)
     that reach the goal within the step limit, searched exhaustively up to ``depth``
     holds; and, for any hold lengths at all, whether one decision (held to the step
-    limit) or two decisions (a first hold of
-    1 … limit - 1 steps, then a second to the limit) reach it. A floor for every
-    policy, learned or not: no rule over these candidates makes fewer decisions."""
+    limit) or two decisions (a first hold of 1 … limit - 1 steps, then a second to the
+    limit) reach it. A floor for every policy, learned or not: no rule over these
+    candidates makes fewer decisions from these starts."""
     import itertools
 
     from sdql.envs.twins import stepper, twin
@@ -293,7 +293,7 @@ def floor_lines(result: dict[str, Any]) -> list[str]:
         if truth is not None:
             ratio = mean / truth["decisions_mean"]
             lines[0] += (
-                f" Their mean, {mean:.2f}, is {ratio:.2f}x the fixed T*'s "
+                f" Their mean over these starts, {mean:.2f}, is {ratio:.2f}x the fixed T*'s "
                 f"{truth['decisions_mean']:.1f} decisions: "
                 + (
                     "no policy over these candidates can make 0.7x."
