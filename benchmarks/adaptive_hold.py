@@ -400,9 +400,13 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         "temporl": old["methods"].get("temporl")
         or _method(system, spec, seeds, [*per_state, "sdql.selection=temporl"], True),
     }
-    for cost in [0.0, *spec["costs"]]:
-        key = f"adaptive, cost {cost:g}"
+
+    def adaptive(cost: float) -> tuple[str, list[str]]:
         sets = [*per_state, "sdql.selection=adaptive", f"sdql.decision_cost={cost:g}"]
+        return f"adaptive, cost {cost:g}", sets
+
+    for cost in [0.0, *spec["costs"]]:
+        key, sets = adaptive(cost)
         methods[key] = old["methods"].get(key) or _method(system, spec, seeds, sets, True)
     for budget in spec.get("longer", {}).get("budgets", []):  # does more training help?
         kept = next((b for b in other_budgets if b["budget"] == budget), None)
@@ -410,8 +414,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         longer = {**spec, "budget": budget}
         runs = {}
         for cost in spec["longer"]["costs"]:
-            key = f"adaptive, cost {cost:g}"
-            sets = [*per_state, "sdql.selection=adaptive", f"sdql.decision_cost={cost:g}"]
+            key, sets = adaptive(cost)
             runs[key] = (kept or {"methods": {}})["methods"].get(key) or _method(
                 system, longer, seeds, sets, True
             )
