@@ -479,14 +479,21 @@ def table(result: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any]]
     }
 
 
+def pooled_holds(result: dict[str, Any], key: str) -> dict[str, int]:
+    """Decisions per hold in a method's final evaluations, pooled over the seeds."""
+    pooled: dict[str, int] = {}
+    for run in result["methods"][key]:
+        for hold, count in (run["holds"] or {}).items():
+            pooled[hold] = pooled.get(hold, 0) + count
+    return pooled
+
+
 def _longer_share(result: dict[str, Any], cost: str, truth: float) -> float:
     """The share of an adaptive run's evaluated decisions that hold longer than ``truth``."""
-    pooled: dict[float, int] = {}
-    for run in result["methods"][f"adaptive, {cost}"]:
-        for hold, count in (run["holds"] or {}).items():
-            pooled[float(hold)] = pooled.get(float(hold), 0) + count
+    pooled = pooled_holds(result, f"adaptive, {cost}")
     total = sum(pooled.values())
-    return sum(c for h, c in pooled.items() if h > truth * (1 + 1e-9)) / total if total else 0.0
+    longer = sum(c for h, c in pooled.items() if float(h) > truth * (1 + 1e-9))
+    return longer / total if total else 0.0
 
 
 def verdicts(result: dict[str, Any]) -> list[str]:
@@ -544,10 +551,7 @@ def _histogram_line(result: dict[str, Any], name: str | None) -> str:
     if name is None:
         return ""
     key = name if name == "temporl" else f"adaptive, {name}"
-    pooled: dict[str, int] = {}
-    for run in result["methods"][key]:
-        for hold, count in (run["holds"] or {}).items():
-            pooled[hold] = pooled.get(hold, 0) + count
+    pooled = pooled_holds(result, key)
     total = sum(pooled.values()) or 1
     shares = ", ".join(f"{h} {c / total:.0%}" for h, c in pooled.items())
     return f"- Holds chosen by {key} (share of decisions, all seeds): {shares}."
