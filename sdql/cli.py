@@ -22,7 +22,7 @@ from typing import Any
 
 from sdql import interrupts, progress
 from sdql._version import __version__
-from sdql.errors import Interrupted, RunsFailed, UserCodeError, WriteFailed
+from sdql.errors import Interrupted, NullAddressError, RunsFailed, UserCodeError, WriteFailed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -621,6 +621,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sdql: {error}", file=sys.stderr)
         return 1
     except WriteFailed as error:  # a full disk, a quota, a read-only folder, ...
+        print(f"sdql: error: {error}", file=sys.stderr)
+        return 1
+    except NullAddressError as error:  # refused before compiled code would call address 0
         print(f"sdql: error: {error}", file=sys.stderr)
         return 1
     except OSError as error:  # any other refusal of the system: one line, no traceback

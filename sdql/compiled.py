@@ -55,8 +55,10 @@ numba failure is cut to one line (:func:`short_error`), see :mod:`sdql.tasks.bas
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
+import os
 import re
 import threading
 import types
@@ -71,7 +73,7 @@ from numba import types as nbtypes
 from numba.core.ccallback import CFunc
 from numba.extending import intrinsic, is_jitted
 
-from sdql.errors import UserCodeError
+from sdql.errors import NullAddressError, UserCodeError
 
 _TEMPLATE = "__sdql_template__"
 _UNBOUND = "__sdql_unbound__"
@@ -454,7 +456,11 @@ class Callback:
 
     @property
     def address(self) -> int:
-        """The callback's address, compiled (or loaded from the disk cache) on first use."""
+        """The callback's address, compiled (or loaded from the disk cache) on first use.
+
+        :class:`~sdql.errors.NullAddressError` if numba gives none: compiled code calls
+        the address without a check, and a call to 0 kills the process with SIGSEGV.
+        """
         compiled = self._compiled
         if compiled is None:
             with _lock:
@@ -463,6 +469,14 @@ class Callback:
                     compiled = numba.cfunc(self.signature, cache=self.cache)(self.py_func)
                     self._compiled = compiled
         address: Any = compiled.address
+        if not address:
+            template, _, rest = self.py_func.__qualname__.partition("__")
+            label = rest.rpartition("__")[0] or rest
+            raise NullAddressError(
+                f"the compiled callback {template} of {label} has no address (numba found "
+                f"no machine code for it); clear the cache with `sdql cache clear --all` "
+                "and run again"
+            )
         return int(address)
 
     def stats(self) -> dict[str, int]:
@@ -660,3 +674,49 @@ def clear_cache(root: Path | None = None, everything: bool = False) -> dict[str,
             removed += 1
             freed += entry["bytes"]
     return {"removed_entries": removed, "freed_bytes": freed}
+
+
+# ------------------------------------------------------------------ the index lock
+#: The lock file of one cache folder (see :func:`lock_numba_cache_index`).
+INDEX_LOCK = ".sdql-index.lock"
+
+
+def lock_numba_cache_index() -> None:
+    """Make numba's cache index safe to save from several processes at once.
+
+    numba saves an entry by reading its function's index, adding the entry's key and
+    data file, and writing the index back, with no lock: two processes that save two
+    signatures of one function at once both read the old index, both take data file 1,
+    and the index keeps one key only, which may name the other's machine code. Each
+    save here holds an exclusive ``flock`` on one lock file per cache folder (a save
+    takes milliseconds). Loads need none: numba replaces every file whole. Applied when
+    this module is imported, once per process; where ``fcntl`` is missing (Windows)
+    nothing changes.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on POSIX
+        return
+    from numba.core import caching
+
+    save = caching.IndexDataCacheFile.save
+    if getattr(save, "__sdql_locked__", False):
+        return
+
+    @functools.wraps(save)
+    def locked_save(self: Any, key: Any, data: Any) -> Any:
+        try:
+            fd = os.open(os.path.join(self._cache_path, INDEX_LOCK), os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:  # an unwritable folder: numba's own save fails and says so
+            return save(self, key, data)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            return save(self, key, data)
+        finally:
+            os.close(fd)  # which releases the lock
+
+    locked_save.__sdql_locked__ = True  # type: ignore[attr-defined]
+    caching.IndexDataCacheFile.save = locked_save
+
+
+lock_numba_cache_index()

@@ -121,3 +121,8 @@ class UserCodeError(ValueError, TypeError):
     """A plant or task of the user's own does not fit sdql's interface; its message names
     the function, what sdql expected and what it found (a ValueError for the command
     line's exit status 2, and a TypeError, which it is)."""
+
+
+class NullAddressError(RuntimeError):
+    """A compiled callback has no machine address: compiled code would call address 0
+    and kill the process, so sdql refuses before the call (see ``sdql.compiled``)."""

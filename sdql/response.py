@@ -20,12 +20,10 @@ s(0) ≠ s₀ whenever s₀ ≠ 0 (``tests/test_response.py`` checks both forms)
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any, NoReturn
 
 import numpy as np
-from numba import guvectorize, vectorize
 from numpy.typing import ArrayLike
 
 from sdql import _validate, compiled
@@ -103,34 +101,37 @@ def second_order_scalar(s0, sdot0, s_c, t, omega_n, zeta):  # pragma: no cover -
 
 
 # --------------------------------------------------------------------------------------
-# NumPy-facing ufuncs (no checks; the public functions check first)
+# NumPy-facing loops (no checks; the public functions check and broadcast first)
 # --------------------------------------------------------------------------------------
+# Plain compiled loops over flat arrays, not numba (g)ufuncs: a ``guvectorize`` with
+# ``cache=True`` files its loop wrapper in a cache entry of its own that calls the
+# kernel's entry by a symbol name numbered per process. A process that compiled the
+# kernel itself while another process cached the wrapper (two pool workers building it
+# at once) looked the wrapper up under its own number, got a null address and
+# crashed with SIGSEGV; having saved its kernel beside the other's wrapper, it left
+# that pair to crash every later process too (numba issue #10128). Each function
+# here is one self-contained cache entry, which no other entry calls by name.
 
 
-def _first_order_element(s0, s_c, t, tau):  # pragma: no cover - compiled
-    return first_order_scalar(s0, s_c, t, tau)
+@compiled.kernel(cache=True)
+def _first_order_flat(s0, s_c, t, tau, s):  # pragma: no cover - compiled
+    for i in range(s.shape[0]):
+        s[i] = first_order_scalar(s0[i], s_c[i], t[i], tau[i])
 
 
-# A gufunc rather than a ufunc: a ufunc built by numba has one output, and s and ṡ
-# come out of the same e^{At}, so computing them together halves the work.
-def _second_order_element(s0, sdot0, s_c, t, omega_n, zeta, s, sdot):  # pragma: no cover
-    s[0], sdot[0] = second_order_scalar(s0, sdot0, s_c, t, omega_n, zeta)
+@compiled.kernel(cache=True)
+def _second_order_flat(s0, sdot0, s_c, t, omega_n, zeta, s, sdot):  # pragma: no cover
+    # s and ṡ come out of the same e^{At}: computing them together halves the work.
+    for i in range(s.shape[0]):
+        s[i], sdot[i] = second_order_scalar(s0[i], sdot0[i], s_c[i], t[i], omega_n[i], zeta[i])
 
 
-@functools.cache
-def _ufuncs() -> tuple[Any, Any]:
-    """The NumPy-facing (g)ufuncs, built on first use: numba builds a ufunc eagerly,
-    which would cost every ``import sdql`` most of a second."""
-    first = vectorize(["float64(float64, float64, float64, float64)"], cache=True)(
-        _first_order_element
-    )
-    second = guvectorize(
-        ["void(float64, float64, float64, float64, float64, float64, float64[:], float64[:])"],
-        "(),(),(),(),(),()->(),()",
-        nopython=True,
-        cache=True,
-    )(_second_order_element)
-    return first, second
+def _flat(arrays: tuple[np.ndarray, ...]) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """The broadcast shape of ``arrays`` and each of them broadcast to it, flat and
+    C-contiguous (``ValueError`` when the shapes do not broadcast)."""
+    broadcast = np.broadcast_arrays(*arrays)
+    shape = broadcast[0].shape
+    return shape, [np.ascontiguousarray(a).reshape(-1) for a in broadcast]
 
 
 # --------------------------------------------------------------------------------------
@@ -229,7 +230,10 @@ def first_order(s0: ArrayLike, s_c: ArrayLike, t: ArrayLike, tau: ArrayLike) -> 
         _checked("t", t, "non_negative"),
         _checked("tau", tau, "positive"),
     )
-    return _as_result(_ufuncs()[0](*args))
+    shape, flat = _flat(args)
+    s = np.empty(flat[0].shape[0])
+    _first_order_flat(*flat, s)
+    return _as_result(s.reshape(shape))
 
 
 def second_order(
@@ -325,5 +329,7 @@ def second_order(
         _checked("omega_n", omega_n, "positive"),
         _checked("zeta", zeta, "non_negative"),
     )
-    s, sdot = _ufuncs()[1](*args)
-    return _as_result(s), _as_result(sdot)
+    shape, flat = _flat(args)
+    s, sdot = np.empty(flat[0].shape[0]), np.empty(flat[0].shape[0])
+    _second_order_flat(*flat, s, sdot)
+    return _as_result(s.reshape(shape)), _as_result(sdot.reshape(shape))
