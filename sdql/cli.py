@@ -517,12 +517,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
         )
     print(sw.format_rows(rows))
-    failed = sum(row["status"] != "ok" for row in rows)
+    failed = [row for row in rows if row["status"] != "ok"]
     runs = progress.plural(len(rows), "run")
-    print(f"{runs}, {failed} failed; tables: {out / sw.TABLE_CSV}, {out / sw.TABLE_JSON}")
+    print(f"{runs}, {len(failed)} failed; tables: {out / sw.TABLE_CSV}, {out / sw.TABLE_JSON}")
     if failed:
-        print(f"sdql: {failed} of {runs} failed; see {out / sw.TABLE_CSV}", file=sys.stderr)
-        return 1
+        first = f"{failed[0]['run']}: {failed[0]['error']}"
+        raise RunsFailed(len(failed), len(rows), first, str(out / sw.TABLE_CSV))
     return 0
 
 

@@ -11,7 +11,9 @@ Two kinds of failure are kept apart:
 * a task that **raises** is a failed task: its error is recorded and it is not
   retried (it would fail again);
 * a task whose **worker is lost** (the process killed, the node gone) is retried once,
-  on a fresh worker; a second loss is recorded as a failure.
+  on a fresh worker; a second loss is recorded as a failure that says what ended the
+  worker (``WorkerLost: the worker died of SIGSEGV (at gufunc.py:263 in __call__) 2
+  times on this task``).
 
 A SIGINT or SIGTERM is a third case, an interruption (:mod:`sdql.interrupts`): a
 worker that receives one lets its task stop at the next safe point (a run writes its
@@ -25,15 +27,18 @@ process pool, the default) and :class:`RayBackend` (the optional ``sdql[ray]`` e
 
 from __future__ import annotations
 
+import faulthandler
 import multiprocessing
 import os
+import re
 import signal
-import threading
+import tempfile
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing.connection import wait
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -45,8 +50,8 @@ from sdql.errors import ConfigError, Interrupted
 MAX_ATTEMPTS = 2
 #: Seconds the driver waits for interrupted workers to checkpoint and stop.
 STOP_GRACE_S = 30.0
-#: Seconds an interrupted pool worker lives on to send its result.
-LEAVE_AFTER_S = 0.5
+#: Seconds a pool worker is given to leave once told to, before it is killed.
+LEAVE_GRACE_S = 5.0
 
 #: ``progress(done, total, failed)`` after each finished task. Without one, a backend
 #: reports to the command's reporter (:func:`sdql.progress.current`), if any.
@@ -85,34 +90,18 @@ def _call(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any]:
         return "error", _describe(error)
 
 
-def _work(fn: Callable[[Any], Any], item: Any, leave_after_interrupt: bool) -> tuple[str, Any]:
+def _work(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any]:
     # Runs in a worker process: a signal during the task interrupts it cleanly (a run
     # writes its checkpoint) rather than killing the worker.
     try:
         with interrupts.handled():
             return _call(fn, item)
     except Interrupted as error:
-        if leave_after_interrupt:
-            _leave_soon(error.signum)
         return "interrupted", f"Interrupted: {error}; run the same command again to resume"
 
 
-def _leave_soon(signum: int) -> None:
-    # A pool worker that deferred a signal ends once its result is sent, as the signal
-    # would have ended it: a pool that terminates its workers joins them afterwards.
-    # A task it takes meanwhile is lost with it, and retried by the driver like any
-    # task of a lost worker.
-    timer = threading.Timer(LEAVE_AFTER_S, os._exit, (128 + signum,))
-    timer.daemon = True
-    timer.start()
-
-
-def _pool_work(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any]:
-    return _work(fn, item, leave_after_interrupt=True)
-
-
 def _ray_work(fn: Callable[[Any], Any], item: Any) -> tuple[str, Any]:
-    return _work(fn, item, leave_after_interrupt=False)  # Ray manages its workers
+    return _work(fn, item)  # Ray manages its workers
 
 
 def _describe(error: BaseException) -> str:
@@ -184,10 +173,12 @@ class PoolBackend(Backend):
     compiled loops they need come from numba's disk cache, which the sweep fills once
     before it fans out (:func:`sdql.experiments.sweep.compile_ahead`), so a spawned
     worker or a Ray worker on this machine loads them too instead of compiling.
-    At most ``workers`` tasks are in flight, so when a worker dies the runs that were
-    in flight are exactly the ones to retry. A task lost alone is charged an attempt;
-    tasks lost together are retried one at a time first, uncharged, so that a task is
-    never failed for its neighbour's crash.
+
+    Each worker is a process with a pipe of its own and runs one task at a time, so a
+    worker that dies (a crash in compiled code, the OOM killer) loses exactly its own
+    task, and the others go on untouched. That task runs again on a fresh worker; lost
+    twice, it fails with what ended the worker: the signal, or the exit status, and
+    where in the Python code a crash happened (``faulthandler``'s innermost frame).
     """
 
     def __init__(self, workers: int | None = None, start_method: str | None = None):
@@ -211,95 +202,198 @@ class PoolBackend(Backend):
         outcomes: list[Outcome | None] = [None] * len(items)
         attempts = [0] * len(items)
         pending = deque(range(len(items)))
-        # Tasks that were in flight together when a worker died: which one killed it is
-        # unknown, so each runs again alone, where a loss can be told apart.
-        alone: set[int] = set()
+        workers: list[_Worker] = []
 
-        def settled(i: int, outcome: Outcome) -> None:
+        def settle(i: int, outcome: Outcome) -> None:
             outcomes[i] = outcome
             if report:
                 report(sum(o is not None for o in outcomes), len(items), _failed(outcomes))
 
-        while pending:
-            lost = self._round(fn, items, pending, alone, settled)
-            for i in sorted(lost, reverse=True):
-                if len(lost) > 1 and i not in alone:
-                    alone.add(i)  # not charged: it may have been a neighbour that died
-                    pending.appendleft(i)
-                    continue
-                attempts[i] += 1
-                if attempts[i] < MAX_ATTEMPTS:
-                    pending.appendleft(i)
-                else:
-                    settled(
-                        i,
-                        Outcome(
-                            error=f"WorkerLost: the worker died {attempts[i]} times on this task"
-                        ),
-                    )
+        try:
+            while pending or any(w.task is not None for w in workers):
+                for worker in [w for w in workers if w.task is None and not w.process.is_alive()]:
+                    workers.remove(worker)  # it died idle, or left after an interruption
+                    worker.leave()
+                for worker in workers:
+                    if worker.task is None and pending:
+                        worker.give(pending.popleft(), fn, items)
+                while pending and len(workers) < min(self.workers, len(items)):
+                    workers.append(_Worker(self._context))
+                    workers[-1].give(pending.popleft(), fn, items)
+                busy = [w for w in workers if w.task is not None]
+                ready = set(wait([x for w in busy for x in (w.connection, w.process.sentinel)]))
+                for worker in busy:
+                    if worker.connection not in ready and worker.process.sentinel not in ready:
+                        continue
+                    i = worker.task
+                    assert i is not None
+                    result = worker.result()
+                    if result is not None:
+                        settle(i, _settle(result))
+                        if result[0] == "interrupted":  # it leaves, as the signal says
+                            workers.remove(worker)
+                            worker.leave()
+                        continue
+                    # The worker died: its task is the one lost, and a fresh worker
+                    # takes the next one.
+                    workers.remove(worker)
+                    attempts[i] += 1
+                    if attempts[i] < MAX_ATTEMPTS:
+                        pending.appendleft(i)
+                    else:
+                        times = "once" if attempts[i] == 1 else f"{attempts[i]} times"
+                        settle(
+                            i,
+                            Outcome(
+                                error=f"WorkerLost: the worker died of {worker.cause} "
+                                f"{times} on this task"
+                            ),
+                        )
+        except KeyboardInterrupt:
+            _stop_workers(workers)
+            raise
+        finally:
+            for worker in workers:
+                worker.leave()
         return [o if o is not None else Outcome(error="not run") for o in outcomes]
 
-    def _round(
-        self,
-        fn: Callable[[Any], Any],
-        items: Sequence[Any],
-        pending: deque[int],
-        alone: set[int],
-        settled: Callable[[int, Outcome], None],
-    ) -> list[int]:
-        """Run pending tasks on one pool until it breaks or none is left; the lost ones."""
-        lost: list[int] = []
-        workers = min(self.workers, len(pending))
-        with ProcessPoolExecutor(
-            workers, mp_context=self._context, initializer=interrupts.reset
-        ) as pool:
-            in_flight: dict[Any, int] = {}
+
+class _Worker:
+    """One pool worker: a process, the driver's end of its pipe, and the task it runs."""
+
+    def __init__(self, context: Any):
+        self.connection, child = context.Pipe()
+        handle, fault_log = tempfile.mkstemp(prefix="sdql-worker-", suffix=".log")
+        os.close(handle)
+        self.fault_log = Path(fault_log)
+        self.process = context.Process(
+            target=_worker_main, args=(child, self.connection, str(fault_log)), daemon=False
+        )
+        self.process.start()
+        child.close()
+        self.task: int | None = None
+        self.cause = ""
+
+    def give(self, i: int, fn: Callable[[Any], Any], items: Sequence[Any]) -> None:
+        self.task = i
+        try:
+            self.connection.send((fn, items[i]))
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # it died idle: the wait sees its sentinel, and the task goes again
+
+    def result(self) -> tuple[str, Any] | None:
+        """The task's result, or None if the worker died without one (``cause`` says how)."""
+        try:
+            if self.connection.poll():
+                result: tuple[str, Any] = self.connection.recv()
+                self.task = None
+                return result
+        except (EOFError, OSError):
+            pass
+        self.process.join(LEAVE_GRACE_S)
+        self.cause = _death(self.process.exitcode, self.fault_log)
+        self.leave()
+        return None
+
+    def leave(self) -> None:
+        """Stop the worker (told, then killed if it stays) and remove its files."""
+        if self.process.is_alive():
             try:
-                while (pending or in_flight) and not lost:
-                    while pending and len(in_flight) < workers:
-                        if in_flight and (pending[0] in alone or alone & set(in_flight.values())):
-                            break
-                        i = pending.popleft()
-                        in_flight[pool.submit(_pool_work, fn, items[i])] = i
-                    finished, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                    for future in finished:
-                        i = in_flight.pop(future)
-                        try:
-                            outcome = _settle(future.result())
-                        except BrokenProcessPool:
-                            lost.append(i)
-                            continue
-                        except Exception as error:  # e.g. a result that cannot be pickled
-                            outcome = Outcome(error=_describe(error))
-                        settled(i, outcome)
-            except KeyboardInterrupt:
-                _stop_workers(pool, in_flight)
-                raise
-            # A broken pool fails every task still in flight too.
-            lost.extend(in_flight.values())
-        return lost
+                self.connection.send(None)
+            except OSError:
+                pass
+            self.process.join(LEAVE_GRACE_S)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join()
+        self.connection.close()
+        self.fault_log.unlink(missing_ok=True)
 
 
-def _stop_workers(pool: ProcessPoolExecutor, in_flight: dict[Any, int]) -> None:
-    """Pass the driver's signal on to the pool's workers and wait for their tasks to
-    stop cleanly (a run writes its checkpoint); kill what is still running after
+def _worker_main(connection: Any, driver_end: Any, fault_log: str) -> None:
+    """A pool worker's life: tasks from the pipe, one at a time, until told to leave."""
+    if driver_end is not None:
+        driver_end.close()  # a forked worker's copy: the driver's end must be the driver's
+    interrupts.reset()
+    with open(fault_log, "w") as log:
+        # A crash in compiled code writes the Python stack into the log, for the driver.
+        # Disabled first: faulthandler enabled already (inherited) would only change its
+        # file, keeping a handler that another library (Ray's) may have replaced since.
+        faulthandler.disable()
+        faulthandler.enable(file=log)
+        try:
+            _serve(connection)
+        finally:
+            faulthandler.disable()
+
+
+def _serve(connection: Any) -> None:
+    while True:
+        try:
+            task = connection.recv()
+        except (EOFError, OSError, KeyboardInterrupt):  # the driver is gone, or Ctrl-C
+            return
+        if task is None:
+            return
+        fn, item = task
+        result = _work(fn, item)
+        try:
+            connection.send(result)
+        except (BrokenPipeError, ConnectionResetError):
+            return
+        except Exception as error:  # e.g. a result that cannot be pickled
+            connection.send(("error", _describe(error)))
+        if result[0] == "interrupted":
+            return  # as the signal would have ended it
+
+
+def _death(exitcode: int | None, fault_log: Path) -> str:
+    """What ended a worker, in words: ``SIGSEGV (at gufunc.py:263 in __call__)``."""
+    if exitcode is None:
+        return "an unknown cause (it did not exit)"
+    if exitcode < 0:
+        try:
+            cause = signal.Signals(-exitcode).name
+        except ValueError:
+            cause = f"signal {-exitcode}"
+    else:
+        cause = f"exit status {exitcode}"
+    try:
+        frames = re.findall(r'File "([^"]+)", line (\d+) in (\S+)', fault_log.read_text())
+    except OSError:
+        frames = []
+    if frames:  # faulthandler lists the innermost frame first
+        path, line, function = frames[0]
+        cause += f" (at {'/'.join(Path(path).parts[-2:])}:{line} in {function})"
+    return cause
+
+
+def _stop_workers(workers: list[_Worker]) -> None:
+    """Pass the driver's signal on to the busy workers and wait for their tasks to stop
+    cleanly (a run writes its checkpoint); kill what is still running after
     :data:`STOP_GRACE_S`."""
     signum = interrupts.requested() or signal.SIGTERM
-    processes = list(getattr(pool, "_processes", {}).values())  # no public handle on them
-    for process in processes:
-        if process.is_alive() and process.pid is not None:
-            try:
-                os.kill(process.pid, signum)
-            except ProcessLookupError:
-                pass
+    busy = [w for w in workers if w.task is not None and w.process.is_alive()]
+    for worker in busy:
+        try:
+            os.kill(worker.process.pid, signum)
+        except ProcessLookupError:
+            pass
     # The driver keeps recording signals meanwhile: a second Ctrl-C does not cut the wait.
     with interrupts.deferred():
-        _, running = wait(in_flight, timeout=STOP_GRACE_S)
-        if running:
-            for process in processes:
-                if process.is_alive():
-                    process.kill()
-        pool.shutdown(wait=not running, cancel_futures=True)
+        deadline = time.monotonic() + STOP_GRACE_S
+        while busy and time.monotonic() < deadline:
+            ends = [x for w in busy for x in (w.connection, w.process.sentinel)]
+            ready = set(wait(ends, timeout=max(0.0, deadline - time.monotonic())))
+            for worker in [w for w in busy if ready & {w.connection, w.process.sentinel}]:
+                worker.result()  # read, so that a large result does not block its sender
+                if worker.task is None:
+                    worker.process.join(LEAVE_GRACE_S)
+                busy.remove(worker)
+        for worker in workers:
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
 
 
 class RayBackend(Backend):

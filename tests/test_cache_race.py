@@ -50,7 +50,12 @@ cfg["learning"]["episodes"] = 40
 learner = config.build_learner(cfg).learn(40)
 evaluation = learner.evaluate(20)
 results = learner.dynamics_results()
-print(learner.best_sample_time_, evaluation.success_rate, json.dumps(results, sort_keys=True, default=str))
+def timeless(value):  # what the fits took varies from run to run; what they found may not
+    if isinstance(value, dict):
+        return {k: timeless(v) for k, v in value.items() if k != "seconds"}
+    return value
+print(learner.best_sample_time_, evaluation.success_rate)
+print(json.dumps(timeless(results), sort_keys=True, default=str))
 """
 
 

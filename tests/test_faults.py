@@ -282,6 +282,11 @@ def test_a_refused_sweep_table_is_one_line_and_the_rerun_is_identical(
     assert_same_sweep(out, sweep_reference)
 
 
+def rows_first(out: Path) -> str:
+    """The name of a sweep's first run."""
+    return json.loads((out / "sweep.json").read_text("utf-8"))["runs"][0]["run"]
+
+
 @CODES
 def test_a_run_refused_a_write_inside_a_sweep_is_a_failed_row_that_resumes(
     tmp_path, inject, sweep_reference, code
@@ -290,7 +295,9 @@ def test_a_run_refused_a_write_inside_a_sweep_is_a_failed_row_that_resumes(
     inject("checkpoint.npz", 2, code, out)  # the first run's second checkpoint
     code_now, stdout, err = run_cli([*SWEEP, "--out", str(out)])
     assert code_now == 1 and "Traceback" not in err, err
-    assert err.splitlines()[-1] == f"sdql: 1 of 2 runs failed; see {out / 'sweep.csv'}"
+    last = err.splitlines()[-1]
+    assert last.startswith(f"sdql: 1 of 2 runs failed (first: {rows_first(out)}: WriteFailed: ")
+    assert last.endswith(f"; see {out / 'sweep.csv'}")
     progress = [line for line in err.splitlines() if line.startswith("sdql sweep: ")]
     assert progress[-2].startswith("sdql sweep: 1/2 runs done, 1 failed, ")
     assert progress[-1].startswith("sdql sweep: 2/2 runs done, 1 failed, ")

@@ -283,6 +283,59 @@ def test_a_worker_lost_twice_fails_its_task_only():
     assert [o.value for o in PoolBackend(2).map(_square, range(5))] == [0, 1, 4, 9, 16]
 
 
+def _crashes_or_counts(marker: str) -> str:
+    # "crash" segfaults its worker, as a call through a null pointer in compiled code
+    # does; any other marker is a file that counts how often its task ran.
+    if marker == "crash":
+        import ctypes
+
+        ctypes.string_at(0)
+    path = Path(marker)
+    runs = int(path.read_text()) + 1 if path.exists() else 1
+    path.write_text(str(runs))
+    time.sleep(0.3)  # still running when its neighbour crashes
+    return "ran"
+
+
+def test_a_crashed_worker_is_named_by_its_signal_and_its_neighbours_run_once(tmp_path):
+    markers = [str(tmp_path / f"marker{i}") for i in range(3)]
+    outcomes = PoolBackend(2).map(_crashes_or_counts, [markers[0], "crash", *markers[1:]])
+    assert [o.value for o in outcomes] == ["ran", None, "ran", "ran"]
+    error = outcomes[1].error
+    assert error.startswith("WorkerLost: the worker died of SIGSEGV (at ")
+    assert error.endswith(" 2 times on this task")
+    assert "in string_at" in error  # where the Python stack was when it crashed
+    assert [Path(m).read_text() for m in markers] == ["1", "1", "1"]
+
+
+def test_a_crashed_run_is_named_in_the_table_and_the_other_workers_stay_quiet(
+    tmp_path, monkeypatch, capfd
+):
+    real_train = runner.train
+
+    def train(config, out, *args, **kwargs):
+        if config["sdql"]["shaping"] == "square" and config["learning"]["alpha"] == 0.2:
+            import ctypes
+
+            ctypes.string_at(0)
+        return real_train(config, out, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "train", train)  # forked workers inherit the patch
+    out = tmp_path / "crashing"
+    assert main(sweep_argv(out, "--workers", "2")) == 1
+    err = capfd.readouterr().err  # the workers' output too
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("sdql: 2 of 8 runs failed (first: ")
+    assert "WorkerLost: the worker died of SIGSEGV" in last
+    assert "Traceback" not in err and "Exception ignored" not in err
+    failed = [r for r in tables(out)[1] if r["status"] != "ok"]
+    assert [r["run"] for r in failed] == [
+        "sdql.shaping=square,learning.alpha=0.2,seed0",
+        "sdql.shaping=square,learning.alpha=0.2,seed1",
+    ]
+    assert all("died of SIGSEGV" in r["error"] for r in failed)
+
+
 def test_results_come_back_in_item_order_whatever_finishes_first():
     outcomes = PoolBackend(2).map(time.sleep, [0.3, 0.0, 0.1])
     assert [o.ok for o in outcomes] == [True, True, True]
