@@ -686,3 +686,16 @@ def test_sdql_rejects_bad_hyper_parameters():
         planar().learn(-1)
     with pytest.raises(ValueError, match="sample_time"):
         planar().evaluate(5, policy_sample_time=0.3)
+
+
+@pytest.mark.parametrize("observation", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0]], 0.0])
+def test_predict_refuses_an_observation_of_another_shape(observation):
+    # The compiled lookup reads as many values as the grid has dimensions: a shorter
+    # observation was read past its end and gave action 0.
+    learner = planar()
+    with pytest.raises(ValueError) as caught:
+        learner.predict(observation)
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith("observation must be 2 numbers (x, y), got an array of shape")
+    assert learner.predict([0.0, 0.0]) in range(learner.n_actions)

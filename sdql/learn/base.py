@@ -342,14 +342,22 @@ class SampledDataLearner:
         return True
 
     def lookup(self) -> Lookup:
+        # Made once per grid and candidates: a mission asks for it at every decision.
+        key = (self.grid, tuple(self.sample_times), self.share, self.sample_time_width)
+        cached = self.__dict__.get("_lookup_made")
+        if cached is not None and cached[0] == key:
+            made: Lookup = cached[1]
+            return made
         times = np.asarray(self.sample_times, dtype=np.float64)
-        return Lookup(
+        made = Lookup(
             *self.grid.arrays(),
             self.grid.k,
             self.grid.n_cells,
             self.share == "knn",
             times / self.resolved_sample_time_width(),
         )
+        self._lookup_made = (key, made)
+        return made
 
     def resolved_sample_time_width(self) -> float:
         """w_T: ``sample_time_width``, or the smallest gap between candidates (1 s for one)."""
@@ -361,10 +369,19 @@ class SampledDataLearner:
     def rows(self, observation: np.ndarray, i_t: int) -> np.ndarray:
         """The flat Q-table rows (``q_table_.reshape(-1, actions)``) whose average
         estimates Q(observation, T_i, ·): the k nearest grid points in T_i's slice, or the
-        nearest (grid point, candidate) pairs with ``share = "knn"``."""
+        nearest (grid point, candidate) pairs with ``share = "knn"``.
+
+        ``ValueError`` unless the observation has exactly the grid's dimensions: the
+        compiled lookup would read past a shorter one."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.shape != (self.grid.ndim,):
+            names = ", ".join(self.obs_names)
+            raise ValueError(
+                f"observation must be {self.grid.ndim} numbers ({names}), got an array of "
+                f"shape {obs.shape}"
+            )
         idx = np.zeros(self.grid.k, dtype=np.int64)
         scratch = lookup_scratch(self.grid.k, self.grid.ndim)
-        obs = np.asarray(observation, dtype=np.float64)
         # The compiled loop's own lookup (the k = 1 shortcut included).
         kernels.gym_kernels(self.grid.k > 1)["gym_observe"](self.lookup(), obs, i_t, idx, scratch)
         return idx
@@ -497,6 +514,8 @@ class SampledDataLearner:
         """Index of a candidate T (the best one when ``None``)."""
         if sample_time is None:
             return self.sample_times.index(self.best_sample_time_)
+        if sample_time in self.sample_times:  # the common case, without numpy
+            return self.sample_times.index(sample_time)
         matches = np.flatnonzero(np.isclose(self.sample_times, sample_time, rtol=0, atol=1e-12))
         if matches.size == 0:
             listed = ", ".join(f"{t:g}" for t in self.sample_times)
@@ -588,7 +607,8 @@ class SampledDataLearner:
             return self.predict_hold(observation)[1]
         rows = self.q_table_.reshape(-1, self.n_actions)
         idx = self.rows(observation, self.sample_time_index(sample_time))
-        return int(np.argmax(rows[idx].mean(axis=0)))
+        values = rows[idx[0]] if idx.shape[0] == 1 else rows[idx].mean(axis=0)
+        return int(np.argmax(values))
 
     def predict_hold(self, observation: Any) -> tuple[float, int]:
         """Under a hold chosen per state: the greedy ``(hold in s, action)`` for one

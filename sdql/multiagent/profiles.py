@@ -123,10 +123,15 @@ def _training_overrides(
 
 
 def training_specs(
-    scenario: Scenario, out: Path, episodes: int | None = None, seed: int = 0
+    scenario: Scenario,
+    out: Path,
+    episodes: int | None = None,
+    seed: int = 0,
+    figures: bool = True,
 ) -> list[RunSpec]:
     """One run per agent and goal, under ``out/training``; agent ``i`` trains with the
-    ``i``-th seed of ``SeedSequence(seed)`` for all its goals."""
+    ``i``-th seed of ``SeedSequence(seed)`` for all its goals. ``figures`` draws each
+    run's figures into its folder (about 2 s a run)."""
     specs = []
     root = out / "training"
     agent_seeds = spawn_seeds(seed, len(scenario.agents))
@@ -139,6 +144,7 @@ def training_specs(
                     cfg.load(TRAINING_CONFIG, overrides),
                     {"agent": agent.name, "goal": goal_name},
                     str(root),
+                    figures=figures,
                 )
             )
     return specs
@@ -150,6 +156,7 @@ def train_profiles(
     episodes: int | None = None,
     seed: int = 0,
     backend: Backend | None = None,
+    figures: bool = True,
 ) -> dict[str, AgentProfile]:
     """Train every agent for every goal and build the profiles; write ``profiles.json``.
 
@@ -158,9 +165,10 @@ def train_profiles(
     profile's estimate (each table is already a sum over episodes, Alg. 4.1/4.3).
     The runs are a sweep (:mod:`sdql.experiments.sweep`) on ``backend`` (a local pool by
     default), with its table in ``out/training/sweep.csv``; finished runs are reused, so
-    an interrupted training resumes.
+    an interrupted training resumes. ``figures`` draws each run's figures into its
+    folder.
     """
-    specs = training_specs(scenario, out, episodes, seed)
+    specs = training_specs(scenario, out, episodes, seed, figures)
     meta = {"scenario": scenario.name, "seed": seed}
     # A caller's backend stays open for the caller; a pool made here is closed here.
     with PoolBackend() if backend is None else contextlib.nullcontext(backend) as runner:

@@ -88,6 +88,7 @@ def collect(collecting: Collecting) -> dict[str, Any]:
                     episodes=episodes,
                     seed=seed,
                     backend=collecting.backend,
+                    figures=False,  # the report draws the missions, not each run
                 )
         for name in scenarios:
             scenario = scen.load(name)
