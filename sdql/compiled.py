@@ -49,6 +49,17 @@ stay on disk, unused, until :func:`clear_cache` (``sdql cache clear``) removes t
 Functions outside this machinery that keep ``cache=True`` must reach no compiled code
 in another module (their own file's stamp then covers them); a test checks it.
 
+Across processes. Pool workers compile and save at the same time, and a later process
+may load one worker's entries beside another's, so every cache entry must stand alone:
+a numba dispatcher's or C callback's entry holds all the machine code it runs. Two
+numba constructs break that, and sdql uses neither: a ``guvectorize`` with
+``cache=True``, whose loop wrapper is an entry of its own that calls its kernel by a
+symbol numbered per process (a mix of two processes' pair called address 0: numba
+issue #10128), and an index saved by two processes at once, which numba does not lock
+(:func:`lock_numba_cache_index` does). ``tests/test_cache_race.py`` makes every mix of
+two processes' entries on purpose. A callback whose address is 0 is refused before any
+compiled code could call it (:class:`~sdql.errors.NullAddressError`).
+
 A user's kernels are checked before anything compiles (:func:`check_kernel`), and a
 numba failure is cut to one line (:func:`short_error`), see :mod:`sdql.tasks.base`.
 """

@@ -40,28 +40,41 @@ def test_every_mix_of_two_processes_cached_responses_works(tmp_path):
     assert mixed >= 2  # the first- and the second-order loop at least
 
 
-# A SODL run end to end, as a pool worker runs one: training, evaluation, and the
-# least-squares fits and refined estimates of its summary.
-SODL_RUN = """
+# A run end to end, as a pool worker runs one: training, evaluation, and (with FODL or
+# SODL) the least-squares fits and refined estimates of its summary.
+A_RUN = """
 import json
 from sdql.experiments import config
-cfg = config.load("robot-sodl-6-0.8")
-cfg["learning"]["episodes"] = 40
-learner = config.build_learner(cfg).learn(40)
+cfg = config.load({name!r}, {overrides!r})
+learner = config.build_learner(cfg).learn({episodes})
 evaluation = learner.evaluate(20)
-results = learner.dynamics_results()
+results = learner.dynamics_results() if hasattr(learner, "dynamics_results") else {{}}
 def timeless(value):  # what the fits took varies from run to run; what they found may not
     if isinstance(value, dict):
-        return {k: timeless(v) for k, v in value.items() if k != "seconds"}
+        return {{k: timeless(v) for k, v in value.items() if k != "seconds"}}
     return value
 print(learner.best_sample_time_, evaluation.success_rate)
 print(json.dumps(timeless(results), sort_keys=True, default=str))
 """
 
+RUNS = {
+    "sodl": ("robot-sodl-6-0.8", [], 40),
+    "fodl-and-sodl": ("robot-multistate", [], 40),
+    "adaptive": (
+        "robot-sdql",
+        ["sdql.selection=adaptive", "sdql.sample_times=[0.2, 0.4, 0.8]", "sdql.decision_cost=1"],
+        200,
+    ),
+    "twin": ("cartpole-v1", ["system.compiled=true"], 50),
+}
+
 
 @pytest.mark.expensive
-def test_every_mix_of_two_processes_cached_a_sodl_run_works(tmp_path):
-    assert assert_every_mix_works(SODL_RUN, tmp_path) >= 10
+@pytest.mark.parametrize("kind", list(RUNS))
+def test_every_mix_of_two_processes_cached_a_run_works(tmp_path, kind):
+    name, overrides, episodes = RUNS[kind]
+    code = A_RUN.format(name=name, overrides=overrides, episodes=episodes)
+    assert assert_every_mix_works(code, tmp_path) >= 10
 
 
 # ---------------------------------------------------------------- the index lock
