@@ -17,12 +17,20 @@ import os
 import signal
 import sys
 import traceback
+import warnings
 from pathlib import Path
 from typing import Any
 
 from sdql import interrupts, progress
 from sdql._version import __version__
-from sdql.errors import Interrupted, NullAddressError, RunsFailed, UserCodeError, WriteFailed
+from sdql.errors import (
+    Interrupted,
+    NullAddressError,
+    RunsFailed,
+    UserCodeError,
+    UserCodeWarning,
+    WriteFailed,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -615,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        with interrupts.handled():
+        with interrupts.handled(), _warnings_in_one_line():
             return int(_COMMANDS[args.command](args))
     except RunsFailed as error:  # not bad input: the runs' errors are in the table
         print(f"sdql: {error}", file=sys.stderr)
@@ -645,6 +653,23 @@ def main(argv: list[str] | None = None) -> int:
             error = Interrupted(interrupts.requested() or signal.SIGINT)
         print(f"sdql: {_interrupted(args.command, error)}", file=sys.stderr, flush=True)
         return error.exit_status
+
+
+@contextlib.contextmanager
+def _warnings_in_one_line() -> Any:
+    """sdql's own warnings about a user's code as one line, ``sdql: warning: ...``; any
+    other warning as Python shows it."""
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+            if issubclass(category, UserCodeWarning):
+                print(f"sdql: warning: {message}", file=sys.stderr)
+            else:
+                shown(message, category, *args, **kwargs)
+
+        warnings.showwarning = show
+        yield
 
 
 def _interrupted(command: str, error: Interrupted) -> str:

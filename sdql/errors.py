@@ -126,3 +126,8 @@ class UserCodeError(ValueError, TypeError):
 class NullAddressError(RuntimeError):
     """A compiled callback has no machine address: compiled code would call address 0
     and kill the process, so sdql refuses before the call (see ``sdql.compiled``)."""
+
+
+class UserCodeWarning(UserWarning):
+    """A plant or task of the user's own runs, but does something that is rarely meant
+    (a start distribution that ignores its draws); the command line prints it in one line."""

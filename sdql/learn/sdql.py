@@ -37,6 +37,8 @@ from sdql.learn.selection import parse as parse_selection
 from sdql.settings import Namer, argument_name
 from sdql.tasks import is_success
 from sdql.tasks.base import check_problem, decisions_to_limit
+from sdql.tasks.kinds import adapted
+from sdql.tasks.probe import probe
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
 #: Most RK4 steps one decision may take: more would run for seconds without a sign of
@@ -101,7 +103,8 @@ class SDQL(SampledDataLearner):
     ):
         super().__init__(grid, **values)
         self.plant = plant
-        self.task = task
+        # The task as a config would build it: the fields the plant decides filled in.
+        self.task = adapted(task, plant)
         self.dynamics = dynamics
         self.learn_policy = learn_policy
         self._validate()
@@ -139,6 +142,8 @@ class SDQL(SampledDataLearner):
                     f"steps of {name('h')} = {values['h']:g} s per decision, more than "
                     f"{MAX_STEPS_PER_DECISION:,}; use a shorter T or a larger {name('h')}"
                 )
+        # What the kernels read and write, run once in Python on checked arrays.
+        probe(plant, task, float(min(values["sample_times"])))
         if parse_selection(values["selection"]) is not None and not learn_policy:
             raise ValueError(
                 f"{name('selection')} = 'workable' needs a policy that learns; a frozen "

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from sdql.errors import UserCodeError
 from sdql.systems import (
     CartPoleParams,
     HeadingRobotParams,
@@ -97,6 +98,39 @@ KINDS: dict[str, Kind] = {
         Kind("linear", LinearPlant, SetpointTask, SETPOINT_DERIVED, setpoint_task_for),
     )
 }
+
+
+def kind_of(plant: Any, task: Any) -> Kind | None:
+    """The registered kind whose plant and task classes these are, if any."""
+    for kind in KINDS.values():
+        if type(plant) is kind.plant and type(task) is kind.task:
+            return kind
+    return None
+
+
+def adapted(task: Any, plant: Any) -> Any:
+    """``task`` as a config builds it for ``plant``: with the fields its kind's ``adapt``
+    fills in from the plant (a task of no registered kind, or of one without ``adapt``,
+    as it is). The learners and environments call it, so a task built from Python runs
+    as the same task from a config does.
+
+    ``adapt`` must fill in those fields from the plant alone: applied to a task it has
+    adapted, it must change nothing (the config path adapts first, and the learner
+    again). :class:`~sdql.errors.UserCodeError` in one line when it does not.
+    """
+    kind = kind_of(plant, task)
+    if kind is None or kind.adapt is None:
+        return task
+    once = kind.adapt(task, plant)
+    twice = kind.adapt(once, plant)
+    if repr(twice) != repr(once):
+        name = getattr(kind.adapt, "__name__", "adapt")
+        raise UserCodeError(
+            f"system kind {kind.name!r}: its adapt {name} changes a task it has already "
+            f"adapted ({once!r}, then {twice!r}); it must fill in the task's fields from "
+            "the plant alone"
+        )
+    return once
 
 
 def register(kind: Kind) -> Kind:

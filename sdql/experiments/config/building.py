@@ -11,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sdql import settings
 from sdql.envs import spaces
 from sdql.envs import success as success_rules
@@ -53,11 +55,13 @@ def make_env(config: dict[str, Any]) -> Any:
 
 
 def stated(config: dict[str, Any], learner: Any) -> dict[str, Any]:
-    """``config`` with what it left to its environment written in, as the learner built
-    from it took it: the exact grid of a discrete observation, and the rule
-    ``task.success = "auto"`` chose. A built-in plant's config is returned as it is."""
+    """``config`` with what it left to its system written in, as the learner built from
+    it took it: the task's values as the run uses them (a field the plant filled in
+    through its kind's ``adapt``, such as an equilibrium input), and for a Gymnasium
+    environment the exact grid of a discrete observation and the rule
+    ``task.success = "auto"`` chose."""
     if not is_gymnasium(config):
-        return config
+        return _task_as_used(config, learner.task)
     config = {**config, "learning": dict(config["learning"]), "task": dict(config["task"])}
     if config["system"]["compiled"]:  # a twin states its own rule
         config["task"]["success"] = learner.task.success_rule
@@ -81,6 +85,28 @@ def stated(config: dict[str, Any], learner: Any) -> dict[str, Any]:
         else:  # a SampledDataEnv, whose task reports info["success"]
             task["success"] = "info"
     return config
+
+
+def _plain(value: Any) -> Any:
+    """A task field as TOML holds it: tuples and arrays as lists, all the way down."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _task_as_used(config: dict[str, Any], task: Any) -> dict[str, Any]:
+    """``config`` with each ``[task]`` value replaced by the task's own where they differ."""
+    given = config.get("task", {})
+    used = {}
+    for key, value in given.items():
+        if not hasattr(task, key):
+            continue
+        actual = _plain(getattr(task, key))
+        if actual != value:
+            used[key] = actual
+    return {**config, "task": {**given, **used}} if used else config
 
 
 def build_plant_task(config: dict[str, Any]) -> tuple[Any, Any]:
