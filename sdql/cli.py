@@ -361,24 +361,40 @@ def _cmd_train(args: argparse.Namespace) -> int:
     )
     if "evaluation" in summary:
         best = summary["evaluation"]["best"]
-        low, high = best["success_ci95"]
-        line += (
-            f", greedy success {100 * best['success_rate']:.1f}% "
-            f"(95% interval {100 * low:.1f}–{100 * high:.1f}%, {best['episodes']} rollouts) "
-            f"at T = {hold(best['sample_time'])}"
-        )
-        if "hold_histogram" in best:  # a hold chosen per state
-            counts = ", ".join(f"{hold(float(t))} ×{n}" for t, n in best["hold_histogram"].items())
-            line += (
-                f"; per episode {best['mean_steps']:.1f} decisions (median "
-                f"{best['median_steps']:g}), {best['mean_primitive_steps']:.1f} primitive steps, "
-                f"{best['mean_time_s']:.3g} s; holds chosen: {counts}"
-            )
+        at = "" if "hold_histogram" in best else f" at T = {hold(best['sample_time'])}"
+        line += f"; final evaluation: {_evaluation_text(best, hold)}{at}"
     print(line)
     for note in notes:
         print(f"  {note}")
-    print(f"run folder: {out}")
+    print(f"run folder: {out} ({_folder_contents(out)})")
     return 0
+
+
+def _evaluation_text(result: dict[str, Any], hold: Any) -> str:
+    """An evaluation in words: greedy success with its interval, rollouts and outcomes,
+    and under a hold chosen per state the decisions and holds it made."""
+    low, high = result["success_ci95"]
+    text = (
+        f"greedy success {progress.percent(result['success_rate'])} (95% interval "
+        f"{progress.percent(low)}–{progress.percent(high)}, {result['episodes']:,} rollouts; "
+        f"{progress.outcome_counts(result['outcomes'])})"
+    )
+    if "hold_histogram" not in result:
+        return text
+    counts = ", ".join(f"{hold(float(t))} ×{n:,}" for t, n in result["hold_histogram"].items())
+    return text + (
+        f" with a hold chosen per state: per episode {result['mean_steps']:.1f} decisions "
+        f"(median {result['median_steps']:g}), {result['mean_primitive_steps']:.1f} primitive "
+        f"steps, {result['mean_time_s']:.3g} s; holds chosen: {counts}"
+    )
+
+
+def _folder_contents(folder: Path) -> str:
+    """A run folder's files in one line, folders marked with a slash."""
+    if not folder.is_dir():
+        return "empty"
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in folder.iterdir())
+    return ", ".join(n for n in names if not n.startswith("."))
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -403,19 +419,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        low, high = result["success_ci95"]
         policy = result["policy_sample_time"]
         acting = (
             ""
-            if policy == result["sample_time"]
+            if policy == result["sample_time"] or "hold_histogram" in result
             else f" (acting with the policy learned at T = {policy:g} s, the best candidate; "
             f"{result['sample_time']:g} s is not one)"
         )
-        print(
-            f"T = {result['sample_time']:g} s{acting}: success {100 * result['success_rate']:.1f}% "
-            f"(95% CI {100 * low:.1f}-{100 * high:.1f}%) over {result['episodes']} rollouts; "
-            f"outcomes {result['outcomes']}"
-        )
+        hold = hold_text(config)
+        if "hold_histogram" in result:
+            print(_evaluation_text(result, hold))
+        else:
+            print(f"T = {hold(result['sample_time'])}{acting}: {_evaluation_text(result, hold)}")
     return 0
 
 
@@ -580,7 +595,7 @@ def _cmd_grid(args: argparse.Namespace) -> int:
     config = cfg.load(args.config, list(args.overrides))
     proposal = suggest(config, episodes=args.episodes, bins=args.bins, seed=args.seed)
     print(proposal.table())
-    print(f"from {proposal.samples} observations of a random policy; for [learning]:")
+    print(f"ranges: {proposal.assumptions()}; for [learning]:")
     print(proposal.toml())
     return 0
 

@@ -40,6 +40,28 @@ def plural(count: int, word: str, many: str | None = None) -> str:
     return f"{count:,} {word if count == 1 else many or word + 's'}"
 
 
+def percent(rate: float, digits: int = 1) -> str:
+    """``rate`` as a percentage with ``digits`` decimals, or more where fewer would round
+    a rate that is neither 0 nor 1 to 0% or 100%: 1999 of 2000 is ``99.95%``, never
+    ``100.0%`` while a failure exists."""
+    shown = f"{100.0 * rate:.{digits}f}"
+    while 0.0 < rate < 1.0 and float(shown) in (0.0, 100.0) and digits < 12:
+        digits += 1
+        shown = f"{100.0 * rate:.{digits}f}"
+    return shown + "%"
+
+
+def outcome_counts(outcomes: dict[str, int]) -> str:
+    """Episode outcomes in words, the most common first: ``1,999 timeouts, 1 boundary``."""
+    words = {"goal": ("goal", "goals"), "boundary": ("boundary", "boundaries")}
+    ranked = sorted(
+        ((name, n) for name, n in outcomes.items() if n), key=lambda item: (-item[1], item[0])
+    )
+    if not ranked:
+        return "no episodes"
+    return ", ".join(plural(n, *words.get(name, (name, name + "s"))) for name, n in ranked)
+
+
 def duration(seconds: float) -> str:
     """A short human duration: ``0.4 s``, ``42 s``, ``3 min 05 s``, ``2 h 07 min``."""
     if seconds < 10:

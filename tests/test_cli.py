@@ -174,8 +174,11 @@ def test_train_writes_the_run_folder(trained_run):
     first = stdout.splitlines()[0]
     assert first.startswith(f"{COARSE}: 300 episodes in ")
     # Every figure says what it is: the training time, the rule's T, the success.
-    assert " s of training, best T (argmax V_T) = 0.05 s, greedy success " in first
-    assert stdout.splitlines()[1] == f"run folder: {out}"
+    assert " s of training, best T (argmax V_T) = 0.05 s; final evaluation: greedy success " in first
+    assert first.endswith(" at T = 0.05 s")
+    # The folder, and what it holds, in one line.
+    files = ", ".join(sorted(n + "/" if (out / n).is_dir() else n for n in RUN_FILES))
+    assert stdout.splitlines()[1] == f"run folder: {out} ({files})"
     # config.toml is the resolved config: it resolves to itself.
     written = cfg.resolve(tomllib.loads((out / "config.toml").read_text("utf-8")))
     assert written == cfg.load(COARSE, ["learning.episodes=300"])
@@ -269,9 +272,9 @@ def test_evaluate_at_another_sample_time(trained_run, capsys):
     # 0.08 s is not a candidate: the output says whose policy acted.
     assert text.startswith(
         "T = 0.08 s (acting with the policy learned at T = 0.05 s, the best candidate; "
-        "0.08 s is not one): success "
+        "0.08 s is not one): greedy success "
     )
-    assert "over 40 rollouts" in text
+    assert ", 40 rollouts; " in text
     assert main(["evaluate", str(out), "--sample-time", "0.08", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["sample_time"] == 0.08 and result["episodes"] == 200

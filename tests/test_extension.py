@@ -10,6 +10,7 @@ process then loads and evaluates.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -376,3 +377,34 @@ def test_a_bad_set_value_is_refused_even_when_a_flag_sets_the_key(tmp_path, monk
     argv = ["train", "pendulum-constant", "--set", "learning.episodes=abc", "--episodes", "100"]
     with nothing_written(tmp_path):
         assert_refused(*run_cli(argv), "learning.episodes")
+
+
+def test_grid_suggest_bounds_the_pendulum_angle_by_its_failure_limit():
+    # Random pushes topple the pendulum past 12° before the episode ends; the proposal
+    # keeps the angle to the band an episode goes on in, and says where it came from.
+    from sdql.experiments.grids import FROM_LIMIT, FROM_ROLLOUTS, suggest
+
+    proposal = suggest(cfg.load("pendulum-constant"), episodes=30)
+    limit = math.radians(12.0)
+    theta = proposal.names.index("theta")
+    assert proposal.observed_max[theta] > limit or proposal.observed_min[theta] < -limit
+    assert (proposal.low[theta], proposal.high[theta]) == pytest.approx((-limit, limit))
+    assert proposal.sources == [FROM_ROLLOUTS, FROM_LIMIT, FROM_ROLLOUTS]
+    assert "theta: the task's failure limits" in proposal.assumptions()
+
+
+def test_grid_suggest_bounds_a_user_task_by_its_declared_failure_band(tmp_path, monkeypatch):
+    from test_one_path import MODULE, _config, _module
+
+    from sdql.experiments.grids import suggest
+
+    # The weight of test_one_path, with its |x| <= 1 band declared and no hold force,
+    # so that random pushes fall through the band.
+    kernels = "    @property\n    def kernels(self):"
+    assert kernels in MODULE
+    limits = "    @property\n    def failure_limits(self):\n        return ((-1.0, 1.0), None)\n\n"
+    declared = MODULE.replace(kernels, limits + kernels).replace("hold_force=plant.mass * plant.gravity", "hold_force=0.0")
+    _module(tmp_path, monkeypatch, "banded", declared)
+    proposal = suggest(cfg.load(_config(tmp_path, "banded")), episodes=30)
+    assert proposal.observed_min[0] < -1.0  # the falls went past the band
+    assert (proposal.low[0], proposal.high[0]) == (-1.0, 1.0)

@@ -71,3 +71,20 @@ def test_every_command_of_the_guide_runs(tmp_path):
 @pytest.mark.expensive
 def test_every_slow_command_of_the_guide_runs(tmp_path):
     run_blocks(blocks(slow=True), tmp_path)
+
+
+def test_the_guide_covers_every_rule_for_t_and_the_checks_of_user_code():
+    # A first user found auto, adaptive, decision_cost and temporl only in the README,
+    # and nothing on adapt, the index checks or failure limits.
+    text = GUIDE.read_text("utf-8")
+    for words in (
+        'sdql.sample_times = "auto"',
+        "sdql.sample_time_low",
+        'sdql.selection = "adaptive"',
+        "sdql.decision_cost",
+        '"temporl"',
+        "adapt=",
+        "failure_limits",
+        "n_uniforms = 1",
+    ):
+        assert words in text, words

@@ -10,6 +10,13 @@ hardly moved). A random policy explores near the starts; a system that a good po
 drives far from them (a cart that travels) needs a wider range than proposed, which
 the summary shows beside the extremes seen.
 
+A dimension whose range the task declares as a failure limit (``failure_limits``:
+leaving it ends the episode, as the pendulum's angle or a robot's arena) gets exactly
+that range instead. On an unstable plant random rollouts fail within a few steps and fly
+far past the limit before the episode ends, so their range would spend the grid's cells
+on states no episode continues from (on a user's maglev plant it halved the largest
+workable T). Each row says which of the two its range came from.
+
 Integer-valued dimensions get their exact values instead, one grid point per value:
 a discrete part of the observation space (``Discrete``, ``MultiDiscrete``, see
 :mod:`sdql.envs.spaces`) over all its values, and a ``Box`` dimension that only took
@@ -35,6 +42,10 @@ QUANTILES = (0.005, 0.995)
 MARGIN = 0.1
 #: Most values an integer-valued Box dimension may span to get one grid point per value.
 MAX_EXACT_VALUES = 64
+#: Where a dimension's proposed range came from.
+FROM_LIMIT = "task's failure limit"
+FROM_ROLLOUTS = "random rollouts"
+FROM_VALUES = "its whole values"
 
 
 @dataclass
@@ -48,6 +59,8 @@ class GridSuggestion:
     observed_min: list[float]
     observed_max: list[float]
     samples: int
+    #: Per dimension, where its range came from (:data:`FROM_LIMIT` or :data:`FROM_ROLLOUTS`).
+    sources: list[str]
 
     def toml(self) -> str:
         """The ``[learning]`` line that sets this grid."""
@@ -61,15 +74,34 @@ class GridSuggestion:
         )
 
     def table(self) -> str:
-        head = f"{'observation':<14} {'min seen':>10} {'max seen':>10} {'low':>10} {'high':>10} {'bins':>5}"
+        head = (
+            f"{'observation':<14} {'min seen':>10} {'max seen':>10} {'low':>10} {'high':>10} "
+            f"{'bins':>5}  range from"
+        )
         rows = [head]
         for i, name in enumerate(self.names):
             rows.append(
                 f"{name:<14} {self.observed_min[i] + 0.0:>10.4g} "
                 f"{self.observed_max[i] + 0.0:>10.4g} "
-                f"{self.low[i] + 0.0:>10.4g} {self.high[i] + 0.0:>10.4g} {self.bins[i]:>5}"
+                f"{self.low[i] + 0.0:>10.4g} {self.high[i] + 0.0:>10.4g} {self.bins[i]:>5}  "
+                f"{self.sources[i]}"
             )
         return "\n".join(rows)
+
+    def assumptions(self) -> str:
+        """What the proposal assumed, in one line."""
+        by_limit = [n for n, s in zip(self.names, self.sources, strict=True) if s == FROM_LIMIT]
+        rolled = [n for n, s in zip(self.names, self.sources, strict=True) if s == FROM_ROLLOUTS]
+        parts = []
+        if by_limit:
+            parts.append(f"{', '.join(by_limit)}: the task's failure limits")
+        if rolled:
+            parts.append(
+                f"{', '.join(rolled)}: the middle 99% of {self.samples} random-policy "
+                f"observations, widened by {MARGIN:.0%} on each side (the task declares no "
+                "failure limit there; a good policy may go further)"
+            )
+        return "; ".join(parts)
 
 
 def _environment(config: dict[str, Any]) -> Any:
@@ -123,10 +155,18 @@ def suggest(
     counts = np.where(flat, 2, bins)
     learner = cfg.build_learner(config)
     layout = spaces.layout_of(env)
+    limits = getattr(getattr(learner, "task", None), "failure_limits", None)
+    limits = limits or (None,) * data.shape[1]
+    sources = [FROM_ROLLOUTS] * data.shape[1]
     for c in range(data.shape[1]):
         exact = layout.exact[c] or _integer_values(data[:, c], layout.low[c], layout.high[c])
         if exact is not None:
             low[c], high[c], counts[c] = exact
+            sources[c] = FROM_VALUES
+        elif limits[c] is not None:
+            low[c], high[c] = limits[c]
+            counts[c] = bins
+            sources[c] = FROM_LIMIT
     return GridSuggestion(
         tuple(learner.obs_names),
         [float(v) + 0.0 for v in low],  # + 0.0 turns -0.0 (LunarLander's bounds) into 0
@@ -135,6 +175,7 @@ def suggest(
         [float(v) for v in data.min(axis=0)],
         [float(v) for v in data.max(axis=0)],
         int(data.shape[0]),
+        sources,
     )
 
 

@@ -139,6 +139,12 @@ class BalanceTask:
         return ("x_ddot_est", "theta", "theta_dot")
 
     @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """|θ| beyond ``fail_theta_deg`` ends the episode; |θ̇| beyond its limit only costs."""
+        theta = math.radians(self.fail_theta_deg)
+        return (None, (-theta, theta), None)
+
+    @property
     def kernels(self):
         return balance_reset, balance_observe, balance_command, balance_evaluate
 

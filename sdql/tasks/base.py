@@ -117,6 +117,13 @@ class Task(Protocol):
         """The compiled ``(reset, observe, command, evaluate)``."""
         ...
 
+    @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """Per observation, the ``(low, high)`` outside which the episode ends as a
+        failure, or ``None`` where leaving no range ends it (``sdql grid suggest``
+        bounds the grid by them)."""
+        ...
+
     def as_array(self) -> np.ndarray: ...
 
 
@@ -125,7 +132,8 @@ class TaskBase:
 
     Give the class ``obs_names`` (one name per observation entry), ``n_actions``,
     ``n_uniforms`` (initial-state draws per reset) and, when the controller keeps a
-    memory between decisions, ``n_ctrl`` (class variables), a ``max_time`` field (s),
+    memory between decisions, ``n_ctrl`` (class variables), optionally
+    ``failure_limits`` (the range of each observation beyond which an episode fails), a ``max_time`` field (s),
     a ``kernels`` property returning your four compiled functions ``(reset, observe,
     command, evaluate)`` (see the module docstring), and, unless the task's numbers
     are exactly its fields in order, an ``as_array`` of them. Reaching ``max_time``
@@ -149,6 +157,13 @@ class TaskBase:
     @property
     def kernels(self) -> tuple[Any, Any, Any, Any]:
         raise NotImplementedError(f"{type(self).__name__} must define its four kernels")
+
+    @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """Per observation, ``(low, high)`` if leaving that range ends the episode as a
+        failure (a boundary), else ``None``: none, unless a subclass says. Declared,
+        they bound the grid ``sdql grid suggest`` proposes."""
+        return (None,) * self.n_obs
 
     def as_array(self) -> np.ndarray:
         if not dataclasses.is_dataclass(self):

@@ -278,6 +278,11 @@ class PlanarGoalTask(GoalTask):
         return ("x", "y")
 
     @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """Leaving the arena ends the episode."""
+        return ((-self.arena, self.arena),) * 2
+
+    @property
     def kernels(self):
         return goal_reset, goal_observe, planar_command, goal_evaluate
 
@@ -354,6 +359,11 @@ class HeadingGoalTask(GoalTask):
     @property
     def obs_names(self) -> tuple[str, ...]:
         return ("x", "y", "psi")
+
+    @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """Leaving the arena ends the episode; any heading may be held."""
+        return ((-self.arena, self.arena), (-self.arena, self.arena), None)
 
     @property
     def kernels(self):

@@ -289,6 +289,12 @@ class SetpointTask:
         return (f"{name}_error", f"{name}_rate")
 
     @property
+    def failure_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """An error beyond ``limit`` ends the episode (none where the limit is infinite)."""
+        error = None if self.limit == math.inf else (-self.limit, self.limit)
+        return (error, None)
+
+    @property
     def action_labels(self) -> tuple[str, ...]:
         labels = []
         for a in range(self.n_actions):

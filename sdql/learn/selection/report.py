@@ -10,10 +10,11 @@ from collections.abc import Callable
 from typing import Any
 
 from sdql.learn.selection.search import ENDED_NAMES, TOP_WORKABLE
+from sdql.progress import percent
 
 
 def _pct(x: float) -> str:
-    return f"{100 * x:.1f}%"
+    return percent(x)
 
 
 def seconds(t: float) -> str:
@@ -28,6 +29,7 @@ def answer(
     workable = selection["largest_workable"]
     if workable is None:
         text = f"no workable T (reporting {hold(best_sample_time)}, measured best)"
+        text += f"; {shorter(selection, hold)}"
     else:
         record = selection["candidates"][f"{workable:g}"]
         text = f"largest workable T = {hold(workable)}"
@@ -45,6 +47,21 @@ def answer(
     if not selection["finished"]:
         text += ", search unfinished"
     return text
+
+
+def shorter(selection: dict[str, Any], hold: Callable[[float], str] = seconds) -> str:
+    """Where shorter candidates come from, for a search that found none workable."""
+    smallest = min(float(t) for t in selection["candidates"])
+    if selection["search"] == "auto":
+        return (
+            f"the search started at {hold(smallest)}: lower sdql.sample_time_low (by default "
+            "the larger of learning.h and 0.1 / the plant's fastest rate) to try shorter T, "
+            "and learning.h with it if T is to go below it"
+        )
+    return (
+        f"the smallest candidate was {hold(smallest)}: add shorter ones to sdql.sample_times "
+        "(and lower learning.h if they go below it)"
+    )
 
 
 def evaluation_note(selection: dict[str, Any], best: dict[str, Any]) -> str | None:
