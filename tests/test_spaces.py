@@ -212,7 +212,7 @@ def test_pendulum_with_action_bins_trains_and_evaluates(tmp_path):
     assert code == 0, stderr
     code, stdout, stderr = run_cli(["evaluate", str(out), "--episodes", "2"])
     assert code == 0, stderr
-    assert "over 2 rollouts" in stdout
+    assert ", 2 rollouts; " in stdout
 
 
 @pytest.mark.parametrize(

@@ -69,7 +69,11 @@ def _run(owner: str, role: str, fn: Any, args: tuple[Any, ...]) -> bool:
     if py_func is None:
         return False
     try:
-        py_func(*args)
+        # Compiled integer arithmetic wraps and float arithmetic makes inf silently;
+        # numpy's scalars warn about both, which says nothing about the kernel here.
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            py_func(*args)
     except PastTheEnd as error:
         raise UserCodeError(
             f"{owner}: its {role} kernel {fn.__name__} indexes {error}; the compiled loop "
