@@ -8,11 +8,10 @@ velocity −0.01 m/s on a user's maglev plant), and wrote past ``obs`` silently.
 
 from __future__ import annotations
 
-import textwrap
 import warnings
 
 import pytest
-from test_user_code import _learner, _module
+from test_user_code import _learner, _module, user_config
 
 from sdql import cli
 from sdql.errors import UserCodeError, UserCodeWarning
@@ -55,33 +54,13 @@ def test_an_index_past_an_array_is_refused_in_one_line(tmp_path, monkeypatch, ca
     assert words in message, message
 
 
-def _config(tmp_path, name: str) -> str:
-    config = tmp_path / "mine.toml"
-    config.write_text(
-        textwrap.dedent(
-            f"""
-            name = "mine"
-            [system]
-            kind = "{name}:KIND"
-            [learning]
-            episodes = 5
-            grid = {{ low = [-2.0, -2.0], high = [2.0, 2.0], bins = [5, 5] }}
-            [sdql]
-            sample_times = [0.1]
-            """
-        ),
-        "utf-8",
-    )
-    return str(config)
-
-
 def test_an_index_past_an_array_exits_2_from_the_cli_with_nothing_written(
     tmp_path, monkeypatch, capsys
 ):
     replace, words = CASES["uniforms"]
     _, name = _module(tmp_path, monkeypatch, "past_cli", replace, "max_time: float = 5.0")
     out = tmp_path / "run"
-    assert cli.main(["train", _config(tmp_path, name), "--out", str(out)]) == 2
+    assert cli.main(["train", user_config(tmp_path, name), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("sdql: error:") and words in err
     assert not out.exists()
@@ -108,7 +87,7 @@ def test_the_warning_is_one_line_on_the_cli_and_the_run_goes_on(tmp_path, monkey
     out = tmp_path / "run"
     with warnings.catch_warnings():
         warnings.simplefilter("default")
-        assert cli.main(["train", _config(tmp_path, name), "--out", str(out)]) == 0
+        assert cli.main(["train", user_config(tmp_path, name), "--out", str(out)]) == 0
     err = capsys.readouterr().err
     shown = [line for line in err.splitlines() if "same start" in line]
     assert len(shown) == 1 and shown[0].startswith("sdql: warning: TaskSameCli: its reset")

@@ -118,6 +118,27 @@ def _module(tmp_path, monkeypatch, case, replace, fields):
     return importlib.import_module(name), name
 
 
+def user_config(tmp_path, name: str) -> str:
+    """A config of five episodes on the module ``name``'s kind; its path."""
+    config = tmp_path / "mine.toml"
+    config.write_text(
+        textwrap.dedent(
+            f"""
+            name = "mine"
+            [system]
+            kind = "{name}:KIND"
+            [learning]
+            episodes = 5
+            grid = {{ low = [-2.0, -2.0], high = [2.0, 2.0], bins = [5, 5] }}
+            [sdql]
+            sample_times = [0.1]
+            """
+        ),
+        "utf-8",
+    )
+    return str(config)
+
+
 def _learner(module):
     from sdql.learn import SDQL, QGrid
 
@@ -148,24 +169,8 @@ def test_a_mistake_in_user_code_exits_2_in_a_few_lines_from_the_cli(
 ):
     replace, fields, words = CASES[case]
     _, name = _module(tmp_path, monkeypatch, case, replace, fields)
-    config = tmp_path / "mine.toml"
-    config.write_text(
-        textwrap.dedent(
-            f"""
-            name = "mine"
-            [system]
-            kind = "{name}:KIND"
-            [learning]
-            episodes = 5
-            grid = {{ low = [-2.0, -2.0], high = [2.0, 2.0], bins = [5, 5] }}
-            [sdql]
-            sample_times = [0.1]
-            """
-        ),
-        "utf-8",
-    )
     out = tmp_path / "run"
-    assert cli.main(["train", str(config), "--out", str(out)]) == 2
+    assert cli.main(["train", user_config(tmp_path, name), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("sdql: error:") and len(err.splitlines()) <= 5
     assert words[0] in err
@@ -187,7 +192,9 @@ def test_a_kernel_numba_cannot_compile_in_the_loop_is_named(tmp_path, monkeypatc
 
 
 def test_a_kernel_with_a_typing_error_is_named_with_numbas_message(tmp_path, monkeypatch):
-    replace = "@njit\ndef command(action, state, ctrl, tp, u):\n    u[0] = undefined_gain * action\n"
+    replace = (
+        "@njit\ndef command(action, state, ctrl, tp, u):\n    u[0] = undefined_gain * action\n"
+    )
     module, _ = _module(tmp_path, monkeypatch, "typing", replace, "max_time: float = 5.0")
     learner = _learner(module)
     with pytest.raises(UserCodeError) as caught:
