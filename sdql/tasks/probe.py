@@ -27,6 +27,8 @@ from sdql.errors import UserCodeError, UserCodeWarning
 
 #: Draws of ``reset`` the probe makes (and compares, for the warning).
 DRAWS = 8
+#: Task classes warned about already.
+_WARNED: set[type] = set()
 
 
 class PastTheEnd(IndexError):
@@ -110,7 +112,9 @@ def probe(plant: Any, task: Any, sample_time: float, seed: int = 0) -> None:
             return
         starts.append(np.concatenate([np.asarray(state), np.asarray(ctrl)]))
     assert state is not None and ctrl is not None
-    if n_uniforms > 0 and all(np.array_equal(starts[0], s, equal_nan=True) for s in starts):
+    same = all(np.array_equal(starts[0], s, equal_nan=True) for s in starts)
+    if n_uniforms > 0 and same and type(task) not in _WARNED:
+        _WARNED.add(type(task))  # once per task class and process: the checks run often
         warnings.warn(
             f"{owner}: its reset kernel {reset.__name__} gives the same start for {DRAWS} "
             f"different draws of its {'uniform' if n_uniforms == 1 else f'{n_uniforms} uniforms'}: "
