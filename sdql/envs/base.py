@@ -97,7 +97,7 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
     def __init__(self, plant: Plant, task: Task, sample_time: float, h: float = DEFAULT_STEP):
         super().__init__()
         self.plant = plant
-        self.task = adapted(task, plant)  # as a config builds it (see sdql.tasks.kinds)
+        self.task: Task = adapted(task, plant)  # as a config builds it (see sdql.tasks.kinds)
         self.sample_time = _validate.positive("sample_time", sample_time)
         self.h = _validate.positive("h", h)
         check_step(plant, [self.sample_time], self.h)
