@@ -126,23 +126,23 @@ def test_two_signatures_saved_at_once_keep_their_own_data(tmp_path):
 # ---------------------------------------------------------------- null addresses
 def _null_step_address(monkeypatch: Any) -> None:
     """The pair_step callback of CartPole's balance task, with no machine address."""
-    from sdql.learn import kernels
+    from sdql.tasks import pair
     from sdql.systems import CartPoleParams
     from sdql.tasks import BalanceTask
 
-    step = kernels.pair_for(CartPoleParams(), BalanceTask(), "exact")["pair_step"]
+    step = pair.pair_for(CartPoleParams(), BalanceTask(), "exact")["pair_step"]
     step.address  # noqa: B018 - compiled (or loaded) now
     monkeypatch.setattr(step._compiled, "_wrapper_address", 0)
 
 
 def test_a_callback_without_an_address_is_refused_in_one_line(monkeypatch):
-    from sdql.learn import kernels
+    from sdql.tasks import pair
     from sdql.systems import CartPoleParams
     from sdql.tasks import BalanceTask
 
     _null_step_address(monkeypatch)
     with pytest.raises(NullAddressError) as caught:
-        kernels.pair_addresses(CartPoleParams(), BalanceTask(), "exact")
+        pair.pair_addresses(CartPoleParams(), BalanceTask(), "exact")
     message = str(caught.value)
     assert "\n" not in message
     assert "pair_step of CartPoleParams_BalanceTask_exact" in message

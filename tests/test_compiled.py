@@ -24,6 +24,7 @@ from numba.extending import is_jitted
 
 import sdql
 from sdql import compiled
+from sdql.tasks import pair
 
 # One process: train a few episodes of each named plant and report the cache counters
 # and a checksum of what was learned.
@@ -132,14 +133,14 @@ USER_CHILD = textwrap.dedent(
     import numpy as np
     from myplant import Follower
     from sdql import compiled
-    from sdql.learn import SDQL, QGrid, kernels
-    from sdql.tasks import PlanarGoalTask
+    from sdql.learn import SDQL, QGrid
+    from sdql.tasks import PlanarGoalTask, pair
 
     learner = SDQL(
         Follower(), PlanarGoalTask(step=5.0), QGrid((-10.0, -10.0), (10.0, 10.0), (5, 5)),
         sample_times=(0.05,), seed=1,
     ).learn(30)
-    fns = kernels.pair_for(learner.plant, learner.task).values()
+    fns = pair.pair_for(learner.plant, learner.task).values()
     print(json.dumps({**compiled.cache_stats(fns), "q": float(np.abs(learner.q_table_).sum())}))
     """
 )
@@ -171,8 +172,8 @@ def test_the_key_follows_the_loaded_code_not_the_file_on_disk(tmp_path, monkeypa
     monkeypatch.syspath_prepend(str(tmp_path))
     keyplant = importlib.import_module("keyplant")
     _, bindings = problem_bindings(keyplant.Follower(), PlanarGoalTask(step=5.0))
-    entries = [kernels.pair_step]
-    bindings = {**bindings, "plant_hold": kernels.advance_inplace}
+    entries = [pair.pair_step]
+    bindings = {**bindings, "plant_hold": pair.advance_inplace}
     before = compiled._key(compiled._templates_reached(entries), bindings)
     # An edit on disk after the import: this process still runs the old code, so the key
     # it files its compiled code under must not change (or that code would be found
@@ -182,7 +183,7 @@ def test_the_key_follows_the_loaded_code_not_the_file_on_disk(tmp_path, monkeypa
     # Once the new code is loaded, the key changes with it (GAIN is a frozen constant).
     reloaded = importlib.reload(keyplant)
     _, new_bindings = problem_bindings(reloaded.Follower(), PlanarGoalTask(step=5.0))
-    new_bindings = {**new_bindings, "plant_hold": kernels.advance_inplace}
+    new_bindings = {**new_bindings, "plant_hold": pair.advance_inplace}
     assert compiled._key(compiled._templates_reached(entries), new_bindings) != before
 
 
@@ -194,9 +195,9 @@ def test_the_key_covers_every_file_the_loop_reaches():
 
     _, bindings = problem_bindings(CartPoleParams(), BalanceTask())
     shared = kernels.DYNAMICS_BINDINGS[True].values()
-    pair = [kernels.pair_start, kernels.pair_step, kernels.advance_inplace]
+    callbacks = [pair.pair_start, pair.pair_step, pair.advance_inplace]
     reached = compiled.reachable_sources(
-        [kernels.train_episodes, *shared, *pair, *bindings.values()]
+        [kernels.train_episodes, *shared, *callbacks, *bindings.values()]
     )
     files = {"/".join(p.parts[-2:]) for p in reached}
     # The loop, the integrator, the lookup, the generator, the choice, the dynamics
@@ -213,6 +214,7 @@ def test_the_key_covers_every_file_the_loop_reaches():
         "systems/cartpole.py",
         "tasks/balance.py",
         "tasks/base.py",
+        "tasks/pair.py",
         "tasks/shaping.py",
     } <= files
 
@@ -251,7 +253,7 @@ def test_specialise_refuses_a_missing_binding_and_a_plain_function():
         ValueError,
         match="pair_step calls pair_n_states, plant_hold, task_command, task_evaluate, task_observe",
     ):
-        compiled.specialise([kernels.pair_step], {"derivative": object()}, "x")
+        compiled.specialise([pair.pair_step], {"derivative": object()}, "x")
     with pytest.raises(TypeError, match=r"not marked with sdql\.compiled\.template"):
         compiled.specialise([len], {}, "x")  # type: ignore[list-item]
 
@@ -376,5 +378,5 @@ def test_the_key_covers_how_a_template_is_compiled():
 def test_a_pair_binds_its_state_count_once_per_count():
     from sdql.learn import kernels
 
-    assert kernels.state_count(4) is kernels.state_count(4)
-    assert kernels.state_count(4)() == 4 and kernels.state_count(6)() == 6
+    assert pair.state_count(4) is pair.state_count(4)
+    assert pair.state_count(4)() == 4 and pair.state_count(6)() == 6

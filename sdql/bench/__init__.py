@@ -65,10 +65,10 @@ _COMPILE_CHILD = """
 import json, time
 began = time.perf_counter()
 from sdql.experiments import config as cfg
-from sdql.learn import kernels
+from sdql.tasks import pair
 imported = time.perf_counter()
 learner = cfg.build_learner(cfg.load({config!r}))
-kernels.pair_addresses(learner.plant, learner.task, learner.hold)
+pair.pair_addresses(learner.plant, learner.task, learner.hold)
 bound = time.perf_counter()
 learner.learn(0)
 trained = time.perf_counter()

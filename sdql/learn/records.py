@@ -38,7 +38,7 @@ class Problem(NamedTuple):
     n_uniforms: int
     h: float  # largest RK4 step, s
     max_time: float  # episode time limit, s
-    start_fn: int  # address of the pair's reset callback (sdql.learn.kernels.pair_start)
+    start_fn: int  # address of the pair's reset callback (sdql.tasks.pair.pair_start)
     step_fn: int  # address of the pair's step callback (pair_step, with the run's hold)
 
 

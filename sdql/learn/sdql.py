@@ -38,6 +38,7 @@ from sdql.settings import Namer, argument_name
 from sdql.tasks import is_success
 from sdql.tasks.base import check_problem, decisions_to_limit
 from sdql.tasks.kinds import adapted
+from sdql.tasks.pair import pair_addresses
 from sdql.tasks.probe import probe
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
@@ -184,9 +185,7 @@ class SDQL(SampledDataLearner):
         """The plant and task as the compiled loop reads them (compiling, or loading,
         the pair's callbacks on first use)."""
         rounded = self.hold == "rounded" if rounded_hold is None else rounded_hold
-        start, step = kernels.pair_addresses(
-            self.plant, self.task, "rounded" if rounded else "exact"
-        )
+        start, step = pair_addresses(self.plant, self.task, "rounded" if rounded else "exact")
         return Problem(
             self.plant.as_array(),
             self.task.as_array(),
