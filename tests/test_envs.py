@@ -136,7 +136,7 @@ def wrap(angle: float) -> float:
 
 
 def test_registered_ids():
-    assert set(ENV_IDS) == {CARTPOLE, PLANAR, HEADING, SPEED_HEADING}
+    assert set(ENV_IDS) == {CARTPOLE, PLANAR, HEADING, SPEED_HEADING, "sdql/Quadrotor-v0"}
     for env_id in ENV_IDS:
         assert env_id in gym.registry
 

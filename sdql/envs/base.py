@@ -113,7 +113,7 @@ class SampledDataEnv(gym.Env[np.ndarray, np.integer]):
         self._u = np.zeros(len(plant.input_names), dtype=np.float64)
         self._obs = np.zeros(task.n_obs, dtype=np.float64)
         self._work = work_array(n_states)
-        self._configure(task)
+        self._configure(self.task)
 
     def _configure(self, task: Task) -> None:
         self.task = task

@@ -22,7 +22,9 @@ from sdql.systems import (
     SpeedHeadingRobotParams,
 )
 from sdql.systems.linear import LinearPlant
+from sdql.systems.quadrotor import QuadrotorParams
 from sdql.tasks.balance import BalanceTask
+from sdql.tasks.hover import HOVER_DERIVED, HoverTask, hover_task_for
 from sdql.tasks.navigation import HeadingGoalTask, PlanarGoalTask, heading_task_for
 from sdql.tasks.setpoint import SETPOINT_DERIVED, SetpointTask, setpoint_task_for
 
@@ -93,6 +95,15 @@ KINDS: dict[str, Kind] = {
             heading_task_for,
             "sdql/SpeedHeadingRobot-v0",
             "sdql.envs.speed_heading_robot:SpeedHeadingRobotEnv",
+        ),
+        Kind(
+            "quadrotor",
+            QuadrotorParams,
+            HoverTask,
+            HOVER_DERIVED,
+            hover_task_for,
+            "sdql/Quadrotor-v0",
+            "sdql.envs.quadrotor:QuadrotorEnv",
         ),
         # Any ẋ = A x + B u from a config (system.A, system.B, ...), with a setpoint task.
         Kind("linear", LinearPlant, SetpointTask, SETPOINT_DERIVED, setpoint_task_for),
