@@ -71,7 +71,7 @@ MAX_SAMPLE_TIMES = 100_000
 _MIB = 1024**2
 
 #: Learner groups: which learners take a setting as an argument.
-COMMON, COMPILED, GYM = "common", "compiled", "gym"
+COMMON, COMPILED, GYM, NETWORK = "common", "compiled", "gym", "network"
 
 
 # ----------------------------------------------------------------------- checks
@@ -586,6 +586,62 @@ class DynamicsSection:
 
 
 @dataclass(frozen=True)
+class NetworkSection:
+    """``[network]``: a neural Q-function in place of the table (``sdql[network]``, see
+    :mod:`sdql.learn.network`); its defaults are the RL Zoo's DQN on LunarLander."""
+
+    hidden: Any = setting(
+        [256, 256],
+        Values(Integer(1), "layer widths"),
+        "widths of the hidden layers (ReLU), at least one",
+        argument="hidden",
+        learners=NETWORK,
+        annotation="Sequence[int]",
+    )
+    learning_rate: float = setting(
+        6.3e-4,
+        Real(0.0, low_open=True),
+        "Adam's step size",
+        argument="learning_rate",
+        learners=NETWORK,
+        annotation="float",
+    )
+    batch_size: int = setting(
+        128, Integer(), "transitions per gradient step", argument="batch_size",
+        learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    buffer_size: int = setting(
+        50_000, Integer(), "transitions the replay buffer holds", argument="buffer_size",
+        learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    learning_starts: int = setting(
+        0, Integer(0), "transitions collected before the first gradient step",
+        unit="transitions", argument="learning_starts", learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    train_every: int = setting(
+        4, Integer(), "transitions between gradient updates", unit="transitions",
+        argument="train_every", learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    gradient_steps: int = setting(
+        -1, Anything("an integer >= 1, or -1 for one per transition collected"),
+        "gradient steps per update", argument="gradient_steps", learners=NETWORK,
+        annotation="int",
+    )  # fmt: skip
+    target_update: int = setting(
+        250, Integer(), "transitions between copies of the network into its target",
+        unit="transitions", argument="target_update", learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    max_grad_norm: float = setting(
+        10.0, Real(0.0, low_open=True), "largest gradient norm (clipped beyond)",
+        argument="max_grad_norm", learners=NETWORK, annotation="float",
+    )  # fmt: skip
+    copies: int = setting(
+        8, Integer(), "copies of the environment stepped together (a vector env)",
+        argument="copies", learners=NETWORK, annotation="int",
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
 class Run:
     """``[run]``: the seed and the checkpoints."""
 
@@ -668,6 +724,7 @@ SECTIONS: dict[str, type] = {
     "run": Run,
     "evaluation": EvaluationSection,
     "dynamics": DynamicsSection,
+    "network": NetworkSection,
 }
 GYMNASIUM_SECTIONS: dict[str, type] = {"system": GymnasiumSystem, "task": GymnasiumTask}
 

@@ -61,6 +61,9 @@ NAMES = [
     "aircraft-pitch",
     # A first run that shows the tool (the README's first training command)
     "pendulum-workable",
+    # Beyond the table: six continuous observations, and a neural Q-function
+    "quadrotor-hover",
+    "cartpole-v1-network",
 ]
 COARSE = "planar-robot-coarse"
 RUN_FILES = {"config.toml", "checkpoint.npz", "curves.csv", "summary.json"}

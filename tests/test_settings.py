@@ -45,7 +45,7 @@ def test_every_setting_has_a_default_a_check_and_help():
     for section, key, spec in every_setting():
         assert spec.help, f"{section}.{key} has no help"
         assert callable(spec.check) and spec.check.describe(), f"{section}.{key}"
-        assert spec.learners in (settings.COMMON, settings.COMPILED, settings.GYM)
+        assert spec.learners in (settings.COMMON, settings.COMPILED, settings.GYM, settings.NETWORK)
         if spec.default is not None:  # None means "left out" (or required)
             spec.check(f"{section}.{key}", spec.default)
 

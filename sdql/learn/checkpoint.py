@@ -137,7 +137,8 @@ def read(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
             "sdql that wrote it"
         )
     learner = import_class(meta.get("learner", "SDQL"), f"checkpoint {path}: learner class")
-    required = (*LAYOUT, *getattr(learner, "_extra_state", ()))
+    layout = getattr(learner, "_layout", LAYOUT)  # a learner without a table has its own
+    required = (*layout, *getattr(learner, "_extra_state", ()))
     missing = [name for name in required if name not in arrays]
     if missing:
         raise ValueError(

@@ -223,6 +223,8 @@ def build_learner(config: dict[str, Any]) -> Any:
     The config is already checked (:func:`~.validation.resolve`); what needs the
     environment is checked here, naming config keys, before the learner is built once.
     """
+    if "network" in config:
+        return network_learner(config)
     if is_gymnasium(config) and config["system"]["compiled"]:
         return _twin_learner(config)
     if is_gymnasium(config):
@@ -312,6 +314,54 @@ def _twin_learner(config: dict[str, Any]) -> SDQL:
         raise ConfigError(str(error)) from None
     grid = arguments.pop("grid")
     return SDQL(plant, task, grid, **arguments)
+
+
+def network_parts(config: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
+    """The plant, task and learner arguments of a ``[network]`` config, checked, naming
+    config keys: a built-in plant or a compiled twin (``system.compiled = true``)."""
+    from sdql.learn.network.learner import NetworkSDQL
+
+    if "dynamics" in config:
+        raise ConfigError("[dynamics] does not run on [network] yet; leave one of them out")
+    arguments = learner_arguments(config, NetworkSDQL.settings_groups)
+    if is_gymnasium(config):
+        if not config["system"]["compiled"]:
+            raise ConfigError(
+                "[network] runs on a compiled plant or twin: a Python Gymnasium environment "
+                "does not run on it yet; set system.compiled = true (CartPole-v1, "
+                "MountainCar-v0, Acrobot-v1) or leave [network] out"
+            )
+        from sdql.envs import twins
+
+        try:
+            twins.check_version()
+            plant, task, step = twins.twin(
+                config["system"]["id"], config["system"]["kwargs"], config["system"]["inner_dt"]
+            )
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
+        arguments["h"] = step
+        if config["sdql"]["sample_times"] == settings.AUTO:
+            arguments["sample_times"] = auto_candidates(
+                config, step, float(task.max_time), "max_episode_steps × inner_dt", step
+            )
+    else:
+        plant, task = build_plant_task(config)
+        arguments["sample_times"] = plant_candidates(config, plant, task)
+    try:
+        NetworkSDQL.check_settings(plant, task, arguments, settings.config_key)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    return plant, task, arguments
+
+
+def network_learner(config: dict[str, Any]) -> Any:
+    """The :class:`~sdql.learn.network.learner.NetworkSDQL` of a ``[network]`` config."""
+    from sdql.learn.network.learner import NetworkSDQL
+
+    plant, task, arguments = network_parts(config)
+    grid = arguments.pop("grid")
+    return NetworkSDQL(plant, task, grid, **arguments)
 
 
 def with_frozen_policy(config: dict[str, Any], trained: SDQL) -> dict[str, Any]:

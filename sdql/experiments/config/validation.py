@@ -22,6 +22,7 @@ from sdql.experiments.config.building import (
     check_policy_fits,
     is_gymnasium,
     learner_arguments,
+    network_parts,
     plant_candidates,
 )
 from sdql.learn import checkpoint
@@ -169,6 +170,12 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     sections = [s for s in settings.SECTIONS if s in _ALWAYS or s in raw]
     for section in sections:
         resolved[section] = _section(section, settings.SECTIONS[section], raw.get(section, {}))
+    if "network" in resolved:
+        # A neural Q-function (sdql[network]): its plant or twin, and its own checks.
+        _check_grid_table(resolved["learning"]["grid"])
+        _check_learner(resolved, None, None, sample_times_only=True)
+        network_parts(resolved)
+        return resolved
     if is_gymnasium(resolved):
         # A purely discrete observation's exact grid is stated when the env is made.
         if resolved["learning"]["grid"] is not None:
@@ -249,8 +256,11 @@ def _check_dynamics(config: dict[str, Any], plant: Any, task: Any) -> None:
     check_policy_fits(run_dir, trained_grid, trained_actions, grid, task)
 
 
-def _check_learner(config: dict[str, Any], plant: Any, task: Any) -> None:
-    """The learners' own checks across settings, naming config keys."""
+def _check_learner(
+    config: dict[str, Any], plant: Any, task: Any, sample_times_only: bool = False
+) -> None:
+    """The learners' own checks across settings, naming config keys (with
+    ``sample_times_only``, those of the search's sample times alone)."""
     sdql = config["sdql"]
     auto = sdql["sample_times"] == settings.AUTO
     if auto and sdql["selection"] != "workable":
@@ -263,6 +273,8 @@ def _check_learner(config: dict[str, Any], plant: Any, task: Any) -> None:
         raise ConfigError(
             f"sdql.sample_time_low = {low:g} s must be <= sdql.sample_time_high = {high:g} s"
         )
+    if sample_times_only:
+        return
     if plant is None:  # Gymnasium: the rest needs the environment (see build_learner)
         if config["learning"]["grid"] is not None:
             learner_arguments(config, (settings.COMMON,))  # the grid's own checks

@@ -1,0 +1,523 @@
+"""SDQL with DQN in place of the table, on N copies of a compiled plant at once.
+
+The learner is :class:`~sdql.learn.base.SampledDataLearner` (V_T, the choice of T, the
+workable search, ``learn``, evaluation, persistence) with the table replaced:
+
+* **The Q-function** is a network with one head of action values per candidate T
+  (:func:`~sdql.learn.network.model.q_network`), read on the observation scaled to
+  [−1, 1] by the grid's ``low`` and ``high`` (its ``bins`` and ``k`` are unused). Its
+  targets are r + γ max_a' Q_target(s', T, a') from a target network copied every
+  ``target_update`` transitions, with no bootstrap at a goal or a boundary (a timeout
+  bootstraps, as in the table's loop); the loss is the Huber loss, the optimiser Adam,
+  the gradient clipped to ``max_grad_norm``: DQN as Stable-Baselines3 trains it.
+* **The episodes** run on ``copies`` copies of the plant in one
+  :class:`~sdql.envs.vector.SampledDataVectorEnv`, each copy its own episode at its own
+  T (chosen at its start by ε_T-greedy on V_T, Alg. 3.1, or given by the workable
+  search). Episodes are counted as they end; one that ends beyond the range asked for
+  is counted at the start of the next, and the copies' episodes in flight carry over,
+  so learning a run in chunks gives the same result as in one call, and a checkpoint
+  (which holds every copy's state, the buffer, both networks, Adam's moments and every
+  generator) resumes bit for bit.
+* **Exploration** is ε-greedy with ε of the episode's number (``learning.epsilon``, its
+  schedule counted in episodes as for the table).
+
+What the table does that this does not do yet: ``sdql.selection = "adaptive"`` and
+``"temporl"``, ``sdql.share = "knn"``, FODL/SODL, and Python Gymnasium environments
+(a compiled twin runs); each is refused in one line.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from sdql import settings
+from sdql.envs.vector import SampledDataVectorEnv, _vector_kernel
+from sdql.learn import checkpoint, streams
+from sdql.learn.base import SampledDataLearner
+from sdql.learn.evaluation import Evaluation
+from sdql.learn.network import model
+from sdql.learn.network.replay import FIELDS, ReplayBuffer
+from sdql.learn.network.torch_setup import torch
+from sdql.learn.records import DECISIONS, PLANT_STEPS, Curves
+from sdql.learn.selection import parse as parse_selection
+from sdql.settings import VALUE_RETURNS, Namer, argument_name
+from sdql.tasks import is_success
+from sdql.tasks.base import check_problem
+from sdql.tasks.kinds import adapted
+from sdql.tasks.pair import pair_for
+from sdql.tasks.probe import probe
+from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
+
+#: The network learner's own stream of ``SeedSequence(seed)`` (see :mod:`sdql.learn.streams`).
+NETWORK = streams.Stream(
+    4, "the network's weights, exploration, T choices, replay draws and starts"
+)
+#: Copies of the plant a greedy evaluation steps together, at most.
+EVALUATION_COPIES = 64
+
+
+def _generator(sequence: np.random.SeedSequence) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(sequence))
+
+
+def generator_words(generator: np.random.Generator) -> np.ndarray:
+    """A PCG64 generator's whole state as 6 uint64 words (state, increment, buffer)."""
+    state = generator.bit_generator.state
+    words = []
+    for big in (state["state"]["state"], state["state"]["inc"]):
+        words += [big >> 64, big & (2**64 - 1)]
+    words += [state["has_uint32"], state["uinteger"]]
+    return np.array(words, dtype=np.uint64)
+
+
+def set_generator_words(generator: np.random.Generator, words: np.ndarray) -> None:
+    w = [int(x) for x in words]
+    generator.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": (w[0] << 64) | w[1], "inc": (w[2] << 64) | w[3]},
+        "has_uint32": w[4],
+        "uinteger": w[5],
+    }
+
+
+@settings.learner_signature(settings.COMMON, settings.COMPILED, settings.NETWORK)
+class NetworkSDQL(SampledDataLearner):
+    """SDQL on a neural Q-function (see the module docstring).
+
+    Parameters
+    ----------
+    plant, task : dataclasses
+        A compiled plant and its task (a compiled twin included).
+    grid : QGrid
+        Each observation's scale: its ``low`` and ``high`` map to −1 and 1 at the
+        network's input.
+
+    The other keyword arguments are the settings of :mod:`sdql.settings` (groups
+    ``common``, ``compiled`` and ``network``; ``inspect.signature(NetworkSDQL)`` lists
+    them): those of the table's learner, and ``hidden``, ``learning_rate``,
+    ``batch_size``, ``buffer_size``, ``learning_starts``, ``train_every``,
+    ``gradient_steps``, ``target_update``, ``max_grad_norm`` and ``copies``.
+    """
+
+    h: float
+    hold: str
+    hidden: tuple[int, ...]
+    learning_rate: float
+    batch_size: int
+    buffer_size: int
+    learning_starts: int
+    train_every: int
+    gradient_steps: int
+    target_update: int
+    max_grad_norm: float
+    copies: int
+
+    _fixed_shapes: ClassVar[tuple[str, ...]] = ()
+    #: The checkpoint's arrays beyond the table-free layout (see ``checkpoint.read``).
+    _layout: ClassVar[tuple[str, ...]] = tuple(
+        name for name in checkpoint.LAYOUT if name != "q_table"
+    )
+    _extra_state: ClassVar[tuple[str, ...]] = (
+        "generator_words",
+        "learning_counters",
+        *(f"replay_{name}" for name in (*FIELDS, "cursor")),
+    )
+
+    def __init__(self, plant: Any, task: Any, grid: Any, **values: Any):
+        torch()  # the extra, or one line naming it
+        super().__init__(grid, **values)
+        self.hidden = tuple(int(w) for w in self.hidden)
+        self.plant = plant
+        self.task = adapted(task, plant)
+        self.check_settings(self.plant, self.task, self.settings_values())
+        self._workable = parse_selection(self.selection)
+        low, high = np.asarray(grid.low, dtype=np.float64), np.asarray(grid.high, dtype=np.float64)
+        self._center, self._half = (high + low) / 2.0, (high - low) / 2.0
+        self.reset_learning()
+
+    # ------------------------------------------------------------------ setup
+    @property
+    def n_actions(self) -> int:
+        return int(self.task.n_actions)
+
+    @property
+    def obs_names(self) -> tuple[str, ...]:
+        return tuple(self.task.obs_names)
+
+    @classmethod
+    def check_settings(
+        cls, plant: Any, task: Any, values: dict[str, Any], name: Namer = argument_name
+    ) -> None:
+        """Every check of a network learner's settings, without building one."""
+        from sdql.integrate import check_step
+
+        check_problem(plant, task)
+        cls.check_common(
+            values, cls.settings_groups, int(task.n_actions), tuple(task.obs_names), name
+        )
+        check_step(plant, values["sample_times"], values["h"], values["hold"], name("h"))
+        cls.check_time_limit(values["sample_times"], float(task.max_time), "task.max_time", name)
+        probe(plant, task, float(min(values["sample_times"])))
+        if not values["hidden"]:
+            raise ValueError(f"{name('hidden')} must list at least one layer width, got []")
+        steps = values["gradient_steps"]
+        if isinstance(steps, bool) or not isinstance(steps, int) or (steps < 1 and steps != -1):
+            raise ValueError(
+                f"{name('gradient_steps')} must be an integer >= 1, or -1, got {steps!r}"
+            )
+        if values["batch_size"] > values["buffer_size"]:
+            raise ValueError(
+                f"{name('batch_size')} = {values['batch_size']} must be <= "
+                f"{name('buffer_size')} = {values['buffer_size']}: a batch is drawn from the buffer"
+            )
+        refused = {
+            "share": ("knn", "a network shares what it learns across T through its weights"),
+            "hold": ("rounded", "the network's plant is held exactly"),
+        }
+        for key, (value, why) in refused.items():
+            if values[key] == value:
+                raise ValueError(f"{name(key)} = {value!r} is not for [network]: {why}")
+        if values["selection"] in ("adaptive", "temporl"):
+            raise ValueError(
+                f"{name('selection')} = {values['selection']!r} does not run on [network] yet; "
+                "use 'value' or 'workable', or the table (no [network] section)"
+            )
+
+    def reset_learning(self) -> None:
+        """Forget everything: fresh networks, optimiser, buffer, copies and generators."""
+        n_t = len(self.sample_times)
+        self.v_sample_time_ = np.zeros(n_t)
+        self.sample_time_visits_ = np.zeros(n_t, dtype=np.int64)
+        self.counters_ = np.zeros(2, dtype=np.int64)
+        self.curves_ = {
+            "sample_time_index": np.zeros(0, dtype=np.int64),
+            "average_reward": np.zeros(0),
+            "steps": np.zeros(0, dtype=np.int64),
+            "outcome": np.zeros(0, dtype=np.int64),
+        }
+        self.wall_time_s_ = 0.0
+        self.compile_time_s_ = 0.0
+        self._episodes_done = 0
+        from sdql.learn.selection import Search
+
+        self.search_ = None if self._workable is None else Search(self._workable, self.sample_times)
+        root = streams.child(self.seed, NETWORK)
+        weights, draws, starts = root.spawn(3)
+        self.rng_state_ = np.zeros(4, dtype=np.uint64)  # the table's generator: unused here
+        self._generator = _generator(draws)
+        n_heads = len(self.sample_times)
+        seed = int(weights.generate_state(1, np.uint32)[0])
+        self._online = model.q_network(
+            len(self.obs_names), self.hidden, n_heads, self.n_actions, seed
+        )
+        self._target = model.q_network(
+            len(self.obs_names), self.hidden, n_heads, self.n_actions, seed
+        )
+        self._target.load_state_dict(self._online.state_dict())
+        self._optimizer = torch().optim.Adam(
+            self._online.parameters(), lr=self.learning_rate, foreach=True
+        )
+        self._replay = ReplayBuffer(self.buffer_size, len(self.obs_names))
+        # [transitions, since the last update, at the last target copy, episodes started]
+        self.learning_counters_ = np.zeros(4, dtype=np.int64)
+        self._env = SampledDataVectorEnv(
+            self.plant, self.task, self.sample_times[0], self.copies, self.h
+        )
+        self._env.reset(
+            seed=[int(s.generate_state(1, np.uint32)[0]) for s in starts.spawn(self.copies)]
+        )
+        self._env._resetting[:] = True  # every copy starts its first episode at the first step
+        n = self.copies
+        self.copy_sample_time_ = np.zeros(n, dtype=np.int64)
+        self.copy_total_ = np.zeros(n)
+        self.copy_steps_ = np.zeros(n, dtype=np.int64)
+        self.copy_episode_ = np.zeros(n, dtype=np.int64)
+        # Episodes that ended beyond the range asked for: (i_T, total, steps, outcome).
+        self.pending_ = np.zeros((0, 4))
+
+    # ---------------------------------------------------------------- the network
+    def _values(self, obs: np.ndarray) -> np.ndarray:
+        """Q of every head for a batch of observations: (batch, n_T, actions)."""
+        x = torch().from_numpy(((obs - self._center) / self._half).astype(np.float32))
+        with torch().no_grad():
+            out = self._online(x).numpy()
+        return out.reshape(obs.shape[0], len(self.sample_times), self.n_actions)
+
+    def _gradient_steps(self, count: int) -> None:
+        th = torch()
+        scale = (self._center.astype(np.float32), self._half.astype(np.float32))
+        for _ in range(count):
+            obs, actions, rewards, next_obs, terminal, heads = self._replay.sample(
+                self._generator, self.batch_size
+            )
+            rows = th.arange(self.batch_size)
+            heads_t, actions_t = th.from_numpy(heads), th.from_numpy(actions)
+            x = th.from_numpy((obs - scale[0]) / scale[1])
+            x_next = th.from_numpy((next_obs - scale[0]) / scale[1])
+            shape = (self.batch_size, len(self.sample_times), self.n_actions)
+            with th.no_grad():
+                following = self._target(x_next).reshape(shape)[rows, heads_t].max(dim=1).values
+                goes_on = th.from_numpy((~terminal).astype(np.float32))
+                target = th.from_numpy(rewards) + float(self.gamma) * goes_on * following
+            q = self._online(x).reshape(shape)[rows, heads_t, actions_t]
+            loss = th.nn.functional.smooth_l1_loss(q, target)
+            self._optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self._online.parameters(), self.max_grad_norm, foreach=True)
+            self._optimizer.step()
+
+    def copy_policy(self, source: int, target: int) -> None:
+        """Start candidate ``target`` from ``source``'s head (a warm start), in both networks."""
+        a = self.n_actions
+        for net in (self._online, self._target):
+            last = net[-1]
+            with torch().no_grad():
+                last.weight[target * a : (target + 1) * a] = last.weight[
+                    source * a : (source + 1) * a
+                ]
+                last.bias[target * a : (target + 1) * a] = last.bias[source * a : (source + 1) * a]
+
+    def predict(self, observation: Any, sample_time: float | None = None) -> int:
+        """Greedy action (lowest among ties) for one observation, under the head of
+        ``sample_time`` (the best T by default)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.shape != (len(self.obs_names),):
+            raise ValueError(
+                f"observation must be {len(self.obs_names)} numbers "
+                f"({', '.join(self.obs_names)}), got an array of shape {obs.shape}"
+            )
+        head = self.sample_time_index(sample_time)
+        return int(np.argmax(self._values(obs[None, :])[0, head]))
+
+    # --------------------------------------------------------------- learning
+    def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
+        done = self._count_ended(start, stop, curves)
+        while done < stop:
+            self._step(candidate)
+            done = self._count_ended(done, stop, curves)
+
+    def _count_ended(self, done: int, stop: int, curves: Curves) -> int:
+        """Count ended episodes, oldest first, until ``stop``: their curves, V_T and visits."""
+        counted = 0
+        alpha_t = float(self.alpha if self.alpha_sample_time is None else self.alpha_sample_time)
+        kind = VALUE_RETURNS.index(self.value_return)
+        while done < stop and counted < self.pending_.shape[0]:
+            i_t, total, steps, outcome = self.pending_[counted]
+            i_t, steps = int(i_t), int(steps)
+            t = self.sample_times[i_t]
+            value = total / steps if kind == 0 else total if kind == 1 else total / (steps * t)
+            self.v_sample_time_[i_t] += alpha_t * (value - self.v_sample_time_[i_t])
+            self.sample_time_visits_[i_t] += 1
+            row = done % curves.steps.shape[0]
+            curves.sample_time_index[row] = i_t
+            curves.average_reward[row] = total / steps
+            curves.steps[row] = steps
+            curves.outcome[row] = int(outcome)
+            counted += 1
+            done += 1
+        self.pending_ = self.pending_[counted:]
+        return done
+
+    def _choose_sample_times(self, starting: np.ndarray, candidate: int) -> None:
+        n_t = len(self.sample_times)
+        for i in starting:
+            if candidate >= 0:
+                i_t = candidate
+            elif n_t > 1 and self._generator.random() < self.epsilon_sample_time(
+                int(self.learning_counters_[3])
+            ):
+                i_t = int(self._generator.integers(0, n_t))
+            else:
+                best = np.flatnonzero(self.v_sample_time_ == self.v_sample_time_.max())
+                i_t = int(best[0] if best.size == 1 else self._generator.choice(best))
+            self.copy_sample_time_[i] = i_t
+            self.copy_episode_[i] = self.learning_counters_[3]
+            self.learning_counters_[3] += 1
+        self._env.sample_times[starting] = np.asarray(self.sample_times)[
+            self.copy_sample_time_[starting]
+        ]
+
+    def _step(self, candidate: int) -> None:
+        """One step of every copy: act, store the transitions, learn when due."""
+        env = self._env
+        starting = np.flatnonzero(env._resetting)
+        self._choose_sample_times(starting, candidate)
+        acting = ~env._resetting
+        obs = env._obs.copy()
+        heads = self.copy_sample_time_
+        actions = np.zeros(self.copies, dtype=np.int64)
+        if acting.any():
+            greedy = self._values(obs)[np.arange(self.copies), heads].argmax(axis=1)
+            eps = np.array([self.epsilon(int(e)) for e in self.copy_episode_])
+            explore = self._generator.random(self.copies) < eps
+            random_actions = self._generator.integers(0, self.n_actions, self.copies)
+            actions = np.where(explore, random_actions, greedy)
+        next_obs, rewards, terminated, truncated, info = env.step(actions)
+        if not acting.any():
+            return
+        times = np.asarray(self.sample_times)[heads]
+        factors = np.array([shaping_factor(shaping_code(self.shaping), t) for t in times])
+        shaped = rewards * factors if form_code(self.shaping_form) == 0 else rewards + factors
+        self._replay.add(
+            obs[acting], actions[acting], shaped[acting], next_obs[acting],
+            terminated[acting], heads[acting],
+        )  # fmt: skip
+        self.copy_total_[acting] += shaped[acting]
+        self.copy_steps_[acting] += 1
+        ended = np.flatnonzero(terminated | truncated)
+        if ended.size:
+            rows = np.column_stack(
+                [
+                    heads[ended],
+                    self.copy_total_[ended],
+                    self.copy_steps_[ended],
+                    info["outcome"][ended],
+                ]
+            )
+            self.pending_ = np.vstack([self.pending_, rows])
+            self.copy_total_[ended] = 0.0
+            self.copy_steps_[ended] = 0
+        collected = int(acting.sum())
+        self.counters_[DECISIONS] += collected
+        self.counters_[PLANT_STEPS] += int(info["rk4_steps"][acting].sum())
+        counters = self.learning_counters_
+        counters[0] += collected
+        counters[1] += collected
+        if (
+            counters[0] >= max(self.learning_starts, self.batch_size)
+            and counters[1] >= self.train_every
+        ):
+            self._gradient_steps(
+                int(counters[1]) if self.gradient_steps == -1 else self.gradient_steps
+            )
+            counters[1] = 0
+        if counters[0] - counters[2] >= self.target_update:
+            self._target.load_state_dict(self._online.state_dict())
+            counters[2] = counters[0]
+
+    def compiled_functions(self) -> list[Any]:
+        return [_vector_kernel(), *pair_for(self.plant, self.task, "exact").values()]
+
+    # ------------------------------------------------------------- evaluating
+    def _rollouts(
+        self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int, backend: Any
+    ) -> Evaluation:
+        """Greedy rollouts of head ``i_t`` with the plant sampled at ``run_t``, on up to
+        :data:`EVALUATION_COPIES` copies; the first ``episodes`` to end, in the order
+        they ended. ``backend`` is not used: the copies step together here."""
+        n = min(episodes, EVALUATION_COPIES)
+        env = SampledDataVectorEnv(self.plant, self.task, run_t, n, self.h)
+        seeds = [int(s.generate_state(1, np.uint32)[0]) for s in stream.spawn(n)]
+        obs, _ = env.reset(seed=seeds)
+        factor = shaping_factor(shaping_code(self.shaping), run_t)
+        multiplicative = form_code(self.shaping_form) == 0
+        total, steps = np.zeros(n), np.zeros(n, dtype=np.int64)
+        started = np.arange(n)  # the number of each copy's episode, in start order
+        next_start = n
+        tracks: dict[int, tuple[list[np.ndarray], list[int]]] = {
+            int(i): ([env.states[i].copy()], []) for i in range(min(keep, n))
+        }
+        results: list[tuple[int, int, float, int]] = []  # (outcome, steps, return, episode)
+        kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        restarting = np.zeros(n, dtype=bool)
+        while len(results) < episodes:
+            actions = self._values(obs)[:, i_t].argmax(axis=1)
+            obs, rewards, terminated, truncated, info = env.step(actions)
+            live = ~restarting
+            total[live] += rewards[live] * factor if multiplicative else rewards[live] + factor
+            steps[live] += 1
+            for i in np.flatnonzero(restarting):
+                started[i] = next_start
+                if next_start < keep:
+                    tracks[int(next_start)] = ([env.states[i].copy()], [])
+                next_start += 1
+            for i in np.flatnonzero(live):
+                track = tracks.get(int(started[i]))
+                if track is not None:
+                    track[0].append(env.states[i].copy())
+                    track[1].append(int(actions[i]))
+            restarting = terminated | truncated
+            for i in np.flatnonzero(restarting):
+                episode = int(started[i])
+                results.append((int(info["outcome"][i]), int(steps[i]), float(total[i]), episode))
+                if episode in tracks:
+                    states, acts = tracks.pop(episode)
+                    kept[episode] = (np.array(states), np.array(acts, dtype=np.int64))
+                total[i], steps[i] = 0.0, 0
+        results = results[:episodes]
+        outcomes = np.array([r[0] for r in results], dtype=np.int64)
+        return Evaluation(
+            run_t,
+            outcomes,
+            np.array([is_success(self.task, int(o)) for o in outcomes], dtype=bool),
+            np.array([r[1] for r in results], dtype=np.int64),
+            np.array([r[2] for r in results]),
+            [kept[e] for e in sorted(kept) if e < keep and e in {r[3] for r in results}],
+            tuple(self.plant.state_names),
+        )
+
+    # ---------------------------------------------------------- persistence
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        arrays = super().state_arrays()
+        arrays.update(model.parameters_as_arrays(self._online, "net_"))
+        arrays.update(model.parameters_as_arrays(self._target, "target_"))
+        arrays.update(model.optimizer_as_arrays(self._optimizer, "adam_"))
+        arrays.update({f"replay_{k}": v for k, v in self._replay.arrays().items()})
+        env = self._env
+        arrays.update(
+            {
+                "env_states": env.states,
+                "env_prev": env._prev,
+                "env_ctrls": env._ctrls,
+                "env_us": env._us,
+                "env_obs": env._obs,
+                "env_times": env.times,
+                "env_sample_times": env.sample_times,
+                "env_resetting": env._resetting,
+                "env_generators": np.stack([generator_words(g) for g in env._generators]),
+            }
+        )
+        arrays["generator_words"] = generator_words(self._generator)
+        return arrays
+
+    def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        super().set_state_arrays(arrays)
+        model.load_arrays(self._online, arrays, "net_")
+        model.load_arrays(self._target, arrays, "target_")
+        model.load_optimizer(self._optimizer, arrays, "adam_")
+        self._replay.restore(
+            {k[len("replay_") :]: v for k, v in arrays.items() if k.startswith("replay_")}
+        )
+        env = self._env
+        for key, target in (
+            ("env_states", env.states),
+            ("env_prev", env._prev),
+            ("env_ctrls", env._ctrls),
+            ("env_us", env._us),
+            ("env_obs", env._obs),
+            ("env_times", env.times),
+            ("env_sample_times", env.sample_times),
+            ("env_resetting", env._resetting),
+        ):
+            if arrays[key].shape != target.shape:
+                raise ValueError(
+                    f"checkpoint {key} has shape {arrays[key].shape}, the config gives "
+                    f"{target.shape} (network.copies)"
+                )
+            target[...] = arrays[key]
+        for g, words in zip(env._generators, arrays["env_generators"], strict=True):
+            set_generator_words(g, words)
+        set_generator_words(self._generator, arrays["generator_words"])
+        self.pending_ = np.array(arrays["pending"]).reshape(-1, 4)
+
+    @classmethod
+    def from_params(cls, params: dict[str, Any]) -> NetworkSDQL:
+        p = dict(params)
+        return cls(
+            plant=checkpoint.dataclass_from_dict(p.pop("plant")),
+            task=checkpoint.dataclass_from_dict(p.pop("task")),
+            grid=cls._grid_from_params(p.pop("grid")),
+            **p,
+        )

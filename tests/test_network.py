@@ -1,0 +1,164 @@
+"""SDQL on a neural Q-function (``sdql.learn.network``, the ``sdql[network]`` extra).
+
+Covers: the shipped CartPole-v1 twin config reaches 95% greedy success (deterministic
+for its seed); a run is the same for the same seed, in one call or in chunks, and
+resumed from a checkpoint bit for bit (from Python and from the command line); the
+workable search's warm start copies a head; ``predict`` and ``evaluate`` of a loaded
+run; bad ``[network]`` values, and the extra missing, refused in one line with exit
+status 2 and nothing written.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from sdql.cli import main  # noqa: E402
+from sdql.experiments import config as cfg  # noqa: E402
+from sdql.experiments import runner  # noqa: E402
+
+CONFIG = "cartpole-v1-network"
+# Small runs: what is under test is the machinery, not the learning.
+SMALL = [
+    "sdql.selection=value",
+    "network.hidden=[16]",
+    "network.learning_starts=64",
+    "network.batch_size=32",
+    "network.train_every=16",
+    "network.gradient_steps=4",
+    "network.buffer_size=2000",
+]
+
+
+def small_learner(seed: int = 0, *extra: str):
+    return cfg.build_learner(cfg.load(CONFIG, [*SMALL, f"run.seed={seed}", *extra]))
+
+
+def assert_same_state(a, b) -> None:
+    left, right = a.state_arrays(), b.state_arrays()
+    assert set(left) == set(right)
+    for key in left:
+        if key != "wall_time_s":
+            assert np.array_equal(left[key], right[key]), key
+
+
+def test_the_cartpole_twin_reaches_95_percent_success(tmp_path):
+    # Seeds 0, 1 and 2 all confirm and reach 100% of 200 final rollouts (see the
+    # config); seed 1 is the quickest of them (about 11 s here).
+    out = tmp_path / "run"
+    assert main(["train", CONFIG, "--seed", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["selection"]["largest_workable"] == 0.02
+    assert summary["evaluation"]["best"]["success_rate"] >= 0.95
+    assert summary["evaluation"]["best"]["episodes"] == 200
+
+
+def test_the_same_seed_learns_the_same_and_another_seed_does_not():
+    first, second, other = small_learner(3), small_learner(3), small_learner(4)
+    for learner in (first, second, other):
+        learner.learn(30)
+    assert_same_state(first, second)
+    assert not np.array_equal(first.state_arrays()["net_0_weight"], other.state_arrays()["net_0_weight"])
+
+
+def test_chunks_learn_what_one_call_learns():
+    whole, chunked = small_learner(5), small_learner(5)
+    whole.learn(40)
+    for _ in range(4):
+        chunked.learn(10, chunk=3)
+    assert_same_state(whole, chunked)
+
+
+def test_a_checkpoint_resumes_bit_for_bit(tmp_path):
+    whole = small_learner(6).learn(40)
+    half = small_learner(6).learn(17)
+    half.save(tmp_path / "half.npz")
+    from sdql.learn.network import NetworkSDQL
+
+    resumed = NetworkSDQL.load(tmp_path / "half.npz")
+    resumed.learn(23)
+    assert_same_state(whole, resumed)
+
+
+def test_the_command_line_resumes_bit_for_bit(tmp_path):
+    argv = ["train", CONFIG, *[f"--set={s}" for s in SMALL], "--no-eval"]
+    first = tmp_path / "resumed"
+    assert main([*argv, "--episodes", "20", "--out", str(first)]) == 0
+    assert main([*argv, "--episodes", "45", "--out", str(first), "--resume"]) == 0
+    whole = tmp_path / "whole"
+    assert main([*argv, "--episodes", "45", "--out", str(whole)]) == 0
+    a, b = np.load(first / "checkpoint.npz"), np.load(whole / "checkpoint.npz")
+    for key in a.files:
+        if key not in ("meta", "wall_time_s"):
+            assert np.array_equal(a[key], b[key]), key
+
+
+def test_a_warm_start_copies_the_head_of_the_source():
+    learner = small_learner(0, "sdql.sample_times=[0.02, 0.04]")
+    before = learner.state_arrays()
+    learner.copy_policy(0, 1)
+    after = learner.state_arrays()
+    weight, bias = after["net_2_weight"], after["net_2_bias"]
+    n = learner.n_actions
+    assert np.array_equal(weight[n : 2 * n], before["net_2_weight"][:n])
+    assert np.array_equal(bias[n : 2 * n], before["net_2_bias"][:n])
+    assert np.array_equal(after["target_2_weight"][n : 2 * n], before["target_2_weight"][:n])
+
+
+def test_a_loaded_run_predicts_and_evaluates_as_it_did(tmp_path):
+    out = tmp_path / "run"
+    argv = ["train", CONFIG, *[f"--set={s}" for s in SMALL], "--episodes", "30", "--out", str(out)]
+    assert main(argv) == 0
+    learner, _ = runner.load_run(out)
+    again, _ = runner.load_run(out)
+    obs = np.array([0.01, -0.02, 0.03, 0.0])
+    assert learner.predict(obs) in (0, 1) and learner.predict(obs) == again.predict(obs)
+    one, two = learner.evaluate(30), again.evaluate(30)
+    assert np.array_equal(one.outcomes, two.outcomes) and np.array_equal(one.returns, two.returns)
+    with pytest.raises(ValueError, match="observation must be 4 numbers"):
+        learner.predict([0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("network.hidden=[]", "network.hidden must list at least one layer width"),
+        ("network.hidden=[64, -1]", "network.hidden[1]"),
+        ("network.batch_size=512", "network.batch_size = 512 must be <= network.buffer_size"),
+        ("network.learning_rate=0.0", "network.learning_rate"),
+        ("network.gradient_steps=0", "network.gradient_steps must be an integer >= 1, or -1"),
+        ("sdql.share=knn", "sdql.share = 'knn' is not for [network]"),
+        ("sdql.selection=adaptive", "does not run on [network] yet"),
+        ("system.compiled=false", "a Python Gymnasium environment does not run on it yet"),
+    ],
+)
+def test_bad_network_values_are_one_line_and_exit_2(tmp_path, capsys, override, words):
+    out = tmp_path / "run"
+    extra = ["--set", "network.buffer_size=256"] if "batch_size" in override else []
+    assert main(["train", CONFIG, "--set", override, *extra, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sdql: error:") and words in err, err
+    assert not out.exists()
+
+
+def test_without_the_extra_a_network_config_names_it(tmp_path, capsys, monkeypatch):
+    from sdql.learn.network import torch_setup
+
+    torch_setup.torch.cache_clear()
+    monkeypatch.setitem(sys.modules, "torch", None)  # as if PyTorch were not installed
+    try:
+        out = tmp_path / "run"
+        assert main(["train", CONFIG, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err == (
+            "sdql: error: a [network] config needs PyTorch, an optional extra: "
+            "pip install 'sdql[network]'\n"
+        )
+        assert not out.exists()
+    finally:
+        torch_setup.torch.cache_clear()
