@@ -602,7 +602,8 @@ def test_every_env_keeps_its_observation_finite_when_the_state_diverges(env_id):
         warnings.simplefilter("error")
         obs, reward, terminated, _, info = env.step(0)
     assert (terminated, info["outcome"], info["diverged"]) == (True, "boundary", True)
-    assert reward == env.unwrapped.task.as_array()[5]  # the task's boundary reward
+    task = env.unwrapped.task
+    assert reward == getattr(task, "reward_boundary", getattr(task, "reward_fail", None))
     np.testing.assert_array_equal(obs, obs0)
 
 

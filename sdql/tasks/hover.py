@@ -64,7 +64,7 @@ def hover_command(action, state, ctrl, tp, u):  # pragma: no cover - compiled
     ctrl[0] = float(action)
 
 
-@compiled.kernel(cache=True)
+@compiled.kernel  # not cached on its own: it reaches all_finite of another module
 def hover_evaluate(state, tp):  # pragma: no cover - compiled
     """The hover box (goal), the arena and the tilt limit (boundary), else the distance's cost."""
     if not all_finite(state):
