@@ -59,6 +59,9 @@ class Simulated:
     def copy_policy(self, source: int, target: int) -> None:
         self.inherited[target] = self.sample_time_visits_[source] + self.inherited[source]
 
+    def keep_policy(self, i: int) -> None:
+        """A simulated policy does not change once confirmed."""
+
 
 def search(settings: Workable, times: tuple[float, ...], p: Any, seed: int = 0) -> dict[str, Any]:
     """Run a whole search on a simulated learner, as ``learn`` drives it; its summary."""

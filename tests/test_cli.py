@@ -63,6 +63,7 @@ NAMES = [
     "pendulum-workable",
     # Beyond the table: six continuous observations, and a neural Q-function
     "quadrotor-hover",
+    "quadrotor-network",
     "cartpole-v1-network",
 ]
 COARSE = "planar-robot-coarse"

@@ -58,6 +58,16 @@ def test_the_cartpole_twin_reaches_95_percent_success(tmp_path):
     assert summary["evaluation"]["best"]["episodes"] == 200
 
 
+@pytest.mark.expensive
+def test_the_network_flies_the_quadrotor_to_a_hover(tmp_path):
+    # The table of quadrotor-hover reaches a few percent on six continuous observations.
+    out = tmp_path / "run"
+    assert main(["train", "quadrotor-network", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["selection"]["largest_workable"] == 0.01
+    assert summary["evaluation"]["best"]["success_rate"] >= 0.95
+
+
 def test_the_same_seed_learns_the_same_and_another_seed_does_not():
     first, second, other = small_learner(3), small_learner(3), small_learner(4)
     for learner in (first, second, other):
@@ -108,6 +118,31 @@ def test_a_warm_start_copies_the_head_of_the_source():
     assert np.array_equal(weight[n : 2 * n], before["net_2_weight"][:n])
     assert np.array_equal(bias[n : 2 * n], before["net_2_bias"][:n])
     assert np.array_equal(after["target_2_weight"][n : 2 * n], before["target_2_weight"][:n])
+
+
+def test_a_confirmed_policy_is_kept_while_the_others_train(tmp_path):
+    # The heads share the hidden layers: the workable search's answer must act with the
+    # network it was confirmed with, not the one training the next candidate changed.
+    learner = small_learner(2, "sdql.sample_times=[0.02, 0.04]")
+    learner.learn(10)
+    learner.keep_policy(0)
+    kept = {k: v for k, v in learner.state_arrays().items() if k.startswith("net_")}
+    obs = np.array([[0.01, 0.2, -0.03, -0.1]])
+    before = learner._values(obs, learner._acting(0))
+    learner.learn(30)
+    arrays = learner.state_arrays()
+    assert not np.array_equal(arrays["net_0_weight"], kept["net_0_weight"])  # trained on
+    for key, value in kept.items():
+        assert np.array_equal(arrays["kept0_" + key[len("net_") :]], value)
+    assert np.array_equal(learner._values(obs, learner._acting(0)), before)
+    learner.save(tmp_path / "run.npz")
+    from sdql.learn.network import NetworkSDQL
+
+    loaded = NetworkSDQL.load(tmp_path / "run.npz")
+    assert np.array_equal(loaded._values(obs, loaded._acting(0)), before)
+    # A warm start from the kept candidate starts from its network.
+    learner.copy_policy(0, 1)
+    assert np.array_equal(learner.state_arrays()["net_0_weight"], kept["net_0_weight"])
 
 
 def test_a_loaded_run_predicts_and_evaluates_as_it_did(tmp_path):

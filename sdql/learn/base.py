@@ -548,6 +548,11 @@ class SampledDataLearner:
         """Start candidate ``target`` from candidate ``source``'s Q slice (a warm start)."""
         self.q_table_[target] = self.q_table_[source]
 
+    def keep_policy(self, i: int) -> None:
+        """Keep candidate ``i``'s policy as it is now (the workable search confirmed it):
+        nothing to do for a table, whose slice of ``i`` no other candidate's training
+        changes."""
+
     def evaluate(
         self,
         episodes: int = 100,

@@ -21,6 +21,11 @@ workable search, ``learn``, evaluation, persistence) with the table replaced:
 * **Exploration** is ε-greedy with ε of the episode's number (``learning.epsilon``, its
   schedule counted in episodes as for the table).
 
+* **A confirmed policy is kept.** The heads share the hidden layers, so training one
+  candidate changes what every head computes. When the workable search confirms a
+  candidate, the learner keeps a copy of the network as it was (:meth:`keep_policy`);
+  that candidate then acts, is evaluated and warm-starts the next one with the copy.
+
 What the table does that this does not do yet: ``sdql.selection = "adaptive"`` and
 ``"temporl"``, ``sdql.share = "knn"``, FODL/SODL, and Python Gymnasium environments
 (a compiled twin runs); each is refused in one line.
@@ -236,14 +241,32 @@ class NetworkSDQL(SampledDataLearner):
         self.copy_episode_ = np.zeros(n, dtype=np.int64)
         # Episodes that ended beyond the range asked for: (i_T, total, steps, outcome).
         self.pending_ = np.zeros((0, 4))
+        # The network as the workable search confirmed each candidate (see keep_policy).
+        self._kept: dict[int, Any] = {}
 
     # ---------------------------------------------------------------- the network
-    def _values(self, obs: np.ndarray) -> np.ndarray:
-        """Q of every head for a batch of observations: (batch, n_T, actions)."""
+    def _values(self, obs: np.ndarray, network: Any = None) -> np.ndarray:
+        """Q of every head for a batch of observations: (batch, n_T, actions), from the
+        online network or ``network``."""
         x = torch().from_numpy(((obs - self._center) / self._half).astype(np.float32))
         with torch().no_grad():
-            out = self._online(x).numpy()
+            out = (self._online if network is None else network)(x).numpy()
         return out.reshape(obs.shape[0], len(self.sample_times), self.n_actions)
+
+    def _acting(self, i_t: int) -> Any:
+        """The network candidate ``i_t`` acts with: the one kept when it was confirmed
+        workable, else the online network."""
+        return self._kept.get(i_t, self._online)
+
+    def keep_policy(self, i: int) -> None:
+        """Keep a copy of the network as candidate ``i`` was confirmed with. The heads
+        share the hidden layers, so training another candidate afterwards changes what
+        ``i``'s head computes: the search's answer acts, and is evaluated, with this copy."""
+        kept = model.q_network(
+            len(self.obs_names), self.hidden, len(self.sample_times), self.n_actions, 0
+        )
+        kept.load_state_dict(self._online.state_dict())
+        self._kept[i] = kept
 
     def _gradient_steps(self, count: int) -> None:
         th = torch()
@@ -269,8 +292,13 @@ class NetworkSDQL(SampledDataLearner):
             self._optimizer.step()
 
     def copy_policy(self, source: int, target: int) -> None:
-        """Start candidate ``target`` from ``source``'s head (a warm start), in both networks."""
+        """Start candidate ``target`` from ``source``'s policy (a warm start): the
+        network ``source`` was confirmed with, if kept, and its head copied to
+        ``target``'s, in the online and the target network."""
         a = self.n_actions
+        if source in self._kept:
+            self._online.load_state_dict(self._kept[source].state_dict())
+            self._target.load_state_dict(self._kept[source].state_dict())
         for net in (self._online, self._target):
             last = net[-1]
             with torch().no_grad():
@@ -289,7 +317,7 @@ class NetworkSDQL(SampledDataLearner):
                 f"({', '.join(self.obs_names)}), got an array of shape {obs.shape}"
             )
         head = self.sample_time_index(sample_time)
-        return int(np.argmax(self._values(obs[None, :])[0, head]))
+        return int(np.argmax(self._values(obs[None, :], self._acting(head))[0, head]))
 
     # --------------------------------------------------------------- learning
     def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
@@ -422,8 +450,9 @@ class NetworkSDQL(SampledDataLearner):
         results: list[tuple[int, int, float, int]] = []  # (outcome, steps, return, episode)
         kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         restarting = np.zeros(n, dtype=bool)
+        network = self._acting(i_t)
         while len(results) < episodes:
-            actions = self._values(obs)[:, i_t].argmax(axis=1)
+            actions = self._values(obs, network)[:, i_t].argmax(axis=1)
             obs, rewards, terminated, truncated, info = env.step(actions)
             live = ~restarting
             total[live] += rewards[live] * factor if multiplicative else rewards[live] + factor
@@ -480,6 +509,9 @@ class NetworkSDQL(SampledDataLearner):
             }
         )
         arrays["generator_words"] = generator_words(self._generator)
+        arrays["kept_candidates"] = np.array(sorted(self._kept), dtype=np.int64)
+        for i, kept in self._kept.items():
+            arrays.update(model.parameters_as_arrays(kept, f"kept{i}_"))
         return arrays
 
     def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -511,6 +543,13 @@ class NetworkSDQL(SampledDataLearner):
             set_generator_words(g, words)
         set_generator_words(self._generator, arrays["generator_words"])
         self.pending_ = np.array(arrays["pending"]).reshape(-1, 4)
+        self._kept = {}
+        for i in arrays.get("kept_candidates", np.zeros(0, dtype=np.int64)):
+            kept = model.q_network(
+                len(self.obs_names), self.hidden, len(self.sample_times), self.n_actions, 0
+            )
+            model.load_arrays(kept, arrays, f"kept{int(i)}_")
+            self._kept[int(i)] = kept
 
     @classmethod
     def from_params(cls, params: dict[str, Any]) -> NetworkSDQL:

@@ -3,7 +3,7 @@
 The state is a handful of integer arrays, saved in checkpoints, so a resumed search
 continues exactly where it stopped. The search reaches the learner only through its
 public interface: ``sample_times``, ``sample_time_visits_``, ``seed``,
-``greedy_rollouts`` and ``copy_policy``.
+``greedy_rollouts``, ``copy_policy`` and ``keep_policy``.
 """
 
 from __future__ import annotations
@@ -144,6 +144,7 @@ class Search:
             self.checks[i] += 1
             if self._passes(learner, i):
                 self.status[i] = WORKABLE
+                learner.keep_policy(i)  # the policy confirmed is the one reported
             elif trained >= self.allowed[i]:
                 full = self.allowed[i] >= self.settings.probe_episodes
                 self.status[i] = UNWORKABLE if full else STOPPED
