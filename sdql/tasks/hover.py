@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -172,29 +172,17 @@ class HoverTask:
             self, "hover_thrust", _validate.non_negative("task.hover_thrust", self.hover_thrust)
         )
 
-    @property
-    def success_on_timeout(self) -> bool:
-        return False
+    success_on_timeout: ClassVar[bool] = False
+    obs_names: ClassVar[tuple[str, ...]] = (
+        "x_error", "z_error", "theta", "x_dot", "z_dot", "theta_dot",
+    )  # fmt: skip
+    n_obs: ClassVar[int] = 6
+    n_ctrl: ClassVar[int] = 1  # the last action
+    n_uniforms: ClassVar[int] = 2  # the start's x and z
 
     @property
     def n_actions(self) -> int:
         return len(self.thrust_levels) ** 2
-
-    @property
-    def n_obs(self) -> int:
-        return 6
-
-    @property
-    def n_ctrl(self) -> int:
-        return 1
-
-    @property
-    def n_uniforms(self) -> int:
-        return 2
-
-    @property
-    def obs_names(self) -> tuple[str, ...]:
-        return ("x_error", "z_error", "theta", "x_dot", "z_dot", "theta_dot")
 
     @property
     def action_labels(self) -> tuple[str, ...]:
