@@ -649,6 +649,9 @@ def main(argv: list[str] | None = None) -> int:
     except NullAddressError as error:  # refused before compiled code would call address 0
         print(f"sdql: error: {error}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader left (`sdql list | head`): what it read was written
+        _quiet_stdout()
+        return 0
     except OSError as error:  # any other refusal of the system: one line, no traceback
         where = f"{error.filename}: " if error.filename else ""
         print(f"sdql: error: {where}{error.strerror or error}", file=sys.stderr)
@@ -708,9 +711,21 @@ def run() -> None:
     status = main()
     atexit._run_exitfuncs()  # what a normal exit runs first (Ray, logging, pools)
     for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):
+        try:
             stream.flush()
+        except BrokenPipeError:  # the reader left while the last lines were buffered
+            _quiet_stdout()
+        except Exception:
+            pass
     os._exit(status)
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at /dev/null, so that nothing more is written to a closed
+    pipe (Python's own advice for a BrokenPipeError)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    with contextlib.suppress(OSError):
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 if __name__ == "__main__":

@@ -681,3 +681,20 @@ def test_bench_quick_reports_every_figure():
         assert key in result, key
     for name in bench.TWIN_CONFIGS:
         assert result["gym_twins"][name]["env_steps_speedup"] > 0
+
+
+@pytest.mark.parametrize("argv", [["list"], ["config", "show", "robot-sdql"]])
+def test_a_reader_that_leaves_early_ends_the_command_quietly(argv):
+    # `sdql list | head -1`: the pipe closes after the first line.
+    import subprocess
+    import sys
+
+    command = " ".join([sys.executable, "-m", "sdql", *argv])
+    done = subprocess.run(
+        ["bash", "-c", f"set -o pipefail; {command} | head -1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert done.stdout.count("\n") == 1
