@@ -27,6 +27,7 @@ LAYERS = [
         "sdql.progress",
         "sdql.compiled",
         "sdql.distribute",
+        "sdql._figure",
     },
     {"sdql.systems"},  # plants
     {"sdql.integrate"},  # RK4 and the hold of T

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from sdql import _io, _validate
+from sdql._figure import subplots
 from sdql.distribute import Progress
 from sdql.errors import ConfigError, RunsFailed
 from sdql.experiments import config as cfg
@@ -136,14 +137,9 @@ class RangeStudy:
     def plot(self, ax: Any = None, step: float | None = None) -> Any:
         """Success with its Wilson interval against T: a line per seed, the median, the
         target. With ``step`` (one environment step in s) T is labelled in whole steps."""
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
         fig = None
         if ax is None:
-            fig, ax = plt.subplots(figsize=(6.4, 4.0))
+            fig, ax = subplots(figsize=(6.4, 4.0))
         times = np.asarray(self.sample_times)
         for seed in range(self.seeds):
             rows = [
@@ -295,8 +291,6 @@ def row_of(spec: RunSpec) -> dict[str, Any]:
 
 def write(study: RangeStudy, out: Path) -> None:
     """``range.csv``, ``range.json`` and ``range.png`` into ``out``, atomically."""
-    import matplotlib.pyplot as plt
-
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, _COLUMNS, lineterminator="\n")
     writer.writeheader()
@@ -307,5 +301,4 @@ def write(study: RangeStudy, out: Path) -> None:
     fig = study.plot()
     png = io.BytesIO()
     fig.savefig(png, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     _io.atomic_write_bytes(out / RANGE_PNG, png.getvalue())

@@ -503,11 +503,6 @@ def save_figures(learner: SampledDataLearner, out: Path) -> None:
         return  # only these have figures; matplotlib is not worth importing
     import io as _bytes
 
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     from sdql.learn.selection import report
     from sdql.plots.runs import dynamics_figures
 
@@ -525,7 +520,6 @@ def save_figures(learner: SampledDataLearner, out: Path) -> None:
     for stem, fig in figures.items():
         buffer = _bytes.BytesIO()
         fig.savefig(buffer, format="png", dpi=100)
-        plt.close(fig)
         _io.atomic_write_bytes(folder / f"{stem}.png", buffer.getvalue())
 
 

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from sdql._figure import subplots
 from sdql.tasks.base import OUTCOME_NAMES
 
 _Z95 = 1.959963984540054  # two-sided 95% normal quantile
@@ -153,15 +154,10 @@ class Evaluation:
 
     def plot(self, max_paths: int = 8) -> Any:
         """Draw the kept trajectories: state histories, or x–y paths for the robots."""
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
         names = self.state_names
         paths = self.trajectories[:max_paths]
         if names[:2] == ("x", "y"):
-            fig, ax = plt.subplots(figsize=(5, 5))
+            fig, ax = subplots(figsize=(5, 5))
             for states, _ in paths:
                 ax.plot(states[:, 0], states[:, 1], lw=1)
                 ax.plot(states[0, 0], states[0, 1], "o", mfc="none", color="k")
@@ -171,7 +167,7 @@ class Evaluation:
             ax.set_aspect("equal")
             ax.set_title(f"Greedy paths at T = {self.sample_time:g} s")
             return fig
-        fig, axes = plt.subplots(len(names), 1, figsize=(6, 1.8 * len(names)), sharex=True)
+        fig, axes = subplots(len(names), 1, figsize=(6, 1.8 * len(names)), sharex=True)
         for states, _ in paths:
             t = np.arange(states.shape[0]) * self.sample_time
             for i, ax in enumerate(np.atleast_1d(axes)):

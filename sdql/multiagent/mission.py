@@ -96,12 +96,9 @@ def fly(
     allocation = allocate(scenario, profiles, objective=objective, stop=stop)
     out.mkdir(parents=True, exist_ok=True)
     _io.atomic_write_json(out / "allocation.json", allocation.to_dict())
-    import matplotlib.pyplot as plt
-
     for stem, fig in allocation.plot().items():
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=100)
-        plt.close(fig)
         _io.atomic_write_bytes(out / f"{stem}.png", buffer.getvalue())
     return allocation
 

@@ -1,8 +1,9 @@
 """Figures of the FODL and SODL value functions and their histories (§4.3).
 
 Each function draws one kind of figure of Chapter 4 and returns the matplotlib Figure
-without showing it; the caller saves it (``fig.savefig``) and closes it
-(``matplotlib.pyplot.close(fig)``).
+without showing it; the caller saves it (``fig.savefig``). The figures are not
+registered with pyplot (:mod:`sdql._figure`), so they need no closing and leave the
+caller's backend alone.
 
 * :func:`plot_value_1d`: V_1 over τ after some episodes (Figures 4.10–4.14, 4.16–4.20).
 * :func:`plot_value_history`: V_1 of every τ over episodes (Figures 4.15, 4.21).
@@ -24,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from sdql import _validate
+from sdql._figure import subplots
 
 __all__ = [
     "plot_marginal_history",
@@ -43,17 +45,6 @@ _V2 = r"$V_2$"
 def _grid(name: str, value: Any) -> np.ndarray:
     """Return ``value`` as a 1-D float array, or raise unless finite and strictly increasing."""
     return _validate.increasing_grid(name, value)
-
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    # A figure library must not pop windows or need a display: Agg unless the caller
-    # already chose a backend.
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _array(name: str, value: Any, shape: tuple[int, ...], *, ndim: int) -> np.ndarray:
@@ -80,13 +71,15 @@ def _label(value: Any) -> str:
     return f"{value:g}" if isinstance(value, int | float | np.number) else str(value)
 
 
-def _colors(plt: Any, n: int) -> list[Any]:
+def _colors(n: int) -> list[Any]:
     """One colour per line: the default cycle, or a colour map once it would repeat."""
     if n <= 10:
         return [f"C{k}" for k in range(n)]
     # Twenty τ candidates would reuse the ten cycle colours; an ordered map also shows
     # which end of the grid a line belongs to.
-    return [plt.get_cmap("viridis")(k / (n - 1)) for k in range(n)]
+    import matplotlib
+
+    return [matplotlib.colormaps["viridis"](k / (n - 1)) for k in range(n)]
 
 
 def _edges(grid: np.ndarray) -> np.ndarray:
@@ -123,11 +116,10 @@ def plot_value_1d(
     matplotlib.figure.Figure
         One axes with the value line, the argmax marker and, if given, the true-τ line.
     """
-    plt = _pyplot()
     tau = _grid("grid", grid)
     v = _array("values", values, tau.shape, ndim=1)
     (best,) = _argmax(v)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     ax.plot(tau, v, "o-", lw=1.5, ms=4, label=_V1)
     ax.plot(tau[best], v[best], "*", ms=14, color="C3", label=f"argmax τ = {tau[best]:g} s")
     if true_value is not None:
@@ -174,7 +166,6 @@ def plot_value_2d(
         The argmax is a star; the true pair, if given, a cross.
     """
     _validate.one_of("kind", kind, ("heatmap", "surface"))
-    plt = _pyplot()
     omega = _grid("omega_grid", omega_grid)
     zeta = _grid("zeta_grid", zeta_grid)
     v = _array("values", values, (omega.size, zeta.size), ndim=2)
@@ -182,7 +173,7 @@ def plot_value_2d(
     truth = None if true_value is None else _validate.point("true_value", true_value)
     best_label = f"argmax ({omega[i]:g}, {zeta[j]:g})"
     if kind == "heatmap":
-        fig, ax = plt.subplots(figsize=(6, 4.5))
+        fig, ax = subplots(figsize=(6, 4.5))
         # Rows of the image are ζ, columns ω_n, so ω_n runs along x as in the tables.
         mesh = ax.pcolormesh(_edges(omega), _edges(zeta), v.T, shading="flat", cmap="viridis")
         fig.colorbar(mesh, ax=ax, label=_V2)
@@ -196,7 +187,9 @@ def plot_value_2d(
         ax.set_yticks(zeta)
         ax.legend(loc="upper right", fontsize="small")
     else:
-        fig = plt.figure(figsize=(7, 5))
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(7, 5))
         # Drawing order by call rather than by depth, so the surface cannot hide the marks.
         ax = fig.add_subplot(projection="3d", computed_zorder=False)
         big_omega, big_zeta = np.meshgrid(omega, zeta, indexing="ij")
@@ -261,12 +254,11 @@ def plot_value_history(
     matplotlib.figure.Figure
         One axes with one line per candidate.
     """
-    plt = _pyplot()
     labels = list(grid_labels)
     h = _array("history", history, (len(labels),), ndim=2)
     x = _episodes(episodes, h.shape[0])
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for k, (label, color) in enumerate(zip(labels, _colors(plt, len(labels)), strict=True)):
+    fig, ax = subplots(figsize=(7, 4.5))
+    for k, (label, color) in enumerate(zip(labels, _colors(len(labels)), strict=True)):
         ax.plot(x, h[:, k], lw=1.2, color=color, label=f"{parameter} = {_label(label)}")
     ax.set_xlabel("episode")
     ax.set_ylabel("value")
@@ -318,11 +310,10 @@ def plot_marginals(
     matplotlib.figure.Figure
         Two axes (ω_n, then ζ), each with the average line and its argmax marker.
     """
-    plt = _pyplot()
     omega = _grid("omega_grid", omega_grid)
     zeta = _grid("zeta_grid", zeta_grid)
     v = _array("values", values, (omega.size, zeta.size), ndim=2)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = subplots(1, 2, figsize=(10, 4))
     for ax, grid, average, name, other in (
         (axes[0], omega, _nanmean(v, axis=1), _OMEGA, _ZETA),
         (axes[1], zeta, _nanmean(v, axis=0), _ZETA, r"$\omega_n$"),
@@ -366,17 +357,16 @@ def plot_marginal_history(
         Two axes: one line per ω_n (averaged over ζ), then one line per ζ (averaged
         over ω_n).
     """
-    plt = _pyplot()
     omega = _grid("omega_grid", omega_grid)
     zeta = _grid("zeta_grid", zeta_grid)
     h = _array("history", history, (omega.size, zeta.size), ndim=3)
     x = _episodes(episodes, h.shape[0])
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
+    fig, axes = subplots(1, 2, figsize=(11, 4), sharex=True)
     for ax, grid, average, symbol, other in (
         (axes[0], omega, _nanmean(h, axis=2), r"$\omega_n$", _ZETA),
         (axes[1], zeta, _nanmean(h, axis=1), _ZETA, r"$\omega_n$"),
     ):
-        for k, (value, color) in enumerate(zip(grid, _colors(plt, grid.size), strict=True)):
+        for k, (value, color) in enumerate(zip(grid, _colors(grid.size), strict=True)):
             ax.plot(x, average[:, k], lw=1.2, color=color, label=f"{symbol} = {value:g}")
         ax.set_xlabel("episode")
         ax.set_ylabel(f"{_V2} averaged over {other}")

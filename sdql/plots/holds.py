@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from sdql._figure import subplots
 from sdql.learn.records import TEMPORL
 
 #: Pairs of observation names a hold map prefers, in this order.
@@ -68,8 +69,6 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
     The others sit where that plane was learned most (:func:`map_cut`), except that
     with (x, y) the first other dimension (a robot's heading) gets ``panels`` panels
     across its grid."""
-    import matplotlib.pyplot as plt
-
     holds = greedy_holds(learner)
     names = list(learner.obs_names)
     grid = learner.grid
@@ -85,7 +84,7 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
         sweep = others[0]
         steps = np.linspace(0, holds.shape[sweep] - 1, min(panels, holds.shape[sweep]))
         cuts = [{**cuts[0], sweep: round(float(i))} for i in steps]
-    fig, axes = plt.subplots(1, len(cuts), figsize=(4.2 * len(cuts), 3.8), squeeze=False)
+    fig, axes = subplots(1, len(cuts), figsize=(4.2 * len(cuts), 3.8), squeeze=False)
     vmax = float(np.nanmax(holds)) if np.isfinite(holds).any() else 1.0
     for ax, cut in zip(axes[0], cuts, strict=True):
         index = tuple(slice(None) if d in (a, b) else cut[d] for d in range(holds.ndim))
@@ -115,9 +114,7 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
 
 def hold_histogram(evaluation: Any) -> Any:
     """Decisions per candidate hold in an evaluation's rollouts."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3))
+    fig, ax = subplots(figsize=(5, 3))
     labels = [f"{t:g}" for t in evaluation.holds]
     ax.bar(labels, evaluation.hold_counts)
     ax.set_xlabel("hold [s]")
@@ -133,9 +130,7 @@ def decisions_against_success(
     """Mean decisions per episode against greedy success, one point per decision cost
     (``{"cost", "decisions", "success"}``), any reference points (``"label"``), and the
     success target as a dashed line."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    fig, ax = subplots(figsize=(5.5, 3.8))
     if target is not None:
         ax.axhline(target, color="grey", ls="--", lw=0.8, label=f"target {target:g}")
     swept = [p for p in points if "cost" in p]

@@ -7,24 +7,18 @@ from typing import Any
 
 import numpy as np
 
-
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+from sdql._figure import subplots
 
 
 def mission_figures(allocation: Any) -> dict[str, Any]:
     """``{name: Figure}`` for an :class:`~sdql.multiagent.supervisor.Allocation`."""
-    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
     scenario = allocation.scenario
     assigned = {agent: goal for goal, agent in allocation.goal_to_agent().items()}
     figs: dict[str, Any] = {}
 
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    fig, ax = subplots(figsize=(5.5, 5.5))
     for name, traj in allocation.trajectories.items():
         goal = assigned.get(name)
         rest = (
@@ -45,7 +39,7 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
             ax.plot(traj.states[k, 0], traj.states[k, 1], "|", ms=10, color=line.get_color())
     for goal, (gx, gy) in scenario.goals.items():
         ax.add_patch(
-            plt.Rectangle(
+            Rectangle(
                 (gx - scenario.goal_tolerance, gy - scenario.goal_tolerance),
                 2 * scenario.goal_tolerance,
                 2 * scenario.goal_tolerance,
@@ -64,7 +58,7 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
     ax.set_title(f"{scenario.name}: paths (stop at {allocation.stop}; | where V_c = 0)")
     figs["paths"] = fig
 
-    fig, axes = plt.subplots(3, 1, figsize=(6.5, 6), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(6.5, 6), sharex=True)
     for name, traj in allocation.trajectories.items():
         axes[0].plot(traj.times, traj.states[:, 0], label=name)
         axes[1].plot(traj.times, traj.states[:, 1], label=name)
@@ -76,7 +70,7 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
     fig.suptitle(f"{scenario.name}: states")
     figs["states"] = fig
 
-    fig, ax = plt.subplots(figsize=(6.5, 3))
+    fig, ax = subplots(figsize=(6.5, 3))
     for name, traj in allocation.trajectories.items():
         ax.step(traj.times, np.degrees(traj.commands[:, 1]), where="post", label=name)
     ax.set_xlabel("t [s]")
@@ -85,7 +79,7 @@ def mission_figures(allocation: Any) -> dict[str, Any]:
     ax.set_title(f"{scenario.name}: commanded heading")
     figs["commands"] = fig
 
-    fig, ax = plt.subplots(figsize=(6.5, 3))
+    fig, ax = subplots(figsize=(6.5, 3))
     for name, traj in allocation.trajectories.items():
         ax.plot(traj.times, traj.states[:, 2], label=name)
     ax.set_xlabel("t [s]")

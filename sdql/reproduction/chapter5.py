@@ -7,7 +7,7 @@ import json
 import math
 from typing import Any
 
-from sdql.reproduction.document import Report, close, spread
+from sdql.reproduction.document import Report, spread
 from sdql.reproduction.section import Collecting, Section, nothing_to_plan
 
 #: The mission time limit of Chapter 5, in seconds (the scenarios' max_time).
@@ -159,10 +159,7 @@ def render(report: Report, results: dict[str, Any]) -> None:
             if allocation is None:  # rendered from results.json: an earlier render's figure
                 report.existing(f"{name}-paths{suffix}.png", caption)
             else:
-                figures = allocation.plot()
-                paths = figures.pop("paths")
-                for unused in figures.values():
-                    close(unused)
+                paths = allocation.plot()["paths"]  # the others are freed with the dict
                 report.figure(paths, f"{name}-paths{suffix}.png", caption)
         early = row.get("makespan_stop_inside", [])
         rested.append(

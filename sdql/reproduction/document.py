@@ -214,25 +214,11 @@ class Report:
         for name, fig in dynamics_figures(learner).items():
             if name.endswith("history") or name.endswith(f"_value_{learner.episodes_}"):
                 figures[name] = fig
-            else:
-                close(fig)
         for name, fig in figures.items():
             self.figure(fig, f"{stem}-{name}.png", f"{caption}: {name.replace('_', ' ')} (seed 0)")
 
 
 def png_bytes(fig: Any) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=90)
-    plt.close(fig)
     return buffer.getvalue()
-
-
-def close(fig: Any) -> None:
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)

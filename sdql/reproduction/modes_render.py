@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from sdql._figure import subplots
 from sdql.reproduction.beyond_modes import (
     ADEQUATE,
     FAST_TARGET,
@@ -129,14 +130,9 @@ def aircraft_sentence(seeds: list[dict[str, Any]]) -> str:
 
 
 def response_figure(response: dict[str, Any]) -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     dt = response["sample_time"]
     t = dt * np.arange(len(response["true"]))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = subplots(1, 2, figsize=(10, 3.8))
     for ax, end in zip(axes, (10.0, t[-1]), strict=True):
         keep = t <= end + 1e-9
         ax.plot(t[keep], np.array(response["true"])[keep], "k-", lw=2.5, label="plant (A, B)")
@@ -379,15 +375,10 @@ def noise_sentence(noise: list[dict[str, Any]], sigmas: list[float]) -> str:
 
 
 def noise_figure(noise: list[dict[str, Any]], sigmas: list[float]) -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     positive = [s for s in sigmas if s > 0]
     zero_at = min(positive) / 10 if positive else 1e-6  # σ = 0 drawn a decade below
     x = np.array([s if s > 0 else zero_at for s in sigmas])
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fig, axes = subplots(1, 3, figsize=(12, 3.6))
     for ax, (key, symbol, relative) in zip(axes, _ERROR_KEYS, strict=True):
         for method, style in zip(METHODS, ("o-", "s--", "^:"), strict=True):
             med, low, high = [], [], []
@@ -458,12 +449,7 @@ def render_disturbance(report: Report, studies: list[dict[str, Any]]) -> None:
 
 
 def disturbance_figure(studies: list[dict[str, Any]]) -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (left, right) = subplots(1, 2, figsize=(10, 3.8))
     for s in studies:
         left.plot(s["sample_times"], s["median_success"], "o-", label=f"σ = {s['sigma']:g} N")
     left.axhline(studies[0]["target"], color="tab:red", ls="--", lw=1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from sdql._figure import subplots
 from sdql.learn.selection.search import ENDED_NAMES, TOP_WORKABLE
 from sdql.progress import percent
 
@@ -116,14 +117,9 @@ def lines(summary: dict[str, Any], hold: Callable[[float], str] = seconds) -> tu
 def plot(selection: dict[str, Any], ax: Any = None) -> Any:
     """Measured success (with its Wilson interval) against T over the candidates tried,
     numbered in the order of trial; the target and the answer marked."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        fig, ax = subplots(figsize=(6.4, 4.0))
     tried = [(float(t), c) for t, c in selection["candidates"].items() if c["rollouts"]]
     colours = {"workable": "tab:green", "unworkable": "tab:red"}
     for t, c in tried:
