@@ -422,6 +422,13 @@ def stored_hold_step(source: str) -> float | None:
     return ws.hold_step(cfg.load(source))
 
 
+def page(stored: dict[str, Any]) -> str:
+    """``workable-range.md`` from its stored JSON alone (what ``--render-only`` writes)."""
+    results = {name: stored["systems"][name] for name in SYSTEMS if name in stored["systems"]}
+    missing = [name for name in SYSTEMS if name not in results]
+    return markdown(results, stored.get("cost"), missing)
+
+
 def render(docs: Path, results: dict[str, Any], timing: Any, missing: list[str]) -> None:
     """``docs/workable-range.md``, its figures and ``docs/workable-range.json``."""
     (docs / "workable-range").mkdir(parents=True, exist_ok=True)
