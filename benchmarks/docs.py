@@ -13,7 +13,8 @@ day the code or the criterion moves. Two kinds of text are generated instead:
   report, rendered from ``docs/reproduction/results.json``;
 - **blocks** in the hand-written docs (README, the guide, ``docs/*.md``): the text between
   ``<!-- generated: NAME -->`` and ``<!-- end generated -->`` is what ``BLOCKS[NAME]``
-  renders from a stored JSON. A block may sit inside a sentence or span paragraphs.
+  renders from a stored JSON. A block may sit inside a sentence or span paragraphs (a
+  block of several lines keeps its markers on lines of their own).
 
 ``tests/test_docs.py`` runs :func:`stale` in the default suite (so CI fails on a doc
 that was not re-rendered after its JSON changed) and checks that no measured number
@@ -81,10 +82,14 @@ def _report(root: Path, _mtime_ns: int) -> str:
         return (folder / "report.md").read_text("utf-8")
 
 
-def report_section(root: Path, heading: str) -> str:
+def report_section(root: Path, heading: str, images: str = "") -> str:
     """The body of the report's section titled ``heading`` (any level), without its
-    heading line, up to the next heading of the same or a higher level."""
-    lines = report(root).splitlines()
+    heading line, up to the next heading of the same or a higher level. ``images``
+    prefixes its relative links (``"reproduction/"``: they resolve from ``docs/``)."""
+    text = report(root)
+    if images:  # every relative link: not a URL, an absolute path or an anchor
+        text = re.sub(r"\]\((?![\w+.-]+:|[/#])", lambda _: f"]({images}", text)
+    lines = text.splitlines()
     for i, line in enumerate(lines):
         level = len(line) - len(line.lstrip("#"))
         if level and line[level:].strip() == heading:
@@ -148,7 +153,10 @@ def render_blocks(text: str, root: Path, where: str) -> str:
             raise ValueError(
                 f"{where}: no renderer for block {name!r} (known: {sorted(renderers)})"
             )
-        return match["open"] + renderers[name](root) + match["close"]
+        body = renderers[name](root).strip("\n")
+        if "\n" in body:  # a table or paragraphs: the markers on lines of their own
+            body = f"\n{body}\n"
+        return match["open"] + body + match["close"]
 
     opened = text.count("<!-- generated:")
     if opened != len(BLOCK.findall(text)):

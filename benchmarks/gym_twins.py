@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from sdql.cli import main as sdql_main
+from sdql.progress import plural
 
 CONFIGS = ("cartpole-v1", "mountaincar-v0", "acrobot-v1")
 PATHS = {"python": [], "twin": ["--set", "system.compiled=true"]}
@@ -84,8 +85,8 @@ def render(result: dict[str, Any]) -> str:
         "`--set system.compiled=true` (the twin runs in the compiled loop). Speed is",
         "training wall time only (compiling excluded), measured in the same run for both",
         "paths; success is the final greedy evaluation with its 95% Wilson interval. The",
-        "twins match Gymnasium bit for bit over 10⁴ random steps per twin",
-        "(`tests/test_twins.py`); their runs differ from the Python path's because their",
+        "twins match Gymnasium bit for bit (every difference exactly 0) over 10⁴ random",
+        "steps per twin (`tests/test_twins.py`); their runs differ from the Python path's because their",
         "initial states come from the learner's generator, not from the environment's.",
         "",
     ]
@@ -146,6 +147,84 @@ def render(result: dict[str, Any]) -> str:
             )
         lines.append("")
     return "\n".join(lines)
+
+
+def _python_runs(entry: dict[str, Any]) -> list[dict[str, Any]]:
+    return [r for r in entry["runs"] if r["path"] == "python"]
+
+
+def _step(name: str) -> float:
+    """One environment step of a config, s (a hold of T is T / step steps)."""
+    from sdql.experiments import config as cfg
+    from sdql.experiments import workable_study as ws
+
+    return ws.hold_step(cfg.load(name))
+
+
+def shipped_table(root: Path) -> str:
+    """The guide's table of the shipped Gymnasium configs: the Python path's runs."""
+    result = json.loads((root / "docs" / "gym-twins.json").read_text("utf-8"))
+    lines = [
+        "| config | seeds | T chosen | greedy success per seed | seeds at ≥ 95% | episodes per run |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, entry in result["configs"].items():
+        runs = _python_runs(entry)
+        step = _step(name)
+        chosen = sorted({r["chosen"] for r in runs})
+        holds = ", ".join(f"{t:g} s ({plural(round(t / step), 'step')})" for t in chosen)
+        where = "every seed" if len(chosen) == 1 else "the seeds"
+        success = ", ".join(f"{100 * r['success']:.1f}" for r in runs)
+        at_target = sum(r["success"] >= 0.95 for r in runs)
+        episodes = sorted({r["episodes"] for r in runs})
+        budget = "–".join(f"{e:,}" for e in sorted({episodes[0], episodes[-1]}))
+        lines.append(
+            f"| `{name}` | {len(runs)} | {holds} on {where} | {success}% "
+            f"| {at_target}/{len(runs)} | {budget} |"
+        )
+    return "\n".join(lines)
+
+
+def slowdown(root: Path) -> str:
+    """How much slower the Python path trains than the twin, per config."""
+    result = json.loads((root / "docs" / "gym-twins.json").read_text("utf-8"))
+    parts = []
+    for name, entry in result["configs"].items():
+        by_seed: dict[int, dict[str, Any]] = {}
+        for r in entry["runs"]:
+            by_seed.setdefault(r["seed"], {})[r["path"]] = r
+        ratios = [
+            s["twin"]["env_steps_per_s"] / s["python"]["env_steps_per_s"]
+            for s in by_seed.values()
+            if {"twin", "python"} <= set(s)
+        ]
+        parts.append(
+            f"{name} {statistics.median(ratios):.0f}× ({min(ratios):.0f}–{max(ratios):.0f}×)"
+        )
+    return (
+        "; ".join(parts) + " (environment steps per second in training, compiled twin over "
+        "Python path, median and range over the seeds of `docs/gym-twins.md`)"
+    )
+
+
+def cartpole_wall_time(root: Path) -> str:
+    result = json.loads((root / "docs" / "gym-twins.json").read_text("utf-8"))
+    runs = _python_runs(result["configs"]["cartpole-v1"])
+    times = [r["wall_time_s"] for r in runs]
+    episodes = sorted({r["episodes"] for r in runs})
+    return (
+        f"CartPole-v1's {'/'.join(f'{e:,}' for e in episodes)} training episodes took a median "
+        f"of {statistics.median(times):.0f} s ({min(times):.0f}–{max(times):.0f} s over "
+        f"{len(times)} seeds)"
+    )
+
+
+#: Blocks of the hand-written docs (``benchmarks/docs.py``), from ``docs/gym-twins.json``.
+BLOCKS = {
+    "gym-twins.shipped": shipped_table,
+    "gym-twins.slowdown": slowdown,
+    "gym-twins.cartpole-wall-time": cartpole_wall_time,
+}
 
 
 def main() -> None:

@@ -442,6 +442,59 @@ def render(docs: Path, results: dict[str, Any], timing: Any, missing: list[str])
     _io.atomic_write_json(docs / "workable-range.json", {"systems": results, "cost": timing})
 
 
+def _stored(root: Path) -> dict[str, Any]:
+    return json.loads((root / "docs" / "workable-range.json").read_text("utf-8"))["systems"]
+
+
+def hits(root: Path) -> str:
+    """The README's sentence: how often each search rule's pick is the truth, per system."""
+    systems = _stored(root)
+
+    def counts(rule: str) -> str:
+        parts = []
+        for name, r in systems.items():
+            if rule in r["rules"]:
+                x, n = r["rules"][rule], len(r["rules"][rule]["seeds"])
+                parts.append(f"{name} {x['exact']}/{n} exact and {x['neighbour']}/{n} neighbour")
+        return ", ".join(parts)
+
+    return (
+        f"on the ladder it is {counts('workable')}; the auto search is {counts('auto')} "
+        "(*exact*: in the truth's cell of the fine grid; *neighbour*: the cell just below or "
+        "above; the truth trains from scratch at every point of that grid)"
+    )
+
+
+def mountaincar(root: Path) -> str:
+    """The guide's check of MountainCar-v0's answer against the from-scratch truth."""
+    r = _stored(root)["mountaincar"]
+    step = r["hold_step"]
+    steps = [round(t / step) for t in r["sample_times"]]
+    truth = r["largest_workable"]
+    picks = [s["chosen"] for s in r["rules"]["workable"]["seeds"]]
+    largest = max(r["ladder"])
+    at_top = sum(p == largest for p in picks)
+    n, seeds = len(picks), r["range"]["seeds"]
+    text = (
+        f"Check the answer with `sdql range`: [`workable-range.md`](workable-range.md) trains "
+        f"MountainCar-v0 from scratch at every hold of {steps[0]}–{steps[-1]} steps "
+        f"({seeds} seeds, {r['episodes_per_run']:,} episodes each), and the largest hold "
+        f"whose median one-sided lower bound of greedy success over the seeds reaches "
+        f"{r['target']:g} (at {r['confidence']:g} confidence) is "
+        + ("none" if truth is None else plural(round(truth / step), "step"))
+        + f". The ladder's search of {', '.join(f'{t / step:g}' for t in r['ladder'])} steps "
+        f"chose {plural(round(largest / step), 'step')}, its largest candidate, on {at_top} of "
+        f"{n} seeds"
+    )
+    if truth is not None and truth > largest:
+        text += ", so the truth lies above the ladder: a longer hold works too"
+    return text + "."
+
+
+#: Blocks of the hand-written docs (``benchmarks/docs.py``), from ``docs/workable-range.json``.
+BLOCKS = {"workable-range.hits": hits, "workable-range.mountaincar": mountaincar}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)

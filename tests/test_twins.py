@@ -2,8 +2,8 @@
 
 Each twin steps beside the installed Gymnasium environment over 10⁴ random decisions
 from the same seeds (every reset drawn from the same draws, never copied) and must give
-the same states, observations, rewards and terminations, to 1e-9 (they are in fact bit
-for bit the same). A twin with one constant changed must fail that comparison. A twin
+the same states, observations, rewards and terminations bit for bit: every difference
+is exactly 0. A twin with one constant changed must fail that comparison. A twin
 trained through the config route reaches the success the shipped config reaches, and
 bad input is refused in one line.
 """
@@ -29,7 +29,7 @@ IDS = sorted(TWINS)
 def test_twin_matches_gymnasium(env_id, hold):
     # hold 4 puts terminations and the time limit inside a hold, as SampleTimeWrapper ends them.
     found = twins.compare(env_id, steps=10_000, seed=hold, hold=hold)
-    assert found.ok(1e-9), found
+    assert found.ok(tolerance=0.0), found
     assert found.episodes > 5  # resets were compared too, not one long episode
 
 
