@@ -64,7 +64,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from pettingzoo import ParallelEnv
+try:
+    from pettingzoo import ParallelEnv
+except ModuleNotFoundError as missing:  # an extra: the missions themselves do not need it
+    raise ModuleNotFoundError(
+        'sdql.multiagent.world is a PettingZoo environment: python -m pip install "sdql[pettingzoo]"'
+    ) from missing
 
 from sdql import _validate
 from sdql.integrate import DEFAULT_STEP, hold_for, work_array
