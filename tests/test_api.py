@@ -33,3 +33,17 @@ def test_importing_sdql_imports_no_learner_and_no_torch():
     code = "import sys, sdql; print('sdql.learn' in sys.modules, 'torch' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.split() == ["False", "False"]
+
+
+def test_pettingzoo_is_an_extra_named_when_missing():
+    # As on an install without the extra: the missions import, the world names its extra.
+    code = (
+        "import sys; sys.modules['pettingzoo'] = None\n"
+        "import sdql.multiagent.mission, sdql.multiagent.supervisor\n"
+        "try:\n    import sdql.multiagent.world\n"
+        "except ModuleNotFoundError as e:\n    print(e)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == (
+        'sdql.multiagent.world is a PettingZoo environment: python -m pip install "sdql[pettingzoo]"'
+    )
