@@ -67,6 +67,8 @@ class SDQL(SampledDataLearner):
         ``False`` freezes Q and V_T, so only the dynamics learn: FODL/SODL after SDQL
         (Alg. 4.1, 4.3), with ε for actions usually 0 (the greedy policy).
 
+    Notes
+    -----
     The other keyword arguments are the settings of :mod:`sdql.settings` (groups
     ``common`` and ``compiled``; ``inspect.signature(SDQL)`` lists them with their
     defaults): those of :class:`~sdql.learn.base.SampledDataLearner`, and ``h``, the
