@@ -81,13 +81,14 @@ def test_robot_band_counts_and_workable_clause_follow_the_numbers(results):
     said = chapter3.robot_diagnosis(results)
     assert "every T ≤ 0.1 s is workable" not in said  # the old, unmeasured claim
     assert "inside 0.75–0.95 on 2/5 seeds" in said
-    assert "measured 0.05, 0.1 s, and 2 of them reached" in said
+    assert "measured 0.05, 0.1 s, and 2 of them are workable by its criterion" in said
+    assert "one-sided Clopper–Pearson lower bound" in said  # the criterion, not the median
     study = results["workable-range"]["robot-sdql"]
-    study["range"]["median_success"] = [0.5] * len(study["sample_times"])
+    study["range"]["workable"] = [False] * len(study["sample_times"])
     for row in results["robot-sdql"]["seeds"]:
         row["success"] = 0.9
     said = chapter3.robot_diagnosis(results)
-    assert "and 0 of them reached" in said
+    assert "and 0 of them are workable" in said
     assert "inside 0.75–0.95 on every seed" in said
 
 
@@ -221,6 +222,24 @@ def test_homogeneous_picks_are_explained_by_predicted_times_not_a_tie_break(resu
                 run["predicted_times"][agent][goal] = 5.0
     said = chapter5.diagnosis("homogeneous-sim2", row, ref)
     assert "slower in the makespan on 0 of them and tied on 4" in said
+
+
+def test_legs_are_counted_by_the_controller_that_flew_them(results):
+    # The committed missions: 100 legs of the makespan missions, 37 on the pursuit law.
+    assert chapter5.legs_by_controller(results) == {"policy": 63, "pursuit": 37}
+    assert chapter5.legs_by_controller(results, scope="heterogeneous") == {
+        "policy": 35,
+        "pursuit": 15,
+    }
+    said = chapter5.controller_paragraph(results)
+    assert "fly 100 legs, one per assigned goal: 63 on the learned policy and 37 on" in said
+    for row in results["chapter_5"].values():
+        for run in row["makespan"]:
+            run["controllers"] = dict.fromkeys(run["controllers"], "policy")
+    assert chapter5.legs_by_controller(results) == {"policy": 100, "pursuit": 0}
+    assert "100 on the learned policy and 0 on the pursuit" in chapter5.controller_paragraph(
+        results
+    )
 
 
 def test_sim1_note_needs_the_sum_runs_to_agree_more(results):

@@ -8,7 +8,7 @@ from typing import Any
 
 from sdql.experiments.sweep import RunSpec
 from sdql.reproduction import beyond_modes, modes_render
-from sdql.reproduction.document import Report, spread
+from sdql.reproduction.document import Report, candidates_clause, spread, workable_criterion
 from sdql.reproduction.section import Collecting, Planning, Section, quick_overrides
 
 WORKABLE_RANGE = "workable-range"
@@ -68,15 +68,16 @@ def render_workable(report: Report, results: dict[str, Any]) -> None:
     doc.p(
         "Alg. 3.1 reports argmax V_T, f(T) times the average reward per decision, which is not "
         "the largest T that still controls the system. Here the ground truth is fixed-T "
-        "Q-learning at each candidate, trained from scratch (a T is workable when the median "
-        "over the seeds of the one-sided lower bound of its greedy success at "
-        f"{first['confidence']:g} confidence reaches {first['target']:g}), beside the T the "
+        "Q-learning at each candidate, trained from scratch (a T is workable when "
+        f"{workable_criterion(first)}), beside the T the "
         "value rule (Alg. 3.1), sdql's ladder rule (sdql.selection = 'workable' over the "
         "candidates) and the auto search (sdql.sample_times = 'auto') pick on the same seeds. "
         "The ladder and the auto search warm-start each T from a smaller T's policy, which the "
         "ground truth does not. A pick is exact when it lies in the truth's grid cell (at or "
         "above the largest workable candidate, below the next), a neighbour when it lies in "
-        "the cell below or above; the two are counted apart."
+        "the cell below or above; the two are counted apart. A pick meets the target when "
+        f"its final greedy success is at least {first['target']:g} less the half-width of "
+        "its 95% confidence interval."
     )
     for system, r in results[WORKABLE_RANGE].items():
         largest = r["largest_workable"]
@@ -117,7 +118,8 @@ def render_workable(report: Report, results: dict[str, Any]) -> None:
             rows,
         )
         doc.p(
-            f"Largest workable T: {'none' if largest is None else f'{largest:g} s'}; the range "
+            f"Largest workable T on the candidates {candidates_clause(r['sample_times'])}: "
+            f"{'none' if largest is None else f'{largest:g} s'}; the range "
             f"study used {r['range_episodes'] // max(1, r['range']['seeds']):,} episodes per seed."
         )
         report.figure(

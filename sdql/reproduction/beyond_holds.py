@@ -1,6 +1,6 @@
 """Beyond the dissertation: a hold chosen per state against the best fixed T and TempoRL.
 
-The quick version of ``benchmarks/adaptive_hold.py`` (whose full table, over five
+The one-system version of ``benchmarks/adaptive_hold.py`` (whose table, over more
 systems, is ``docs/adaptive-hold.md``): on the rotating robot, fixed-T Q-learning from
 scratch at every candidate gives the ground truth, and the workable rule, TempoRL and
 the adaptive rule (at its default cost and a sweep of decision costs) run on the same
@@ -17,7 +17,7 @@ import numpy as np
 
 from sdql.experiments.sweep import RunSpec
 from sdql.learn.selection import confidence as conf
-from sdql.reproduction.document import Report, on_seeds
+from sdql.reproduction.document import Report, candidates_clause, on_seeds, workable_criterion
 from sdql.reproduction.section import Collecting, Planning, Section, plan_runs, summary_of
 
 ADAPTIVE_HOLD = "adaptive-hold"
@@ -121,19 +121,54 @@ def collect_holds(collecting: Collecting) -> dict[str, Any]:
     }
 
 
-def _row(name: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+def _row(name: str, runs: list[dict[str, Any]], target: float) -> dict[str, Any]:
     successes = sum(r["successes"] for r in runs)
     n = sum(r["rollouts"] for r in runs)
     return {
         "name": name,
         "success": successes / n,
-        "at_target": sum(r["success"] >= TARGET for r in runs),
+        "at_target": sum(r["success"] >= target for r in runs),
         "seeds": len(runs),
         "decisions": float(np.mean([r["decisions"] for r in runs])),
         "primitive": float(np.mean([r["primitive"] for r in runs])),
         "episodes": float(np.median([r["episodes"] for r in runs])),
         "wall_s": float(np.median([r["wall_s"] for r in runs])),
     }
+
+
+def _values(values: list[Any], unit: str = "") -> str:
+    """One value ("500") or the distinct values ("300–500") of a setting over runs."""
+    distinct = sorted(set(values))
+    text = f"{distinct[0]:,}" if len(distinct) == 1 else f"{distinct[0]:,}–{distinct[-1]:,}"
+    return text + unit
+
+
+def settings_sentence(methods: dict[str, list[dict[str, Any]]]) -> str:
+    """The settings the runs recorded: seeds, training episodes per kind of method and
+    greedy evaluation rollouts."""
+    runs = [run for group in methods.values() for run in group]
+    seeds = sorted({run["seed"] for run in runs})
+    fixed = [
+        run["episodes"] for k, group in methods.items() if k.startswith("fixed") for run in group
+    ]
+    rules = [
+        run["episodes"]
+        for k, group in methods.items()
+        if not k.startswith("fixed")
+        for run in group
+    ]
+    parts = []
+    if fixed:
+        parts.append(f"{_values(fixed)} episodes at each fixed T")
+    if rules:
+        parts.append(f"{_values(rules)} for the workable and per-state rules")
+    seed_text = (
+        f"{len(seeds)} seeds ({seeds[0]}–{seeds[-1]})" if len(seeds) > 1 else f"seed {seeds[0]}"
+    )
+    return (
+        f"Every method runs on {seed_text}, trained for {' and '.join(parts)}, and is "
+        f"evaluated greedily on {_values([run['rollouts'] for run in runs])} episodes per seed."
+    )
 
 
 def render_holds(report: Report, results: dict[str, Any]) -> None:
@@ -144,20 +179,22 @@ def render_holds(report: Report, results: dict[str, Any]) -> None:
     doc = report.doc
     doc.h(2, "Beyond the dissertation: a hold chosen per state")
     doc.p(
-        f"On {r['system']}, candidates {', '.join(f'{t:g}' for t in r['candidates'])} s. The "
-        "ground truth is fixed-T Q-learning from scratch at each candidate (workable: the "
-        f"median one-sided lower bound of the greedy success at {r['confidence']:g} "
-        f"confidence reaches {r['target']:g}). The per-state rules (sdql.selection = "
-        "'temporl', TempoRL's skip Q on the action Q; 'adaptive', one Q over hold and action "
-        "with intra-hold updates and a cost per decision) run each hold as primitive steps "
-        f"of {min(r['candidates']):g} s. Quick settings; the five-system comparison is "
-        "docs/adaptive-hold.md."
+        f"On {r['system']}, candidates {candidates_clause(r['candidates'])}. The ground truth "
+        "is fixed-T Q-learning from scratch at each candidate (workable: "
+        f"{workable_criterion(r)}); T* is the largest workable candidate. The per-state "
+        "rules (sdql.selection = 'temporl', TempoRL's skip Q on the action Q; 'adaptive', one "
+        "Q over hold and action with intra-hold updates and a cost per decision) run each "
+        f"hold as primitive steps of {min(r['candidates']):g} s. {settings_sentence(methods)} "
+        f"A seed is at the target when its greedy success is at least {r['target']:g}. The "
+        "comparison over more systems is docs/adaptive-hold.md."
     )
     rows = []
     if truth is not None:
-        rows.append(_row(f"fixed T* = {truth:g} s (truth)", methods[f"fixed {truth:g}"]))
-    rows += [_row("workable rule", methods["workable rule"]), _row("TempoRL", methods["TempoRL"])]
-    adaptive = [_row(k, v) for k, v in methods.items() if k.startswith("adaptive")]
+        rows.append(
+            _row(f"fixed T* = {truth:g} s (truth)", methods[f"fixed {truth:g}"], r["target"])
+        )
+    rows += [_row(k, methods[k], r["target"]) for k in ("workable rule", "TempoRL")]
+    adaptive = [_row(k, v, r["target"]) for k, v in methods.items() if k.startswith("adaptive")]
     rows += adaptive
     doc.table(
         [

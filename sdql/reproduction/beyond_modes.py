@@ -38,6 +38,10 @@ EPISODES = 300
 RECORD = 4000
 #: Seeds of the higher-order, noise and disturbance parts (the aircraft uses them all).
 SUB_SEEDS = 3
+#: The issue's bar on the aircraft: both modes within target on at least 4 of 5 seeds.
+AIRCRAFT_SHARE = (4, 5)
+#: Horizon (s) of the time into the goal band (:func:`band_times`).
+BAND_HORIZON = 10.0
 #: Actuator lags τ_a (s) of the higher-order sweep; the dominant pair is (6, 0.8).
 LAGS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.4)
 #: Extra input lags of the one mode scored on ψ. Each lets one more sample of the fast
@@ -231,6 +235,11 @@ def collect_modes(collecting: Collecting) -> dict[str, Any]:
                 "seeds": collecting.seeds,
                 "sub_seeds": min(SUB_SEEDS, collecting.seeds),
                 "noise_lag": NOISE_LAG,
+                # Training episodes each part's runs used (from their configs).
+                "episodes_by_part": {
+                    name: sorted({int(s.config["learning"]["episodes"]) for s in part(name)})
+                    for name in ("aircraft", "heading", "noise", "disturbance")
+                },
             },
             "aircraft": collect_aircraft(part("aircraft")),
             "heading": heading,
@@ -369,9 +378,9 @@ def balred_modes(config: dict[str, Any]) -> list[dict[str, Any]]:
 def band_times(config: dict[str, Any], modes: dict[str, dict[str, Any]]) -> dict[str, float | None]:
     """Seconds until the output enters its goal band for good, after a step of the command
     to the target from rest: the true plant's, and each (unit-gain) mode's prediction
-    (None: not within the 10 s horizon)."""
+    (None: not within the :data:`BAND_HORIZON`)."""
     task = config["task"]
-    target, tolerance, horizon, dt = task["target"], task["tolerance"], 10.0, 1e-3
+    target, tolerance, horizon, dt = task["target"], task["tolerance"], BAND_HORIZON, 1e-3
     steps = int(horizon / dt)
     times = {
         "plant": _entry_time(

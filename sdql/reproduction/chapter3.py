@@ -9,7 +9,15 @@ from typing import Any
 
 from sdql.experiments.sweep import RunSpec
 from sdql.reproduction import calibration, claims, sensitivity
-from sdql.reproduction.document import Report, on_seeds, share, spread, times
+from sdql.reproduction.document import (
+    Report,
+    candidates_clause,
+    on_seeds,
+    share,
+    spread,
+    times,
+    workable_criterion,
+)
 from sdql.reproduction.section import (
     Collecting,
     Planning,
@@ -132,16 +140,16 @@ def robot_diagnosis(results: dict[str, Any]) -> str:
     study = results.get("workable-range", {}).get("robot-sdql")
     if study:
         short = [
-            (t, m)
-            for t, m in zip(study["sample_times"], study["range"]["median_success"], strict=True)
+            (t, w)
+            for t, w in zip(study["sample_times"], study["range"]["workable"], strict=True)
             if t <= cands[-1]
         ]
-        ok = [t for t, m in short if m >= study["target"]]
+        ok = [t for t, w in short if w]
         measured = ", ".join(f"{t:g}" for t, _ in short) or "none"
         text += (
             f" Of this plant's T up to {cands[-1]:g} s the range study (workable-range "
-            f"section) measured {measured} s, and {len(ok)} of them reached its median "
-            f"success target of {study['target']:g}."
+            f"section) measured {measured} s, and {len(ok)} of them are workable by its "
+            f"criterion ({workable_criterion(study)})."
         )
     return text
 
@@ -187,8 +195,9 @@ def degrade_diagnosis(results: dict[str, Any]) -> str:
     study = results.get("workable-range", {}).get("robot-sdql")
     if study and study["largest_workable"] is not None and study["largest_workable"] > 0.08:
         text += (
-            f" The range study's largest workable T on this plant is "
-            f"{study['largest_workable']:g} s, so a hold of 0.08 s is inside what it tolerates."
+            " The range study's largest workable T on this plant, on its candidates "
+            f"{candidates_clause(study['sample_times'])}, is {study['largest_workable']:g} "
+            "s, so a hold of 0.08 s is inside what it tolerates."
         )
     if (
         not holding

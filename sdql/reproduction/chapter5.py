@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections import Counter
 from typing import Any
 
 from sdql.reproduction.document import Report, spread
@@ -21,6 +22,102 @@ def _cost(allocation: dict[str, Any], assignment: dict[str, str], objective: str
     legs = [predicted.get(agent, {}).get(goal) for goal, agent in assignment.items()]
     legs = [math.inf if t is None else t for t in legs]
     return max(legs) if objective == "makespan" else sum(legs)
+
+
+#: Who flies a leg: the agent's learned policy, or the pursuit fallback law.
+CONTROLLERS = ("policy", "pursuit")
+#: The missions of each scenario, as results.json keys them, and how the report names them.
+MISSIONS = {
+    "makespan": "makespan, stop at entry",
+    "sum": "sum, stop at entry",
+    "makespan_stop_inside": "makespan, stop inside",
+}
+
+
+def legs_by_controller(
+    results: dict[str, Any], mission: str = "makespan", scope: str | None = None
+) -> dict[str, int]:
+    """How many mission legs each controller flew, over every scenario and seed.
+
+    A leg is one assigned agent–goal pair of a mission that was flown (an idle agent flies
+    none), so a scenario with 3 goals contributes 3 legs per seed. Its controller is
+    ``results["chapter_5"][scenario][mission][seed]["controllers"][agent]``: ``"policy"``
+    (the agent's learned greedy policy for that goal) or ``"pursuit"``
+    (:func:`sdql.multiagent.simulate.pursuit`), which the supervisor flies where the
+    agent has no policy for the goal or where the policy, simulated on the agent's learned
+    dynamics from its start, does not reach the goal within the time limit
+    (:func:`sdql.multiagent.supervisor.plan`).
+
+    ``mission`` is a key of :data:`MISSIONS` (the makespan missions that stop at entry by
+    default, those of the report's mission table and arrival checks); ``scope``, a
+    scenario's name or its family (``"homogeneous"``, ``"heterogeneous"``), counts that
+    scenario or family only. The result has a count for each of :data:`CONTROLLERS` (zero
+    included) and for any other label the results hold.
+    """
+    counts: Counter[str] = Counter(dict.fromkeys(CONTROLLERS, 0))
+    for name, row in results.get("chapter_5", {}).items():
+        if scope is not None and scope not in (name, name.split("-")[0]):
+            continue
+        for run in row.get(mission, []):
+            counts.update(run["controllers"][agent] for agent in run["assignment"].values())
+    return dict(counts)
+
+
+_CONTROLLER_NAMES = {"policy": "the learned policy", "pursuit": "the pursuit fallback"}
+
+
+def _legs(counts: dict[str, int]) -> str:
+    """The counts of :func:`legs_by_controller` in words: "63 on the learned policy and 37
+    on the pursuit fallback"."""
+    return (
+        f"{counts['policy']} on the learned policy and {counts['pursuit']} on the pursuit fallback"
+    )
+
+
+def controller_paragraph(results: dict[str, Any]) -> str:
+    """Who flew the missions' legs, counted by :func:`legs_by_controller`, and why a leg
+    falls back to the pursuit law."""
+    ch5 = results.get("chapter_5", {})
+    legs = legs_by_controller(results)
+    seeds = sorted({len(row.get("makespan", [])) for row in ch5.values()})
+    families = [f for f in ("homogeneous", "heterogeneous") if any(n.startswith(f) for n in ch5)]
+    pairs = Counter(
+        label
+        for row in ch5.values()
+        for run in row.get("makespan", [])
+        for label in run["controllers_by_pair"].values()
+    )
+    text = (
+        f"Who flies each leg. The makespan missions above (stop at entry; {len(ch5)} "
+        f"scenarios × {'/'.join(str(n) for n in seeds)} seeds) fly {sum(legs.values())} "
+        f"legs, one per assigned goal: {_legs(legs)} (sdql.multiagent.simulate.pursuit: at "
+        "each sample, the heading change whose command points nearest the goal)"
+    )
+    if len(families) > 1:
+        split = [(f, legs_by_controller(results, scope=f)) for f in families]
+        text += (
+            "; by family, "
+            + ", ".join(f"{f} {c['policy']} and {c['pursuit']}" for f, c in split)
+            + "; per scenario, the table's last column"
+        )
+    text += (
+        ". The reproduction trains every agent a policy for every goal (one SDQL run per "
+        "agent and goal, sdql.multiagent.profiles.train_profiles), so no leg falls back for "
+        "want of a policy: the supervisor first simulates each agent–goal pair on the "
+        "agent's learned dynamics under its policy for that goal, and where that simulation "
+        f"does not reach the goal within the {LIMIT_S:g} s limit (it times out or leaves "
+        "the arena) it predicts and flies the pair with the pursuit law instead "
+        f"(sdql.multiagent.supervisor.plan). Of the {sum(pairs.values())} agent–goal pairs "
+        f"it predicted for these missions, assigned or not, {pairs['pursuit']} fell back."
+    )
+    others = [
+        f"{label}, {_legs(legs_by_controller(results, key))}"
+        for key, label in MISSIONS.items()
+        if key != "makespan" and any(key in row for row in ch5.values())
+    ]
+    if others:
+        text += f" The other missions' legs: {'; '.join(others)}."
+    return text
 
 
 def diagnosis(name: str, row: dict[str, Any], reference: dict[str, str]) -> str:
@@ -131,6 +228,7 @@ def render(report: Report, results: dict[str, Any]) -> None:
                 spread([r["makespan_predicted"] for r in ms]),
                 spread([r["mission_time_simulated"] for r in ms]),
                 their[kind][sim].get("mission_time_s", "—"),
+                "{policy} / {pursuit}".format(**legs_by_controller(results, scope=name)),
             ]
         )
         match = sum(r["assignment"] == reference for r in ms) + sum(
@@ -143,14 +241,21 @@ def render(report: Report, results: dict[str, Any]) -> None:
             len(ms) + len(sm),
             diagnosis(name, row, reference),
         )
+        late_by = Counter(
+            r["controllers"][agent]
+            for r in ms
+            for agent, t in r["arrivals"].items()
+            if t is None or t > LIMIT_S
+        )
         late = [sum(t is None or t > LIMIT_S for t in r["arrivals"].values()) for r in ms]
         report.checks.add(
             f"{name}: every goal reached within {LIMIT_S:g} s",
-            f"every agent's arrival ≤ {LIMIT_S:g} s, per seed (makespan runs)",
+            f"every agent's arrival ≤ {LIMIT_S:g} s, per seed (makespan runs; their legs: "
+            f"{_legs(legs_by_controller(results, scope=name))})",
             sum(n == 0 for n in late),
             len(ms),
-            f"late or missing arrivals over all seeds: {sum(late)}; for each, the agent's "
-            "policy and the pursuit fallback both failed from its start",
+            f"late or missing arrivals over all seeds: {sum(late)}; "
+            + ", ".join(f"{n} flown on {_CONTROLLER_NAMES.get(c, c)}" for c, n in late_by.items()),
         )
         for stop in ("entry", "inside"):
             allocation = row.get(f"_figures_{stop}")
@@ -179,12 +284,14 @@ def render(report: Report, results: dict[str, Any]) -> None:
             "predicted makespan (s)",
             "simulated mission (s)",
             "dissertation mission (s)",
+            "legs: learned policy / pursuit",
         ],
         rows,
     )
+    report.doc.p(controller_paragraph(results))
     report.doc.p(
         "Where the agents come to rest. The dissertation commands V_c = 0 on entering the goal "
-        "box, and an agent then coasts on (1 m at 1 m/s with τ_V = 1 s), so it may end outside "
+        f"box, and an agent then coasts on up to {coast_clause(list(ch5))}, so it may end outside "
         "the box; sdql's supervisor can instead command the stop once the agent's learned "
         "dynamics predict it will come to rest inside (sdql allocate --stop inside, the "
         "default). The missions above stop at entry; the early-stop missions are flown from "
@@ -198,6 +305,28 @@ def render(report: Report, results: dict[str, Any]) -> None:
             "mission time, stop inside (s)",
         ],
         rested,
+    )
+
+
+def coast_clause(names: list[str]) -> str:
+    """How far the scenarios' agents coast after V_c = 0 at top speed: V_max·τ_V, from
+    their true plants (the speed decays as e^{−t/τ_V})."""
+    from sdql.multiagent import scenario as scen
+
+    plants = {(a.plant.max_speed, a.plant.tau_speed) for n in names for a in scen.load(n).agents}
+    if not plants:
+        return "V_max·τ_V"
+    coasts = sorted(v * tau for v, tau in plants)
+    speeds = sorted(v for v, _ in plants)
+    taus = sorted(tau for _, tau in plants)
+
+    def span(values: list[float], unit: str) -> str:
+        lo, hi = values[0], values[-1]
+        return f"{lo:g} {unit}" if lo == hi else f"{lo:g}–{hi:g} {unit}"
+
+    return (
+        f"V_max·τ_V ({span(coasts, 'm')} here: top speeds of {span(speeds, 'm/s')}, "
+        f"τ_V = {span(taus, 's')})"
     )
 
 

@@ -68,6 +68,21 @@ def times(values: list[float]) -> str:
     return f"{lo:g} s" if lo == hi else f"{lo:g}–{hi:g} s"
 
 
+def workable_criterion(study: dict[str, Any]) -> str:
+    """A range study's criterion of a workable T (``sdql range``'s), in words, with the
+    study's ``confidence`` and ``target``."""
+    return (
+        "the median over the seeds of the one-sided Clopper–Pearson lower bound of the greedy "
+        f"success at {study['confidence']:g} confidence reaches {study['target']:g}"
+    )
+
+
+def candidates_clause(candidates: list[float]) -> str:
+    """A range study's candidate T, "0.05, 0.1, …, 2 s": the grid whose largest workable
+    member is the study's largest workable T (a finer grid may find another)."""
+    return ", ".join(f"{t:g}" for t in candidates) + " s"
+
+
 class Document:
     """Blocks rendered to both Markdown and HTML."""
 

@@ -13,13 +13,15 @@ import numpy as np
 from sdql._figure import subplots
 from sdql.reproduction.beyond_modes import (
     ADEQUATE,
+    AIRCRAFT_SHARE,
+    BAND_HORIZON,
     FAST_TARGET,
     METHODS,
     MODELS,
     MODES,
     SLOW_TARGET,
 )
-from sdql.reproduction.document import Report, spread
+from sdql.reproduction.document import Report, candidates_clause, spread, workable_criterion
 
 #: The aircraft's modes, fastest first.
 AIRCRAFT_NAMES = ("short period", "phugoid")
@@ -35,10 +37,7 @@ def render_modes(report: Report, results: dict[str, Any]) -> None:
     report.doc.p(
         "sdql's mode learning (dynamics.modes) on linear plants, beside ERA (python-control) "
         "and N4SID (nfoursid) on the same transitions. The truth of every mode is the "
-        "eigenvalues of the plant's A, computed here. Every run trains "
-        f"{settings['episodes']:,} episodes and learns from its first {settings['record']:,} "
-        f"samples; the aircraft runs on {settings['seeds']} seeds, the other parts on "
-        f"{settings['sub_seeds']} (small settings, to keep this section to a few minutes)."
+        f"eigenvalues of the plant's A, computed here. {settings_sentence(r)}"
     )
     if r["aircraft"]["seeds"]:
         render_aircraft(report, r["aircraft"])
@@ -48,6 +47,56 @@ def render_modes(report: Report, results: dict[str, Any]) -> None:
         render_noise(report, r["noise"], settings["noise_lag"])
     if r["disturbance"]:
         render_disturbance(report, r["disturbance"])
+
+
+def _count(values: list[int]) -> str:
+    """One count ("300") or the range of several ("300–2,000")."""
+    lo, hi = min(values), max(values)
+    return f"{lo:,}" if lo == hi else f"{lo:,}–{hi:,}"
+
+
+def part_episodes(r: dict[str, Any], part: str) -> list[int]:
+    """The training episodes of one part's runs, as the results record them (older results
+    record one number for the mode-learning parts; a range study records its own)."""
+    if part == "disturbance":
+        return part_episodes_of(r["disturbance"])
+    settings = r["settings"]
+    return list(settings.get("episodes_by_part", {}).get(part) or [settings["episodes"]])
+
+
+_LEAD = "Training episodes and seeds of each part, as the results record them: "
+
+
+def part_episodes_of(studies: list[dict[str, Any]]) -> list[int]:
+    """The training episodes of the disturbance part's range studies."""
+    return [int(s["episodes"]) for s in studies]
+
+
+def settings_sentence(r: dict[str, Any]) -> str:
+    """Each part's training episodes and seeds, counted from ``results["modes"]``."""
+    parts = []
+    for part, what, per, rows in (
+        ("aircraft", "the aircraft", "", r["aircraft"]["seeds"]),
+        ("heading", "the higher-order sweep", " per τ_a", r["heading"]),
+        ("noise", "the noise part", " per σ", r["noise"]),
+    ):
+        if rows:
+            seeds = len({row["seed"] for row in rows})
+            parts.append(f"{what} {_count(part_episodes(r, part))} episodes on {seeds} seeds{per}")
+    text = ""
+    if parts:
+        text = (
+            f"{_LEAD}{'; '.join(parts)}; each of these runs learns its modes from its first "
+            f"{r['settings']['record']:,} samples"
+        )
+    if r["disturbance"]:
+        per_level = _count([int(s["seeds"]) for s in r["disturbance"]])
+        text += "; " if text else _LEAD
+        text += (
+            f"the disturbance part {_count(part_episodes(r, 'disturbance'))} episodes on "
+            f"{per_level} seeds per σ and candidate T, learning no modes"
+        )
+    return text + " (small settings, to keep this section to a few minutes)." if text else ""
 
 
 def _pair(mode: dict[str, Any] | None, digits: int = 4) -> str:
@@ -117,12 +166,14 @@ def aircraft_sentence(seeds: list[dict[str, Any]]) -> str:
         "for the phugoid"
         for k in METHODS
     ]
-    held = min(count["sdql"]) * 5 >= 4 * n
+    need, of = AIRCRAFT_SHARE
+    held = min(count["sdql"]) * of >= need * n
     return (
         "✓ marks an estimate within the issue's target: the short period within "
         f"{100 * FAST_TARGET[0]:g}% in ω_n and {100 * FAST_TARGET[1]:g}% in ζ, the phugoid "
         f"within {100 * SLOW_TARGET[0]:g}% in ω_n and {SLOW_TARGET[1]:g} in ζ (absolute). "
-        f"Met by {'; '.join(parts)}. The issue asks for both modes on at least 4 of 5 seeds: "
+        f"Met by {'; '.join(parts)}. The issue asks for both modes on at least {need} of "
+        f"{of} seeds: "
         f"sdql's refined estimate {'meets' if held else 'does not meet'} it here. The "
         f"seeds' runs recorded {spread([s['episodes'] for s in seeds])} episodes in their "
         "first samples."
@@ -274,7 +325,7 @@ BAND_MODELS = tuple(key for key, _, _ in MODELS if key != "all")
 
 
 def _seconds(value: float | None) -> str:
-    return "not within 10 s" if value is None else f"{value:.3g}"
+    return f"not within {BAND_HORIZON:g} s" if value is None else f"{value:.3g}"
 
 
 def _close(times: dict[str, float | None], key: str, within: float) -> bool:
@@ -414,13 +465,14 @@ def noise_figure(noise: list[dict[str, Any]], sigmas: list[float]) -> Any:
 def render_disturbance(report: Report, studies: list[dict[str, Any]]) -> None:
     doc = report.doc
     first = studies[0]
+    seeds = _count([int(s["seeds"]) for s in studies])
     doc.h(3, "Process disturbance: the largest workable T")
     doc.p(
         f"{first['config']} with white noise of σ (N) on the force at every sample, unknown to "
         "the learner: fixed-T Q-learning from scratch at each candidate T on "
-        f"{first['seeds']} seeds ({first['episodes']:,} episodes each), a T workable when the "
-        "median over the seeds of the one-sided lower bound of its greedy success at "
-        f"{first['confidence']:g} confidence reaches {first['target']:g} (sdql range's rule)."
+        f"{seeds} seeds ({_count(part_episodes_of(studies))} episodes each), a T workable "
+        f"when {workable_criterion(first)} (sdql range's rule). Each T column: the median "
+        "greedy success over the seeds."
     )
     times = first["sample_times"]
     rows = []
@@ -443,8 +495,9 @@ def render_disturbance(report: Report, studies: list[dict[str, Any]]) -> None:
         for s in studies
     ]
     doc.p(
-        f"Largest workable T: {', '.join(pairs)} ({first['seeds']} seeds per candidate: a "
-        "small study, an indication rather than a distribution)."
+        f"Largest workable T on the candidates {candidates_clause(times)}: {', '.join(pairs)} "
+        f"({seeds} seeds per candidate: a small study, an indication rather than a "
+        "distribution)."
     )
 
 
