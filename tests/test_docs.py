@@ -130,9 +130,9 @@ def test_a_changed_result_leaves_every_doc_that_quotes_it_stale(tmp_path):
     assert docs.stale(root) == []
     path = root / "docs" / "gym-twins.json"
     result = json.loads(path.read_text("utf-8"))
-    run = result["configs"]["cartpole-v1"]["runs"][0]
-    run["wall_time_s"] *= 3  # the same run measured again, slower
-    run["env_steps_per_s"] /= 3
+    for run in result["configs"]["cartpole-v1"]["runs"]:  # measured again, on a slower day
+        run["wall_time_s"] *= 3
+        run["env_steps_per_s"] /= 3
     path.write_text(json.dumps(result), "utf-8")
     # The page of the benchmark, and the guide's sentences that quote it.
     assert docs.stale(root) == ["docs/gym-twins.md", "docs/your-own-system.md"]
