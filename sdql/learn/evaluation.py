@@ -181,3 +181,121 @@ class Evaluation:
         np.atleast_1d(axes)[-1].set_xlabel("t [s]")
         fig.suptitle(f"Greedy rollouts at T = {self.sample_time:g} s")
         return fig
+
+    def trajectory(self, index: int = 0) -> Rollout:
+        """Kept rollout ``index`` with its time vector.
+
+        Parameters
+        ----------
+        index : int
+            Which of :attr:`trajectories` (the first ``keep`` rollouts, in order).
+
+        Returns
+        -------
+        Rollout
+            Its states and actions, with ``time[k] = k · sample_time`` in s.
+
+        Raises
+        ------
+        IndexError
+            If fewer rollouts were kept (``evaluate(..., keep=)``).
+        """
+        if not -len(self.trajectories) <= index < len(self.trajectories):
+            raise IndexError(
+                f"rollout {index} was not kept: this evaluation kept {len(self.trajectories)} "
+                "(evaluate(..., keep=N) keeps the first N)"
+            )
+        states, actions = self.trajectories[index]
+        return Rollout(
+            time=np.arange(states.shape[0]) * self.sample_time,
+            states=states,
+            actions=actions,
+            state_names=self.state_names,
+            sample_time=self.sample_time,
+        )
+
+    def time_response(self, index: int = 0) -> Any:
+        """Kept rollout ``index`` as a python-control ``TimeResponseData``.
+
+        Shorthand for ``self.trajectory(index).to_control()`` (see
+        :meth:`Rollout.to_control`); needs the ``sysid`` extra.
+
+        Parameters
+        ----------
+        index : int
+            Which kept rollout.
+
+        Returns
+        -------
+        control.TimeResponseData
+            Time in s, the states as outputs and states, the action as input.
+        """
+        return self.trajectory(index).to_control()
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One kept greedy rollout, sampled at the primitive step ``sample_time``.
+
+    A rollout is recorded once per primitive step of the hold, not per RK4 step: row k
+    of ``states`` is the plant state at ``time[k] = k · sample_time`` (the RK4 steps of
+    at most h inside each hold are not kept), and ``actions[k]`` the action held from
+    ``time[k]`` to ``time[k + 1]``. At a fixed T a primitive step is a decision; under a
+    hold chosen per state a decision spans several primitive steps, each recorded with
+    the action of its decision. The last row is the state after the final step.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (L + 1,)
+        Sample times in s from the rollout's start.
+    states : numpy.ndarray, shape (L + 1, n)
+        The plant state at each sample, in the order of ``state_names`` (the
+        observation, for a Gymnasium environment that is not a sampled-data plant).
+    actions : numpy.ndarray of int, shape (L,)
+        The discrete action index held over each sample (the learner's action; its
+        plant input depends on the task, see the task's ``command``).
+    state_names : tuple of str
+        Names of the state columns.
+    sample_time : float
+        The primitive step T in s.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    actions: np.ndarray
+    state_names: tuple[str, ...]
+    sample_time: float
+
+    def to_control(self) -> Any:
+        """This rollout as a python-control ``TimeResponseData`` (needs ``sysid``).
+
+        Outputs and states are both the recorded plant states (every state is measured);
+        the one input is the action index, whose last entry, at the final sample where no
+        action is taken, is NaN.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time`` (L + 1,), ``outputs`` and ``states`` (n, L + 1), ``inputs`` (L + 1,).
+
+        Raises
+        ------
+        ImportError
+            If python-control (the ``sysid`` extra) is not installed.
+        """
+        from sdql.learn.dynamics.lti import require_control
+
+        control = require_control()
+        inputs = np.full(self.time.shape[0], np.nan)
+        inputs[: self.actions.shape[0]] = self.actions
+        names = list(self.state_names) or [f"x{i}" for i in range(self.states.shape[1])]
+        return control.TimeResponseData(
+            self.time,
+            self.states.T,
+            states=self.states.T,
+            inputs=inputs,
+            output_labels=names,
+            state_labels=names,
+            input_labels=["action"],
+            title=f"Greedy rollout at T = {self.sample_time:g} s",
+        )

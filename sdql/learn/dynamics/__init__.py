@@ -4,7 +4,11 @@
 candidate grids and reads the results back; :mod:`~sdql.learn.dynamics.kernels` is the
 compiled side the episode loop calls at every sample step;
 :mod:`~sdql.learn.dynamics.identify` fits the same transitions by least squares, the
-baseline; :mod:`~sdql.learn.dynamics.refine` estimates between grid points.
+baseline; :mod:`~sdql.learn.dynamics.refine` estimates between grid points;
+:mod:`~sdql.learn.dynamics.modes` learns the dominant modes of a coupled plant; and
+:mod:`~sdql.learn.dynamics.lti` turns what was learned into python-control objects
+(:class:`DynamicsResults`, what a learner's ``dynamics_results()`` returns, offers them
+as methods).
 """
 
 from sdql.learn.dynamics.learning import (
@@ -13,6 +17,7 @@ from sdql.learn.dynamics.learning import (
     DEFAULT_ZETAS,
     STATES,
     DynamicsLearning,
+    DynamicsResults,
     DynamicsState,
     results,
 )
@@ -23,6 +28,7 @@ __all__ = [
     "DEFAULT_ZETAS",
     "STATES",
     "DynamicsLearning",
+    "DynamicsResults",
     "DynamicsState",
     "results",
 ]

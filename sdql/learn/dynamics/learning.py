@@ -265,23 +265,160 @@ class DynamicsLearning:
         )
 
 
+class DynamicsResults(dict[str, Any]):
+    """``summary.json``'s ``dynamics``, with its learned models as python-control objects.
+
+    A plain ``dict`` to everything that reads it (indexing, ``==``, JSON), as
+    :func:`results` builds it: one entry per learned state (``order``, ``tau_hat`` or
+    ``omega_n_hat``/``zeta_hat``, ``refined``, ``values``, ``least_squares``, …) and,
+    with ``dynamics.modes``, ``modes`` and ``modes_data``. The methods convert with
+    :mod:`sdql.learn.dynamics.lti` and need python-control (the ``sysid`` extra);
+    nothing here imports it before they are called.
+
+    Parameters
+    ----------
+    data : dict
+        The entries (a summary's ``"dynamics"``, or a whole summary).
+    episodes : list of (x, u), optional
+        The recorded samples the modes were fitted on
+        (:func:`sdql.learn.dynamics.modes.episodes_of`); :meth:`to_state_space` then
+        fits B and C to them. Not part of the dict: a summary does not hold them.
+    sample_time : float, optional
+        The sample time T in s of ``episodes``.
+    state_names, input_names : tuple of str
+        The plant's states and controls, naming the outputs and inputs of
+        :meth:`to_state_space` with ``episodes``.
+
+    Examples
+    --------
+    >>> from sdql.experiments.config import build_learner, load  # doctest: +SKIP
+    >>> learner = build_learner(load("robot-sodl-6-0.8")).learn(1)  # doctest: +SKIP
+    >>> learner.dynamics_results().to_transfer_function("heading").poles()  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        data: Any = (),
+        *,
+        episodes: list[tuple[np.ndarray, np.ndarray]] | None = None,
+        sample_time: float | None = None,
+        state_names: tuple[str, ...] = (),
+        input_names: tuple[str, ...] = (),
+    ):
+        if isinstance(data, dict) and isinstance(data.get("dynamics"), dict):
+            data = data["dynamics"]
+        super().__init__(data)
+        self.episodes = episodes
+        self.sample_time = sample_time
+        self.state_names = state_names
+        self.input_names = input_names
+
+    def to_transfer_function(self, state: str | None = None, *, estimate: str = "refined") -> Any:
+        """One learned state's model, with unit DC gain from its command.
+
+        See :func:`sdql.learn.dynamics.lti.transfer_function`.
+
+        Parameters
+        ----------
+        state : str, optional
+            ``heading`` or ``speed``; may be left out when one state was learned.
+        estimate : {"refined", "grid", "least_squares"}
+            Which estimate of τ or (ω_n, ζ).
+
+        Returns
+        -------
+        control.TransferFunction
+            1/(τs + 1) for FODL, ω_n²/(s² + 2ζω_n s + ω_n²) for SODL.
+        """
+        from sdql.learn.dynamics import lti
+
+        return lti.transfer_function(self, state, estimate=estimate)
+
+    def to_transfer_functions(self, *, estimate: str = "refined") -> dict[str, Any]:
+        """Every learned state's model, ``{state name: TransferFunction}``.
+
+        Parameters
+        ----------
+        estimate : {"refined", "grid", "least_squares"}
+            Which estimate of τ or (ω_n, ζ).
+
+        Returns
+        -------
+        dict of str to control.TransferFunction
+            See :func:`sdql.learn.dynamics.lti.transfer_functions`.
+        """
+        from sdql.learn.dynamics import lti
+
+        return lti.transfer_functions(self, estimate=estimate)
+
+    def to_state_space(self, *, estimate: str = "refined", fit_inputs: bool = True) -> Any:
+        """The learned modes as a real modal ``StateSpace``: eigenvalues the modes' poles.
+
+        See :func:`sdql.learn.dynamics.lti.modes_state_space`.
+
+        Parameters
+        ----------
+        estimate : {"refined", "grid", "era", "n4sid"}
+            Which estimate of each mode.
+        fit_inputs : bool
+            With the recorded samples at hand (a learner's results, not a loaded
+            summary), B and C from the input weights that fit them: inputs the plant's
+            controls, outputs its states. Otherwise, or with ``False``, one input and
+            one unit-DC-gain output per mode.
+
+        Returns
+        -------
+        control.StateSpace
+            Continuous time, D = 0.
+
+        Raises
+        ------
+        ValueError
+            If the run learned no modes.
+        """
+        from sdql.learn.dynamics import lti
+
+        if "modes" not in self:
+            raise ValueError("this run learned no modes (dynamics.modes = 0)")
+        if not fit_inputs or self.episodes is None or self.sample_time is None:
+            return lti.modes_state_space(self["modes"], estimate=estimate)
+        return lti.modes_state_space(
+            self["modes"],
+            estimate=estimate,
+            episodes=self.episodes,
+            sample_time=self.sample_time,
+            state_names=self.state_names or None,
+            input_names=self.input_names or None,
+        )
+
+
 def results(
     learning: DynamicsLearning,
     values: np.ndarray,
     transitions: np.ndarray,
     n_transitions: np.ndarray,
     plant: Any = None,
-) -> dict[str, Any]:
+) -> DynamicsResults:
     """``summary.json``'s ``dynamics``: grid argmax, refined estimate, V table, LS fit;
-    with ``modes``, ``"modes"``: the list of :func:`sdql.learn.dynamics.modes.learn_modes`."""
+    with ``modes``, ``"modes"``: the list of :func:`sdql.learn.dynamics.modes.learn_modes`.
+
+    Returned as a :class:`DynamicsResults` (a dict), which with ``modes`` also keeps the
+    recorded episodes its ``to_state_space`` fits B and C to."""
     from sdql.learn.dynamics import identify, refine
 
-    out: dict[str, Any] = {}
+    out = DynamicsResults()
     if learning.modes:
-        from sdql.learn.dynamics.modes import learn_modes
+        from sdql.learn.dynamics.modes import episodes_of, learn_modes
 
         first = len(learning.states)
         out.update(learn_modes(transitions[first:], n_transitions[first:], learning.modes, plant))
+        if out["modes"]:
+            states = tuple(plant.state_names)
+            controls = tuple(getattr(plant, "controls", plant.input_names))
+            out.episodes, out.sample_time = episodes_of(
+                transitions[first:], n_transitions[first:], len(states), len(controls)
+            )
+            out.state_names, out.input_names = states, controls
     for i, s in enumerate(learning.states):
         n = len(s.candidates)
         v = values[i, :n]
