@@ -13,11 +13,15 @@ two short classes and five compiled functions (see ``docs/your-own-system.md``):
 "double_integrator:KIND"`` (see ``double_integrator.toml`` beside this file).
 
 Run it from this folder (``python double_integrator.py``): it trains SDQL with the
-workable rule over five sample times, saves, loads and evaluates the learner.
+workable rule over five sample times, saves, loads and evaluates the learner. With
+``DOUBLE_INTEGRATOR_JSON=PATH`` set it also writes what it printed to PATH as JSON
+(the search's summary and the evaluation), which ``benchmarks/guide_examples.py`` stores.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -140,6 +144,14 @@ def main(seed: int = 0) -> int:
         f"greedy success {100 * evaluation.success_rate:.1f}% "
         f"(95% CI {100 * low:.1f}-{100 * high:.1f}%) at T = {evaluation.sample_time:g} s"
     )
+    if os.environ.get("DOUBLE_INTEGRATOR_JSON"):
+        result = {
+            "best_sample_time": learner.best_sample_time_,
+            "episodes": learner.episodes_,
+            "selection": summary,
+            "evaluation": evaluation.to_dict(),
+        }
+        Path(os.environ["DOUBLE_INTEGRATOR_JSON"]).write_text(json.dumps(result, indent=2))
     return 0 if evaluation.success_rate >= 0.9 else 1
 
 
