@@ -71,7 +71,24 @@ def adequate(_root: Path) -> str:
     return f"within {ADEQUATE[0]:.0%} in ω_n and {ADEQUATE[1]:g} in ζ (absolute)"
 
 
+def mission_legs(root: Path) -> str:
+    """The README's clause on Chapter 5: how many mission legs flew on what was learned."""
+    import json
+
+    from sdql.reproduction.chapter5 import legs_by_controller
+
+    results = json.loads((root / "docs" / "reproduction" / "results.json").read_text("utf-8"))
+    legs = legs_by_controller(results)
+    return (
+        f"in the reproduction, {legs['policy']} of its {sum(legs.values())} mission legs fly "
+        f"on a learned policy and {legs['pursuit']} on a hand-written pursuit law, where the "
+        "learned policy, simulated on the agent's learned dynamics, does not reach its goal "
+        "(the report's Chapter 5 section)"
+    )
+
+
 BLOCKS: dict[str, Callable[[Path], str]] = {
+    "report:mission-legs": mission_legs,
     "report:modes-adequate": adequate,
     "report:modes-aircraft-sentences": without_tables(MODES["aircraft"]),
     "report:modes-heading-lag": section(MODES["heading-lag"]),
