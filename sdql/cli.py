@@ -21,7 +21,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from sdql import interrupts, progress
+from sdql import interrupts, logs, progress
 from sdql._version import __version__
 from sdql.errors import (
     Interrupted,
@@ -638,7 +638,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        with interrupts.handled(), _warnings_in_one_line():
+        with interrupts.handled(), _warnings_in_one_line(), logs.echo_to_stderr():
             return int(_COMMANDS[args.command](args))
     except RunsFailed as error:  # not bad input: the runs' errors are in the table
         print(f"sdql: {error}", file=sys.stderr)

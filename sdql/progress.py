@@ -24,7 +24,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
 #: Seconds between two lines saying a long step (a compile) is still under way.
@@ -91,6 +91,10 @@ class Reporter:
         Show items per second (for episodes; runs come too slowly for a rate to help).
     stream : file or None
         Where to write; ``sys.stderr`` (looked up when writing) by default.
+    write : callable or None
+        Where each line goes instead of ``stream`` (a bar is still drawn on ``stream``):
+        the run-folder runner hands its lines to :mod:`logging` this way, so the
+        library prints none of them itself.
 
     Calling the reporter (``reporter(done, total, failed)``) is the
     :data:`sdql.distribute.Progress` callback. The rate and the ETA count only the
@@ -107,11 +111,13 @@ class Reporter:
         mode: str | None = None,
         rate: bool = False,
         stream: TextIO | None = None,
+        write: Callable[[str], None] | None = None,
     ):
         self.label = label
         self.unit = unit
         self.rate = rate
         self._stream = stream
+        self._sink = write
         if mode is None:
             mode = "bar" if self.stream.isatty() else "lines"
         if mode not in ("bar", "lines", "off"):
@@ -210,6 +216,28 @@ class Reporter:
         else:
             self._write(text)
 
+    def say(self, status: dict[str, str] | None = None) -> None:
+        """The progress line as it stands, as a line of its own (above the bar on a
+        terminal), whatever the mode: ``learn(verbose=1, progress_bar=True)``."""
+        if not self.active:
+            return
+        text = self.line(status)
+        if self._bar is not None:
+            self._bar.write(text, file=self.stream)
+        else:
+            self._write(text)
+
+    def finish(self) -> None:
+        """End the stage at the count reached: a stage that stopped short of its total
+        (a workable search that decided early, a callback that stopped learning) shows
+        that count as its total, so its bar ends full rather than stuck part way."""
+        if not self.active or self.total is None or self.done >= self.total:
+            return
+        self.total = self.done
+        if self._bar is not None:
+            self._bar.total = self.done
+            self._bar.refresh()
+
     @contextlib.contextmanager
     def ticking(self, what: str, every: float | None = None) -> Iterator[None]:
         """While the block runs (a compile), a line every ``every`` seconds
@@ -237,7 +265,10 @@ class Reporter:
         self._close_bar()
 
     def _write(self, text: str) -> None:
-        print(text, file=self.stream, flush=True)
+        if self._sink is not None:
+            self._sink(text)
+        else:
+            print(text, file=self.stream, flush=True)
 
     def _draw(self, status: dict[str, str] | None) -> None:
         if self._bar is None:

@@ -360,10 +360,12 @@ def test_progress_is_one_line_per_checkpoint_when_not_a_terminal(tmp_path):
 
 def test_the_bar_starts_after_the_compile_line(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    from sdql import logs
     from sdql.experiments import runner
 
     config = cfg.load("pendulum-constant", ["learning.episodes=300", "evaluation.episodes=5"])
-    runner.train(config, tmp_path / "run", figures=False)
+    with logs.echo_to_stderr():  # as the CLI prints the runner's log records
+        runner.train(config, tmp_path / "run", figures=False)
     err = capsys.readouterr().err
     compiled = err.index(" in ", err.index("pendulum-constant: compiling or loading"))
     # tqdm's first frame (0 of 300) is drawn only after the loop is compiled, so its rate

@@ -440,16 +440,16 @@ def test_memory_budget_is_checked():
 
 
 def test_spaces_are_checked():
-    with pytest.raises(ValueError, match=r"env\.action_space must be gymnasium\.spaces\.Discrete"):
+    # A Box action space needs its bins; a discrete observation is adapted, a 2-D one is not.
+    with pytest.raises(ValueError, match=r"env\.action_space is Box.*set action_bins = N"):
         GymSDQL(
             gym.make("Pendulum-v1"), QGrid((-1.0,) * 3, (1.0,) * 3, (3,) * 3), sample_times=(0.05,)
         )
-    with pytest.raises(ValueError, match=r"env\.observation_space must be a 1-D"):
+    with pytest.raises(ValueError, match=r"env\.observation_space must be a 1-D Box, Discrete"):
         GymSDQL(
-            gym.make("FrozenLake-v1"),
+            gym.wrappers.ReshapeObservation(gym.make("CartPole-v1"), (2, 2)),
             QGrid((0.0,), (15.0,), (16,)),
-            inner_dt=1.0,
-            sample_times=(1.0,),
+            sample_times=(0.02,),
         )
 
 
@@ -490,7 +490,7 @@ def test_evaluate_and_predict_check_their_arguments():
         learner.evaluate(0)
     with pytest.raises(ValueError, match=r"^episodes must be an integer >= 0"):
         learner.learn(-1)
-    with pytest.raises(ValueError, match=r"observation of shape \(3,\)"):
+    with pytest.raises(ValueError, match=r"4 numbers \(obs\[0\].*got an array of shape \(3,\)"):
         learner.predict(np.zeros(3))
     # A non-candidate multiple of inner_dt runs with the best T's policy.
     assert learner.evaluate(2, sample_time=0.06).sample_time == 0.06

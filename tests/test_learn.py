@@ -688,7 +688,7 @@ def test_sdql_rejects_bad_hyper_parameters():
         planar().evaluate(5, policy_sample_time=0.3)
 
 
-@pytest.mark.parametrize("observation", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0]], 0.0])
+@pytest.mark.parametrize("observation", [[0.0], [0.0, 0.0, 0.0], [[0.0, 0.0, 0.0]], 0.0])
 def test_predict_refuses_an_observation_of_another_shape(observation):
     # The compiled lookup reads as many values as the grid has dimensions: a shorter
     # observation was read past its end and gave action 0.

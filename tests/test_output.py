@@ -26,15 +26,20 @@ def test_counts_agree_with_their_nouns():
 
 
 def test_a_python_stepped_loop_does_not_claim_to_compile(capsys):
-    bar = _Progress("lines", "cartpole-v1", 10, 0)
-    bar.compiling(python_stepped=True)
-    bar.compiled(0.0, {"hits": 0, "misses": 0})
+    from sdql import logs
+
+    # The runner logs; the CLI prints the records on stderr (logs.echo_to_stderr).
+    with logs.echo_to_stderr():
+        bar = _Progress("lines", "cartpole-v1", 10, 0)
+        bar.compiling(python_stepped=True)
+        bar.compiled(0.0, {"hits": 0, "misses": 0})
     err = capsys.readouterr().err
     assert "compil" not in err and "training loop" not in err
     assert "the environment steps in Python (Gymnasium)" in err
-    compiled = _Progress("lines", "pendulum-constant", 10, 0)
-    compiled.compiling()
-    compiled.compiled(2.0, {"hits": 0, "misses": 2})
+    with logs.echo_to_stderr():
+        compiled = _Progress("lines", "pendulum-constant", 10, 0)
+        compiled.compiling()
+        compiled.compiled(2.0, {"hits": 0, "misses": 2})
     err = capsys.readouterr().err
     assert "compiling or loading the training loop" in err
     assert "compiling or loading the training loop... compiled in 2.0 s" in err

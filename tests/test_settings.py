@@ -75,8 +75,9 @@ def test_learner_signature_defaults_agree_with_the_schema(learner):
     specs = settings.learner_settings(learner.settings_groups)
     assert specs, "the learner takes no schema settings"
     for argument, spec in specs.items():
-        if argument == "grid":  # positional, required
-            assert parameters["grid"].default is inspect.Parameter.empty
+        if argument == "grid":  # positional; GymSDQL's None reads a discrete space's grid
+            default = None if learner is GymSDQL else inspect.Parameter.empty
+            assert parameters["grid"].default is default
             continue
         assert argument in parameters, f"{learner.__name__} lacks {argument}"
         assert parameters[argument].default == settings.argument_default(spec), argument

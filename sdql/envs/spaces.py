@@ -27,6 +27,8 @@ dimension, each action the centre of its bin, the product of bins flattened into
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -122,6 +124,110 @@ def flatten(space: gym.Space, obs: Any) -> list[float]:
     raise ValueError(f"env.observation_space must be {SUPPORTED}, got {space!r}")
 
 
+def _leaf_shape(space: gym.Space) -> tuple[int, ...]:
+    if isinstance(space, gym.spaces.Discrete):
+        return ()
+    return tuple(int(n) for n in space.shape or ())
+
+
+def _leaves(space: gym.Space, obs: Any, label: str) -> list[tuple[gym.Space, Any, str]]:
+    """``(leaf space, its part of obs, label)`` in grid order (a Dict's in key order)."""
+    if isinstance(space, gym.spaces.Tuple):
+        if not isinstance(obs, tuple | list) or len(obs) != len(space.spaces):
+            raise ValueError(
+                f"{label} must be a tuple of {len(space.spaces)} parts ({space}), "
+                f"got {type(obs).__name__} {obs!r:.60}"
+            )
+        parts = zip(space.spaces, obs, strict=True)
+        return [
+            leaf for i, (sub, o) in enumerate(parts) for leaf in _leaves(sub, o, f"{label}[{i}]")
+        ]
+    if isinstance(space, gym.spaces.Dict):
+        keys = list(space.spaces)
+        if not isinstance(obs, Mapping) or set(obs) != set(keys):
+            got = sorted(map(str, obs)) if isinstance(obs, Mapping) else type(obs).__name__
+            raise ValueError(f"{label} must be a dict with keys {keys} ({space}), got {got}")
+        return [leaf for k in keys for leaf in _leaves(space.spaces[k], obs[k], f"{label}[{k!r}]")]
+    return [(space, obs, label)]
+
+
+def _expected(space: gym.Space, label: str, names: tuple[str, ...] | None) -> str:
+    """What one observation of a leaf space must be, for a message."""
+    if isinstance(space, gym.spaces.Discrete):
+        low = int(space.start)
+        return f"{label} must be an integer in [{low}, {low + int(space.n) - 1}] ({space})"
+    if isinstance(space, gym.spaces.MultiDiscrete):
+        return f"{label} must be {space.nvec.size} integers ({space})"
+    listed = ", ".join(names) if names else str(space)
+    size = _leaf_shape(space)[0]
+    return f"{label} must be {size} number{'' if size == 1 else 's'} ({listed})"
+
+
+def observation_rows(
+    space: gym.Space, observation: Any, names: tuple[str, ...] | None = None
+) -> tuple[np.ndarray, bool]:
+    """One observation of ``space``, or a batch of them, as grid coordinates.
+
+    A batch is what a vector environment returns: every part of the observation with
+    a leading axis of n (a ``Discrete`` space's batch has shape ``(n,)``, a 1-D ``Box``
+    of d values ``(n, d)``, a ``Dict``'s a dict of such arrays), the rule of
+    Stable-Baselines3's ``is_vectorized_observation``. ``names`` labels the values of a
+    ``Box`` space in messages.
+
+    Returns ``(rows, batched)``: ``rows`` of shape ``(n, dimensions)`` in float64 (n = 1
+    for one observation) and whether ``observation`` was a batch. ``TypeError`` for a
+    part that is not numeric (strings, objects); ``ValueError``, in one line naming what
+    was expected and what came, for another shape, a NaN or infinite value, or a
+    discrete value that is not a whole number of its range.
+    """
+    leaves = _leaves(space, observation, "observation")
+    columns: list[np.ndarray] = []
+    sizes: set[int | None] = set()
+    for leaf, part, label in leaves:
+        expected = _expected(leaf, label, names if leaf is space else None)
+        try:
+            arr = np.asarray(part)
+        except ValueError:  # a ragged sequence
+            raise ValueError(f"{expected}, got a ragged sequence {part!r:.60}") from None
+        if arr.dtype.kind not in "biuf":
+            raise TypeError(f"{expected}, got an array of dtype {arr.dtype}")
+        shape = _leaf_shape(leaf)
+        if arr.shape == shape:
+            n = None
+        elif arr.ndim == len(shape) + 1 and arr.shape[1:] == shape:
+            n = arr.shape[0]
+        else:
+            batch = f"(n, {', '.join(map(str, shape))})" if shape else "(n,)"
+            raise ValueError(
+                f"{expected}, got an array of shape {arr.shape}; a batch is an array of "
+                f"shape {batch}"
+            )
+        sizes.add(n)
+        width = int(np.prod(shape, dtype=np.int64))  # 1 for a Discrete part
+        values = arr.astype(np.float64).reshape(1 if n is None else n, width)
+        bad = ~np.isfinite(values)
+        if isinstance(leaf, gym.spaces.Discrete | gym.spaces.MultiDiscrete):
+            count = leaf.n if isinstance(leaf, gym.spaces.Discrete) else leaf.nvec
+            low = np.asarray(leaf.start, dtype=np.float64).reshape(-1)
+            high = low + np.asarray(count, dtype=np.float64).reshape(-1) - 1
+            with np.errstate(invalid="ignore"):
+                bad |= (values != np.round(values)) | (values < low) | (values > high)
+        if bad.any():
+            flat = np.flatnonzero(bad)[0]
+            at = np.unravel_index(flat, arr.shape) if arr.ndim else ()
+            where = f" at {[int(i) for i in at]}" if at else ""
+            finite = re.sub(r" (numbers?) \(", r" finite \1 (", expected, count=1)
+            raise ValueError(f"{finite}, got {float(values.flat[flat]):g}{where}")
+        columns.append(values)
+    if len(sizes) > 1:
+        raise ValueError(
+            "observation parts must all be one observation or all a batch of the same n, "
+            f"got leading sizes {sorted(sizes, key=lambda s: -1 if s is None else s)}"
+        )
+    rows = columns[0] if len(columns) == 1 else np.hstack(columns)
+    return rows, sizes != {None}
+
+
 class IndexObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """A discrete, tuple or dict observation as a 1-D float ``Box`` of grid coordinates.
 
@@ -152,40 +258,58 @@ def layout_of(env: gym.Env) -> ObservationLayout:
     return observation_layout(env.observation_space)
 
 
-def discretize_actions(env: gym.Env, bins: int | list[int] | None) -> gym.Env:
+def discretize_actions(
+    env: gym.Env, bins: int | list[int] | tuple[int, ...] | None, name: str = "system.action_bins"
+) -> gym.Env:
     """``env`` with a ``Box`` action space binned by ``DiscretizeAction`` (``bins`` per
-    dimension, or one count for all); ValueError naming ``system.action_bins``."""
+    dimension, or one count for all); ValueError naming ``name`` (the config key, or
+    GymSDQL's ``action_bins``)."""
     space = env.action_space
     if bins is None:
         if isinstance(space, gym.spaces.Box):
             raise ValueError(
-                f"env.action_space is {space!r}: set system.action_bins = N (one int, or one "
+                f"env.action_space is {space!r}: set {name} = N (one int, or one "
                 "per action dimension) to bin it with gymnasium.wrappers.DiscretizeAction"
             )
         return env
     if not isinstance(space, gym.spaces.Box):
-        raise ValueError(
-            f"system.action_bins bins a Box action space; {space!r} is not one, leave it out"
-        )
+        raise ValueError(f"{name} bins a Box action space; {space!r} is not one, leave it out")
+    bins = list(bins) if isinstance(bins, tuple) else bins
     counts = bins if isinstance(bins, list) else [bins]
     if not counts or not all(
         isinstance(b, int) and not isinstance(b, bool) and b >= 2 for b in counts
     ):
-        raise ValueError(f"system.action_bins must be an int >= 2 or a list of them, got {bins!r}")
+        raise ValueError(f"{name} must be an int >= 2 or a list of them, got {bins!r}")
     n_dims = int(np.prod(space.shape, dtype=np.int64))
     if isinstance(bins, list) and len(bins) != n_dims:
         raise ValueError(
-            f"system.action_bins must have {n_dims} entries, one per dimension of {space!r}, "
-            f"got {len(bins)}"
+            f"{name} must have {n_dims} entries, one per dimension of {space!r}, got {len(bins)}"
         )
     if not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
-        raise ValueError(f"system.action_bins needs finite action bounds, {space!r} has none")
+        raise ValueError(f"{name} needs finite action bounds, {space!r} has none")
     return gym.wrappers.DiscretizeAction(env, bins=bins if isinstance(bins, int) else tuple(bins))
 
 
-def adapt(env: gym.Env, action_bins: int | list[int] | None = None) -> gym.Env:
-    """``env`` as GymSDQL takes it: binned actions, then a 1-D Box observation."""
-    env = discretize_actions(env, action_bins)
+def refuse_vector(env: Any) -> None:
+    """``ValueError`` for a ``gymnasium.vector.VectorEnv``: a tabular learner steps one
+    environment, and its copies would each need their own episode state."""
+    if isinstance(env, gym.vector.VectorEnv):
+        raise ValueError(
+            f"env is a vector env ({type(env).__name__} of {env.num_envs} copies); GymSDQL "
+            "steps one environment: pass gymnasium.make(id) instead of gymnasium.make_vec(id)"
+        )
+
+
+def adapt(
+    env: gym.Env,
+    action_bins: int | list[int] | tuple[int, ...] | None = None,
+    name: str = "system.action_bins",
+) -> gym.Env:
+    """``env`` as GymSDQL takes it: binned actions, then a 1-D Box observation (the
+    environment itself when it is one already); ``name`` names ``action_bins`` in
+    messages."""
+    refuse_vector(env)
+    env = discretize_actions(env, action_bins, name)
     space = env.observation_space
     if isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
         return env
@@ -204,9 +328,12 @@ def _same(given: tuple[Any, ...], exact: tuple[float, float, int]) -> bool:
         return False
 
 
-def grid_for(layout: ObservationLayout, grid: dict[str, list[Any]] | None) -> dict[str, list[Any]]:
+def grid_for(
+    layout: ObservationLayout, grid: dict[str, list[Any]] | None, name: str = "learning.grid"
+) -> dict[str, list[Any]]:
     """``learning.grid`` for an observation: the exact grid of a discrete space when
-    left out, else the given one, refused in one line where it does not fit."""
+    left out, else the given one, refused in one line where it does not fit; ``name``
+    names the grid in messages (the config key, or GymSDQL's ``grid``)."""
     exact: dict[str, list[Any]] = {
         "low": [e[0] if e else None for e in layout.exact],
         "high": [e[1] if e else None for e in layout.exact],
@@ -217,14 +344,14 @@ def grid_for(layout: ObservationLayout, grid: dict[str, list[Any]] | None) -> di
             return exact
         continuous = [n for n, e in zip(layout.names, layout.exact, strict=True) if e is None]
         raise ValueError(
-            "learning.grid is required: a table of low, high and bins per observation "
-            f"dimension ({layout.ndim}; continuous: {', '.join(continuous)})"
+            f"{name} is required: low, high and bins per observation dimension "
+            f"({layout.ndim}; continuous: {', '.join(continuous)})"
         )
     sizes = [len(grid[key]) for key in ("low", "high", "bins")]
     if sizes != [layout.ndim] * 3:
-        hint = " or leave learning.grid out (one cell per value)" if layout.discrete else ""
+        hint = f" or leave {name} out (one cell per value)" if layout.discrete else ""
         raise ValueError(
-            f"learning.grid low, high and bins must each have {layout.ndim} entries, one per "
+            f"{name} low, high and bins must each have {layout.ndim} entries, one per "
             f"observation dimension ({', '.join(layout.names)}), got {sizes[0]}, {sizes[1]} "
             f"and {sizes[2]}{hint}"
         )
@@ -234,9 +361,9 @@ def grid_for(layout: ObservationLayout, grid: dict[str, list[Any]] | None) -> di
         given = (grid["low"][c], grid["high"][c], grid["bins"][c])
         if not _same(given, e):
             raise ValueError(
-                f"learning.grid does not fit {layout.names[c]}: a discrete dimension needs "
+                f"{name} does not fit {layout.names[c]}: a discrete dimension needs "
                 f"one cell per value, {_entry(exact, c)} (given {_entry(grid, c)})"
-                + ("; or leave learning.grid out" if layout.discrete else "")
+                + (f"; or leave {name} out" if layout.discrete else "")
             )
     return grid
 

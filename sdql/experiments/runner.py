@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import logging
 import os
 import sys
 import time
@@ -39,6 +40,9 @@ CHECKPOINT_FILE = "checkpoint.npz"
 CURVES_FILE = "curves.csv"
 SUMMARY_FILE = "summary.json"
 NOTHING_WRITTEN = "nothing was written"
+
+#: The runner's messages (see :mod:`sdql.logs`): the library never prints them itself.
+log = logging.getLogger(__name__)
 
 
 def default_out(config: dict[str, Any]) -> Path:
@@ -152,20 +156,22 @@ def curves_csv(learner: SampledDataLearner) -> str:
 
 
 class _Progress:
-    """How a run shows its progress on stderr (through :class:`sdql.progress.Reporter`).
+    """How a run shows its progress: its messages go to :data:`log` (``INFO``), which
+    the ``sdql`` command prints on stderr (:func:`sdql.logs.echo_to_stderr`); a bar is
+    drawn on stderr (through :class:`sdql.progress.Reporter`).
 
     ``"bar"``: a progress bar on a terminal (episodes/s, current best T), started once
     the loop is compiled so its rate and ETA are the training's own; ``"lines"``: one
-    line at every checkpoint, for logs; ``"off"``: nothing (sweeps). Either way one line
-    first says how the compiled loop was had: compiled, or loaded from the cache (begun
-    before the compile, so a log shows it is under way, and ended after). A workable
-    search has no total known in advance (it ends when it decides), so it counts
-    episodes and shows the candidate being tried.
+    message at every checkpoint, for logs; ``"off"``: nothing (sweeps). Either way one
+    line first says how the compiled loop was had: compiled, or loaded from the cache
+    (begun before the compile, so a log shows it is under way, and ended after: two
+    records, see :mod:`sdql.logs`). A workable search has no total known in advance
+    (it ends when it decides), so it counts episodes and shows the candidate being tried.
     """
 
     def __init__(self, mode: str, name: str, total: int | None, initial: int):
         self.name = name
-        self.reporter = progress.Reporter(name, "episode", mode=mode, rate=True)
+        self.reporter = progress.Reporter(name, "episode", mode=mode, rate=True, write=log.info)
         self.total = total
         self.initial = initial
         self._open_line = False
@@ -180,11 +186,10 @@ class _Progress:
         # it had its small update kernels.
         self.python_stepped = python_stepped
         if self.mode != "off" and not python_stepped:
-            print(
-                f"{self.name}: compiling or loading the training loop...",
-                end="",
-                file=sys.stderr,
-                flush=True,
+            log.info(
+                "%s: compiling or loading the training loop...",
+                self.name,
+                extra={"sdql_open": True},
             )
             self._open_line = True
 
@@ -195,10 +200,15 @@ class _Progress:
                 how = "already in memory"
             if self.python_stepped:
                 kernels = "" if how == "already in memory" else f"; its update kernels {how}"
-                line = f"{self.name}: the environment steps in Python (Gymnasium){kernels}"
-                print(line, file=sys.stderr, flush=True)
+                log.info("%s: the environment steps in Python (Gymnasium)%s", self.name, kernels)
             else:
-                print(f" {how} in {seconds:.1f} s", file=sys.stderr, flush=True)
+                log.info(
+                    "%s: the training loop was %s in %.1f s",
+                    self.name,
+                    how,
+                    seconds,
+                    extra={"sdql_tail": f" {how} in {seconds:.1f} s"},
+                )
             self._open_line = False
         self.reporter.update(self.initial, self.total, line=False)
         self.reporter.restart()
@@ -224,7 +234,11 @@ class _Progress:
 
     def close(self) -> None:
         if self._open_line:  # the compile failed or was interrupted: end its line
-            print(file=sys.stderr, flush=True)
+            log.info(
+                "%s: compiling or loading the training loop did not finish",
+                self.name,
+                extra={"sdql_tail": ""},
+            )
             self._open_line = False
         self.reporter.close()
 

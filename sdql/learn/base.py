@@ -24,8 +24,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from sdql import _validate, settings
-from sdql.learn import checkpoint, kernels, streams
+from sdql.learn import callbacks, checkpoint, kernels, streams
 from sdql.learn import rng as _rng
+from sdql.learn.controller import HoldController, Rng, decision_episode, exploration
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.holds import check_holds, hold_multiples, q_slices
 from sdql.learn.qtable import QGrid, lookup_scratch
@@ -405,15 +406,42 @@ class SampledDataLearner:
     def decisions_(self) -> int:
         return int(self.counters_[DECISIONS])
 
-    def learn(self, episodes: int, callback: Callback | None = None, chunk: int = 250) -> Any:
+    def learn(
+        self,
+        episodes: int,
+        callback: callbacks.CallbackLike = None,
+        chunk: int = 250,
+        progress_bar: bool = False,
+        verbose: int = 0,
+    ) -> Any:
         """Run up to ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
 
         With ``selection = "workable"`` the episodes go to one candidate at a time and
         learning stops early once the search has decided (see :attr:`search_finished_`).
         The result does not depend on ``chunk``: the loop keeps all its state in arrays.
+
+        Parameters
+        ----------
+        episodes : int
+            Episodes to learn at most.
+        callback : callable, list of callables or None
+            ``callback(self) -> bool | None`` after every chunk (``False`` stops), or
+            the callbacks of :mod:`sdql.learn.callbacks` (``EvalCallback``, ...), which
+            may ask for chunks to end at their own episode counts.
+        chunk : int
+            Episodes between two calls of the callbacks, at most.
+        progress_bar : bool
+            Draw a bar of the episodes done of ``episodes``, with its rate and ETA, on
+            stderr (:class:`sdql.progress.Reporter`).
+        verbose : int
+            0: nothing; 1: one line per chunk on stderr (the episodes, the T trained,
+            the workable search's last check).
+
+        Bars, lines and callbacks that only observe change nothing learned.
         """
         _validate.positive_int("episodes", episodes, minimum=0)
         _validate.positive_int("chunk", chunk)
+        run = callbacks.Training(callback, progress_bar, verbose)
         start = self.episodes_
         stop = start + episodes
         if self.record_curves:
@@ -434,14 +462,16 @@ class SampledDataLearner:
         self.compile_time_s_ += time.perf_counter() - began
         search = self.search_
         try:
+            run.start(self, episodes)  # a callback's refusal still trims the records
             while self.episodes_ < stop and not self.search_finished_:
                 first = self.episodes_
+                size = run.chunk(first, chunk)  # chunk, or to where a callback is due
                 if search is None:  # Alg. 3.1: every episode chooses its T; or the
                     # holds are chosen per state, in primitive steps of the smallest T
-                    upto = min(first + chunk, stop)
+                    upto = min(first + size, stop)
                     candidate = -1 if self.hold_rule == FIXED else self.primitive_index
                 else:
-                    upto = first + search.next_segment(self, first, stop, chunk)
+                    upto = first + search.next_segment(self, first, stop, size)
                     candidate = search.current
                 began = time.perf_counter()
                 try:
@@ -451,8 +481,9 @@ class SampledDataLearner:
                         search.after_segment(self)
                 finally:
                     self.wall_time_s_ += time.perf_counter() - began
-                if callback is not None and callback(self) is False:
+                if not self._after_chunk(run):
                     break
+            run.end(self)
         finally:
             # The records list exactly the episodes run, also after a callback stopped
             # early or an environment raised.
@@ -460,7 +491,30 @@ class SampledDataLearner:
                 for name in self.curves_:
                     self.curves_[name] = self.curves_[name][: self.episodes_]
                 self._trim_records(self.episodes_)
+            run.close(self)
         return self
+
+    def _after_chunk(self, run: callbacks.Training) -> bool:
+        """``run.after_chunk`` (False: stop) with the per-episode records cut to the
+        episodes learned, as a checkpoint holds them (a callback may save or copy the
+        learner), then put back to the buffers the loop writes: views of the same
+        memory both ways, nothing copied."""
+        if run.hooks is None or not self.record_curves:
+            return run.after_chunk(self)
+        before, curves = dict(vars(self)), self.curves_
+        full = dict(curves)
+        for name in curves:
+            curves[name] = full[name][: self.episodes_]
+        self._trim_records(self.episodes_)
+        cut = {n: v for n, v in vars(self).items() if n in before and v is not before[n]}
+        try:
+            return run.after_chunk(self)
+        finally:
+            if self.curves_ is curves:  # unless a callback put another state in
+                curves.update(full)
+            for name, value in cut.items():
+                if getattr(self, name) is value:
+                    setattr(self, name, before[name])
 
     @property
     def search_finished_(self) -> bool:
@@ -604,33 +658,148 @@ class SampledDataLearner:
         evaluation.policy_sample_time = self.sample_times[i_t]
         return evaluation
 
-    def predict(self, observation: Any, sample_time: float | None = None) -> int:
-        """Greedy action (lowest among ties) for one observation under the Q slice of
-        ``sample_time`` (the best T by default); under a hold chosen per state, the
-        action of :meth:`predict_hold`."""
-        if self.hold_rule != FIXED:
-            return self.predict_hold(observation)[1]
-        rows = self.q_table_.reshape(-1, self.n_actions)
-        idx = self.rows(observation, self.sample_time_index(sample_time))
-        values = rows[idx[0]] if idx.shape[0] == 1 else rows[idx].mean(axis=0)
-        return int(np.argmax(values))
+    def predict(
+        self,
+        observation: Any,
+        sample_time: float | None = None,
+        deterministic: bool = True,
+        rng: Rng = None,
+        epsilon: float | None = None,
+    ) -> Any:
+        """The action for one observation, or an array of actions for a batch.
 
-    def predict_hold(self, observation: Any) -> tuple[float, int]:
-        """Under a hold chosen per state: the greedy ``(hold in s, action)`` for one
-        observation (lowest among ties), as the learner's greedy rollouts choose them
-        (adaptive: the best pair of Q; TempoRL: the best action, then its best skip)."""
+        Parameters
+        ----------
+        observation : array_like
+            One observation (``len(obs_names)`` numbers; for a GymSDQL, an observation
+            of ``env.observation_space``, e.g. an int for ``Discrete``) or a batch of
+            them with a leading axis of n, as a vector environment stacks them. Another
+            shape, a NaN or an infinite value is a ``ValueError``, a value that is not
+            a number a ``TypeError``, each in one line naming the observation's parts.
+        sample_time : float or None
+            The candidate T whose Q slice (or head) acts; the best T by default. Under
+            a hold chosen per state the action is :meth:`predict_hold`'s.
+        deterministic : bool
+            ``True``: the greedy action, the lowest among equal values, as SB3's
+            ``predict`` does (no draw). ``False``: the learner's exploration, ε-greedy
+            (Alg. 2.2) with ties broken at random, the training loop's own compiled
+            choice, drawn from ``rng``.
+        rng : int, numpy.random.SeedSequence, numpy.ndarray or None
+            The generator of ``deterministic=False``: a seed (every call starts from
+            it afresh), or an xoshiro256** state of :func:`sdql.learn.rng.new_state`,
+            advanced in place, so that calls sharing it continue one stream; ``None``
+            seeds from the operating system's entropy.
+        epsilon : float or None
+            ε of ``deterministic=False``; by default the last ε of the learner's
+            ``epsilon`` schedule (its ``start`` when constant, else its ``end``), the
+            exploration its training ended with. ``epsilon=0`` is the greedy policy
+            that :meth:`evaluate` runs, ties broken at random.
+
+        Returns
+        -------
+        int or numpy.ndarray
+            An action of the environment's action space for one observation (an int
+            for a ``Discrete`` one); an array of n of them for a batch.
+
+        Notes
+        -----
+        The action itself, not SB3's ``(action, state)`` pair: a table or a network
+        lookup keeps no state between observations, and every caller of sdql takes
+        ``learner.predict(obs)`` as the action. SB3's protocol, whose state holds an
+        action for its hold, is :meth:`controller`'s.
+
+        A batch gives exactly the actions of one call per observation, in order (with
+        ``deterministic=False``, of calls that share one generator state).
+        """
+        rows, batched = self._observation_rows(observation)
+        i_t = self.sample_time_index(sample_time) if self.hold_rule == FIXED else 0
+        draws, eps = exploration(self, deterministic, rng, epsilon)
+        chosen = [self._decide(row, i_t, draws, eps)[1] for row in rows]
+        return self._env_actions(np.array(chosen, dtype=np.int64), batched)
+
+    def predict_hold(
+        self,
+        observation: Any,
+        deterministic: bool = True,
+        rng: Rng = None,
+        epsilon: float | None = None,
+    ) -> tuple[Any, Any]:
+        """Under a hold chosen per state: ``(hold in s, action)`` for one observation, or
+        two arrays for a batch (see :meth:`predict` for the arguments). Greedy as the
+        learner's greedy rollouts choose (adaptive: the best pair of Q; TempoRL: the
+        best action, then its best skip), the lowest among ties where the rollouts
+        break ties at random."""
         if self.hold_rule == FIXED:
             raise ValueError(
                 f"predict_hold needs sdql.selection = 'adaptive' or 'temporl', got {self.selection!r}"
             )
-        idx = self.rows(np.asarray(observation, dtype=np.float64), 0)
-        values = self.q_table_[:, idx].mean(axis=1)  # (slices, actions)
-        times = np.asarray(self.holds(), dtype=np.float64) * self.best_sample_time_
-        if self.hold_rule == TEMPORL:
+        rows, batched = self._observation_rows(observation)
+        draws, eps = exploration(self, deterministic, rng, epsilon)
+        chosen = np.array([self._decide(row, 0, draws, eps) for row in rows], dtype=np.int64)
+        chosen = chosen.reshape(-1, 2)  # an empty batch too
+        holds = np.asarray(self.holds(), dtype=np.float64)[chosen[:, 0]] * self.best_sample_time_
+        actions = self._env_actions(chosen[:, 1], batched)
+        return (holds, actions) if batched else (float(holds[0]), actions)
+
+    def controller(
+        self, sample_time: float | None = None, epsilon: float | None = None, rng: Rng = None
+    ) -> HoldController:
+        """This learner's policy under Stable-Baselines3's policy protocol, each action
+        held for its hold: a :class:`~sdql.learn.controller.HoldController` (its
+        ``make_env()`` is the environment it runs on)."""
+        return HoldController(self, sample_time, epsilon, rng)
+
+    def _observation_rows(self, observation: Any) -> tuple[np.ndarray, bool]:
+        """``(rows, batched)``: ``observation`` checked, as float rows ``(n, dims)``."""
+        from sdql.envs.spaces import observation_rows
+
+        return observation_rows(self._observation_space(), observation, self.obs_names)
+
+    def _observation_space(self) -> Any:
+        # Made once: a mission asks at every decision.
+        space = self.__dict__.get("_observation_box")
+        if space is None or space.shape != (len(self.obs_names),):
+            import gymnasium as gym
+
+            space = gym.spaces.Box(-np.inf, np.inf, (len(self.obs_names),), np.float64)
+            self._observation_box = space
+        return space
+
+    def _decide(
+        self, obs: np.ndarray, i_t: int, draws: np.ndarray | None, epsilon: float
+    ) -> tuple[int, int]:
+        """One decision at one checked observation: ``(hold index, action index)`` (the
+        hold index is ``i_t`` at a fixed T). Greedy with the lowest among ties when
+        ``draws`` is None, else the loops' compiled ε-greedy choice drawn from ``draws``."""
+        rule = self.hold_rule
+        idx = self.rows(obs, i_t if rule == FIXED else 0)
+        if draws is not None:
+            ep = decision_episode(self, epsilon)
+            fns = kernels.gym_kernels(self.grid.k > 1)
+            q_now, _, _, _, starts, _, q_joint = kernels.decision_arrays(
+                self.grid.k, self.n_actions, ep
+            )
+            q_rows = self.q_table_.reshape(-1, self.n_actions)
+            hold, action, _ = fns["gym_choose"](
+                ep.rule, q_rows, idx, i_t, ep, self.grid.n_cells, draws, q_joint, q_now, starts
+            )
+            return int(hold), int(action)
+        # The loop's k-NN estimate bit for bit: the rows summed in order, times 1/k.
+        inv_k = 1.0 / idx.shape[0]
+        if rule == FIXED:
+            rows = self.q_table_.reshape(-1, self.n_actions)
+            values = rows[idx[0]] if idx.shape[0] == 1 else rows[idx].sum(axis=0) * inv_k
+            return i_t, int(np.argmax(values))
+        values = self.q_table_[:, idx].sum(axis=1) * inv_k  # (slices, actions)
+        if rule == TEMPORL:
             action = int(np.argmax(values[0]))
-            return float(times[int(np.argmax(values[1:, action]))]), action
+            return int(np.argmax(values[1:, action])), action
         best_hold, best_action = np.unravel_index(int(np.argmax(values)), values.shape)
-        return float(times[int(best_hold)]), int(best_action)
+        return int(best_hold), int(best_action)
+
+    def _env_actions(self, indices: np.ndarray, batched: bool) -> Any:
+        """Action indices as the environment takes them: an int, or the array of a batch."""
+        return indices if batched else int(indices[0])
 
     # ---------------------------------------------------------- persistence
     def get_params(self) -> dict[str, Any]:

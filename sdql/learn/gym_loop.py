@@ -51,6 +51,7 @@ import numpy as np
 
 from sdql import _validate, settings
 from sdql.distribute import SerialBackend
+from sdql.envs import spaces
 from sdql.envs.base import SampledDataEnv
 from sdql.envs.spaces import remake
 from sdql.envs.success import THRESHOLD_KEYS
@@ -186,15 +187,29 @@ class GymSDQL(SampledDataLearner):
     Parameters
     ----------
     env : gymnasium.Env
-        An environment with a ``Discrete`` action space and a 1-D ``Box`` observation.
-    grid : QGrid
-        Discretization of the observation and the k of the k-NN lookup.
+        One environment (not a ``gymnasium.vector.VectorEnv``) with a ``Discrete``
+        action space, or a ``Box`` one binned by ``action_bins``, and an observation
+        space of :mod:`sdql.envs.spaces`: a 1-D ``Box``, ``Discrete``, 1-D
+        ``MultiDiscrete``, or a ``Tuple`` or ``Dict`` of those. GymSDQL adapts it as a
+        config does (:func:`sdql.envs.spaces.adapt`); ``env`` itself is kept, and
+        :meth:`predict` takes its observations and returns its actions.
+    grid : QGrid or None
+        Discretization of the observation and the k of the k-NN lookup. ``None`` for
+        an observation that is all discrete: one cell per value
+        (:func:`sdql.envs.spaces.grid_for`), which a given grid must match on every
+        discrete dimension. Stored as resolved.
+    action_bins : int, list of int or None
+        Bins per dimension of a ``Box`` action space (one count for all), each action
+        the centre of its bin (``gymnasium.wrappers.DiscretizeAction``, the config's
+        ``system.action_bins``); ``None`` for a ``Discrete`` one.
 
-    The other keyword arguments are the settings of :mod:`sdql.settings` (groups
-    ``common`` and ``gym``; ``inspect.signature(GymSDQL)`` lists them with their
-    defaults): those of :class:`~sdql.learn.base.SampledDataLearner`, with the same
-    checks and messages as :class:`~sdql.learn.sdql.SDQL`, and:
-
+    Other Parameters
+    ----------------
+    **settings
+        The settings of :mod:`sdql.settings` (groups ``common`` and ``gym``;
+        ``inspect.signature(GymSDQL)`` lists them with their defaults): those of
+        :class:`~sdql.learn.base.SampledDataLearner`, with the same checks and messages
+        as :class:`~sdql.learn.sdql.SDQL`, and the following.
     seed : int
         Root seed. The training generator is seeded exactly as SDQL's; the first
         training reset of the environment gets an integer seed from a third child
@@ -233,15 +248,43 @@ class GymSDQL(SampledDataLearner):
 
     inner_dt: float | None  # settings this class reads (see sdql.settings)
     success: str
+    action_bins: int | list[int] | tuple[int, ...] | None
 
     #: The environment is saved as its Gymnasium spec (see ``get_params``), not as itself.
     _unsaved_params = ("env",)
 
-    def __init__(self, env: gym.Env, grid: QGrid, **values: Any):
-        super().__init__(grid, **values)
+    def __init__(
+        self,
+        env: gym.Env,
+        grid: QGrid | None = None,
+        *,
+        action_bins: int | list[int] | tuple[int, ...] | None = None,
+        **values: Any,
+    ):
+        adapted = spaces.adapt(env, action_bins, "action_bins")
+        super().__init__(self._resolved_grid(adapted, grid), **values)
         self.env = env
+        self.action_bins = action_bins
         self._validate()
         self.reset_learning()
+
+    @staticmethod
+    def _resolved_grid(adapted: gym.Env, grid: QGrid | None) -> Any:
+        """The grid as the config path resolves it (:func:`sdql.envs.spaces.grid_for`):
+        one cell per value of a discrete space when ``None``, a given grid checked on
+        every discrete dimension; any other mismatch is ``check_common``'s to report."""
+        layout = spaces.layout_of(adapted)
+        if grid is None:
+            table = spaces.grid_for(layout, None, "grid")
+            return QGrid(tuple(table["low"]), tuple(table["high"]), tuple(table["bins"]))
+        if isinstance(grid, QGrid) and grid.ndim == layout.ndim:
+            given: dict[str, list[Any]] = {
+                "low": list(grid.low),
+                "high": list(grid.high),
+                "bins": list(grid.bins),
+            }
+            spaces.grid_for(layout, given, "grid")
+        return grid
 
     # ------------------------------------------------------------------ setup
     @property
@@ -257,12 +300,14 @@ class GymSDQL(SampledDataLearner):
         cls, env: gym.Env, values: Mapping[str, Any], name: Namer = argument_name
     ) -> EnvFacts:
         """Every check of a GymSDQL's settings (``values``: argument -> value) on ``env``,
-        without building one; ``name`` names the arguments (see ``check_common``)."""
+        without building one; ``name`` names the arguments (see ``check_common``).
+        ``env`` is the environment as adapted (:func:`sdql.envs.spaces.adapt`)."""
+        spaces.refuse_vector(env)
         action_space = getattr(env, "action_space", None)
         if not isinstance(action_space, gym.spaces.Discrete):
             raise ValueError(
                 f"env.action_space must be gymnasium.spaces.Discrete, got {action_space!r} "
-                "(bin a Box one with gymnasium.wrappers.DiscretizeAction)"
+                "(bin a Box one with action_bins = N)"
             )
         obs_space = getattr(env, "observation_space", None)
         if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
@@ -281,7 +326,7 @@ class GymSDQL(SampledDataLearner):
             task = cast(SampledDataEnv, env.unwrapped).task
             obs_names, n_uniforms = tuple(task.obs_names), int(task.n_uniforms)
         else:
-            obs_names, n_uniforms = tuple(f"obs[{i}]" for i in range(obs_space.shape[0])), 0
+            obs_names, n_uniforms = spaces.layout_of(env).names, 0
         # The sample times, shaping, step sizes, grid dimensions and memory budget get
         # SDQL's own checks (and messages), applied to this learner's settings.
         groups = (settings.COMMON, settings.GYM)
@@ -307,7 +352,8 @@ class GymSDQL(SampledDataLearner):
         )
 
     def _validate(self) -> None:
-        facts = self.check_settings(self.env, self.settings_values())
+        adapted = spaces.adapt(self.env, self.action_bins, "action_bins")
+        facts = self.check_settings(adapted, self.settings_values())
         self._workable = parse_selection(self.selection)
         self._sampled_data = facts.sampled_data
         self._n_actions = facts.n_actions
@@ -316,10 +362,17 @@ class GymSDQL(SampledDataLearner):
         self._n_uniforms = facts.n_uniforms
         self.inner_steps_ = facts.inner_steps
         self._runner: gym.Env = (
-            self.env
+            adapted
             if facts.inner_steps is None
-            else SampleTimeWrapper(self.env, facts.inner_steps[0])
+            else SampleTimeWrapper(adapted, facts.inner_steps[0])
         )
+        # The wrapper binning a Box action space, to give predict's actions in env's space.
+        self._binned: gym.wrappers.DiscretizeAction | None = None
+        layer: Any = adapted
+        while layer is not self.env and isinstance(layer, gym.Wrapper):
+            if isinstance(layer, gym.wrappers.DiscretizeAction):
+                self._binned = layer
+            layer = layer.env
 
     def reset_learning(self) -> None:
         super().reset_learning()
@@ -533,6 +586,7 @@ class GymSDQL(SampledDataLearner):
         slim = copy.copy(self)
         slim.env = cast(gym.Env, None)
         slim._runner = cast(gym.Env, None)
+        slim._binned = None
         slim.curves_ = {k: v[:0] for k, v in self.curves_.items()}
         return slim
 
@@ -581,10 +635,22 @@ class GymSDQL(SampledDataLearner):
             holds=self.holds_in_seconds(run_t),
         )
 
-    def predict(self, observation: Any, sample_time: float | None = None) -> int:
-        """Greedy action (lowest among ties) for one observation under the Q slice of
-        ``sample_time`` (the best T by default), as an action of ``env.action_space``."""
-        return self._action_start + super().predict(self._as_obs(observation), sample_time)
+    def _observation_rows(self, observation: Any) -> tuple[np.ndarray, bool]:
+        # An observation of env as given (an int of a Discrete space, a tuple, a dict),
+        # one or a batch, as grid coordinates.
+        return spaces.observation_rows(self.env.observation_space, observation, self.obs_names)
+
+    def _env_actions(self, indices: np.ndarray, batched: bool) -> Any:
+        """Actions of ``env.action_space``: the index plus the space's start, or the
+        centre of its bin for a Box space binned by ``action_bins``."""
+        actions = indices + self._action_start
+        if self._binned is None:
+            return actions if batched else int(actions[0])
+        binned = self._binned
+        shape = binned.env.action_space.shape
+        centres = [binned.action(int(a)) for a in actions]
+        stacked = np.stack(centres) if centres else np.zeros((0, *(shape or ())))
+        return stacked if batched else centres[0]
 
     # ---------------------------------------------------------- persistence
     def get_params(self) -> dict[str, Any]:

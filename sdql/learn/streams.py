@@ -32,6 +32,10 @@ DYNAMICS = Stream(2, "the dynamics learners' candidate choices and noise")
 ENVIRONMENT = Stream(2, "the seed of a Gymnasium environment's first training reset")
 #: The workable search's checks (``sdql.learn.selection``, child (3, check)).
 CHECKS = Stream(3, "the workable search's screening and confirmation rollouts")
+#: The greedy evaluations of ``learn``'s callbacks (``sdql.learn.callbacks``): the one
+#: after episode e draws from child (5, e). Child 4 is the network learner's
+#: (``sdql.learn.network.learner.NETWORK``).
+CALLBACKS = Stream(5, "the evaluations of learn's callbacks (EvalCallback and its kind)")
 
 STREAMS = {
     "train": TRAIN,
@@ -39,6 +43,7 @@ STREAMS = {
     "dynamics": DYNAMICS,
     "environment": ENVIRONMENT,
     "checks": CHECKS,
+    "callbacks": CALLBACKS,
 }
 
 

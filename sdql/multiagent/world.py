@@ -64,6 +64,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
 try:
     from pettingzoo import ParallelEnv
 except ModuleNotFoundError as missing:  # an extra: the missions themselves do not need it

@@ -41,6 +41,7 @@ from sdql import settings
 from sdql.envs.vector import SampledDataVectorEnv, _vector_kernel
 from sdql.learn import checkpoint, streams
 from sdql.learn.base import SampledDataLearner
+from sdql.learn.choice import epsilon_greedy
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.network import model
 from sdql.learn.network.replay import FIELDS, ReplayBuffer
@@ -307,17 +308,17 @@ class NetworkSDQL(SampledDataLearner):
                 ]
                 last.bias[target * a : (target + 1) * a] = last.bias[source * a : (source + 1) * a]
 
-    def predict(self, observation: Any, sample_time: float | None = None) -> int:
-        """Greedy action (lowest among ties) for one observation, under the head of
-        ``sample_time`` (the best T by default)."""
-        obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape != (len(self.obs_names),):
-            raise ValueError(
-                f"observation must be {len(self.obs_names)} numbers "
-                f"({', '.join(self.obs_names)}), got an array of shape {obs.shape}"
-            )
-        head = self.sample_time_index(sample_time)
-        return int(np.argmax(self._values(obs[None, :], self._acting(head))[0, head]))
+    def _decide(
+        self, obs: np.ndarray, i_t: int, draws: np.ndarray | None, epsilon: float
+    ) -> tuple[int, int]:
+        """One decision under head ``i_t`` (see ``SampledDataLearner.predict``): greedy,
+        the lowest among ties, or ε-greedy drawn from ``draws``. Each observation is its
+        own forward pass, so an action does not depend on the batch it came in (a
+        batched float32 product may round otherwise)."""
+        values = self._values(obs[None, :], self._acting(i_t))[0, i_t].astype(np.float64)
+        if draws is None:
+            return i_t, int(np.argmax(values))
+        return i_t, int(epsilon_greedy(values, self.n_actions, epsilon, draws))
 
     # --------------------------------------------------------------- learning
     def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
