@@ -209,3 +209,17 @@ def test_every_readme_command_runs_in_order(tmp_path):
         if not any(re.match(p, line) for p in NOT_RUN)
     ]
     run_lines(lines, scratch(tmp_path), timeout=7200)
+
+
+def test_the_readme_python_example_runs(tmp_path):
+    """The README's ```python block, as written, in a scratch folder."""
+    import subprocess
+    import sys
+
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text("utf-8"), re.S)
+    assert blocks, "the README shows no Python"
+    for code in blocks:
+        done = subprocess.run(
+            [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
