@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_learning_commands(sub: Any) -> None:
-    """train, evaluate, list, config show and bench."""
+    """train, evaluate, render, list, config show and bench."""
     train = sub.add_parser("train", help="train an experiment config into a run folder")
     _add_config_arguments(train, "override a config value, e.g. --set sdql.shaping=linear")
     train.add_argument("--episodes", type=int, help="override learning.episodes")
@@ -139,6 +139,20 @@ def _add_learning_commands(sub: Any) -> None:
     evaluate.add_argument("--sample-time", type=float, help="sample the plant at this T (s)")
     evaluate.add_argument("--json", action="store_true", help="print JSON")
     _add_backend_arguments(evaluate)
+
+    render = sub.add_parser("render", help="animate greedy rollouts of a run folder (GIF/MP4)")
+    render.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    render.add_argument("--episodes", type=int, default=3, help="rollouts (default 3)")
+    render.add_argument("--seed", type=int, default=0, help="seed of the rollouts (default 0)")
+    render.add_argument(
+        "--out", type=Path, help="FILE.gif, or FILE.mp4 with ffmpeg (default RUN_DIR/render.gif)"
+    )
+    render.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    render.add_argument(
+        "--stride",
+        type=int,
+        help="a frame every N samples (default: near real time, at most 400 frames)",
+    )
 
     sub.add_parser("list", help="list the shipped experiment configs")
     config = sub.add_parser("config", help="show a shipped config")
@@ -256,6 +270,38 @@ def _add_study_commands(sub: Any) -> None:
     _add_backend_arguments(rng)
     rng.add_argument("--out", type=Path, help="study folder (default runs/range-NAME)")
     rng.add_argument("--json", action="store_true", help="print the result as JSON")
+
+    tune = sub.add_parser(
+        "tune", help="search a config's hyperparameters with Optuna (pip install 'sdql[tune]')"
+    )
+    _add_config_arguments(tune, "override a config value before the search")
+    tune.add_argument(
+        "--trials",
+        type=int,
+        default=20,
+        help="trials, the config itself (trial 0) included (default 20)",
+    )
+    tune.add_argument(
+        "--seeds",
+        type=int,
+        default=3,
+        help="runs per trial, from SeedSequence(run.seed) (default 3)",
+    )
+    tune.add_argument("--episodes", type=int, help="learning.episodes of every run")
+    tune.add_argument(
+        "--space",
+        action="append",
+        default=[],
+        metavar="KEY=SPEC",
+        help="search KEY over SPEC instead of its default range: float:LOW:HIGH, log:LOW:HIGH, "
+        "int:LOW:HIGH, logint:LOW:HIGH, cat:V1,V2,... or fixed (not searched)",
+    )
+    tune.add_argument("--seed", type=int, help="the sampler's seed (default run.seed)")
+    tune.add_argument(
+        "--batch", type=int, default=4, help="trials asked and run together (default 4)"
+    )
+    _add_backend_arguments(tune)
+    tune.add_argument("--out", type=Path, help="tune folder (default runs/tune-NAME)")
 
 
 def _add_cache_command(sub: Any) -> None:
@@ -434,6 +480,37 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from sdql import _validate
+    from sdql.experiments import runner
+    from sdql.plots import animate
+
+    out = args.out if args.out is not None else args.run_dir / animate.DEFAULT_FILE
+    animate.check_output(out, args.fps, prefix="--")
+    _validate.positive_int("--episodes", args.episodes)
+    _validate.positive_int("--seed", args.seed, minimum=0)
+    if args.stride is not None:
+        _validate.positive_int("--stride", args.stride)
+    learner, config = runner.load_run(args.run_dir)
+    # Not made current: the rollouts' own evaluation must not report into the frames' bar.
+    bar = progress.Reporter("sdql render", "frame")
+    try:
+        rendered = animate.render(
+            learner,
+            out,
+            episodes=args.episodes,
+            seed=args.seed,
+            fps=args.fps,
+            stride=args.stride,
+            title=config["name"],
+            progress=lambda done, total: bar.update(done, total, line=False),
+        )
+    finally:
+        bar.close()
+    print(rendered.summary())
+    return 0
+
+
 def _cmd_list(_: argparse.Namespace) -> int:
     from sdql._io import parse_text
     from sdql.experiments import config as cfg
@@ -586,6 +663,31 @@ def _cmd_range(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from sdql.experiments import tune as tn
+
+    out = args.out or Path("runs") / f"tune-{Path(args.config).stem}"
+    with progress.showing(progress.Reporter("sdql tune", "trial")) as bar:
+        result = tn.tune(
+            args.config,
+            trials=args.trials,
+            seeds=args.seeds,
+            episodes=args.episodes,
+            space=list(args.space),
+            overrides=list(args.overrides),
+            seed=args.seed,
+            out=out,
+            batch=args.batch,
+            address=args.address,
+            workers=args.workers,
+            progress=bar,
+        )
+    print(result.table())
+    print(f"tables: {out / tn.TUNE_CSV}, {out / tn.TUNE_JSON}")
+    print(result.summary())
+    return 0
+
+
 def _cmd_grid(args: argparse.Namespace) -> int:
     from sdql.experiments import config as cfg
     from sdql.experiments.grids import suggest
@@ -619,6 +721,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 _COMMANDS: dict[str, Any] = {
     "train": _cmd_train,
     "evaluate": _cmd_evaluate,
+    "render": _cmd_render,
     "list": _cmd_list,
     "config": _cmd_config,
     "bench": _cmd_bench,
@@ -626,6 +729,7 @@ _COMMANDS: dict[str, Any] = {
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
     "range": _cmd_range,
+    "tune": _cmd_tune,
     "grid": _cmd_grid,
     "cache": _cmd_cache,
 }
