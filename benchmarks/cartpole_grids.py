@@ -28,9 +28,7 @@ import argparse
 import csv
 import json
 import math
-import re
 import statistics
-import textwrap
 import time
 import tomllib
 from collections.abc import Callable
@@ -38,6 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sdql.reproduction.document import wrap
 
 STORE = "docs/cartpole-grids.json"
 #: Learning speed: episodes until the mean steps of the last WINDOW episodes reach STEPS.
@@ -140,25 +140,6 @@ def read(out: Path, command_s: float | None = None) -> dict[str, Any]:
     }
 
 
-#: "k = 1", "T = 0.02 s": kept on one line by :func:`_wrap`.
-_KEEP = re.compile(r"\S+ [=>≥] \S+( s\b)?")
-#: A line that Markdown would read as a list item, heading, quote, table row or rule.
-_STRUCTURE = re.compile(r"([-+*] |\d+[.)] |#|>|\||=+$|-+$)")
-
-
-def _wrap(text: str, width: int = 88) -> str:
-    """``text`` wrapped as the guide's prose is, no line starting a Markdown structure."""
-    # "k = 1", "T = 0.02 s" stay on one line: their spaces are no-break while wrapping.
-    text = _KEEP.sub(lambda m: m[0].replace(" ", "\N{NO-BREAK SPACE}"), text)
-    lines: list[str] = []
-    for line in textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False):
-        if lines and _STRUCTURE.match(line):
-            lines[-1] += " " + line
-        else:
-            lines.append(line)
-    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")
-
-
 # ------------------------------------------------------------------ rendering
 def _stored(root: Path) -> dict[str, Any]:
     return json.loads((root / STORE).read_text("utf-8"))
@@ -228,7 +209,7 @@ def table(root: Path) -> str:
             f"| {'×'.join(map(str, p['bins']))} | {p['k']} | {_n(p['cells'])} | {per_seed} | "
             f"{_succeeded(p, c['success'])}/{len(p['runs'])} | {_speed(p)} |"
         )
-    return _wrap(lines[0]) + "\n" + "\n".join(lines[1:])
+    return wrap(lines[0]) + "\n" + "\n".join(lines[1:])
 
 
 def _point(r: dict[str, Any], cells: int, k: int) -> dict[str, Any]:
@@ -306,7 +287,7 @@ def reading(root: Path) -> str:
             "with k = 1: CartPole-v1 needs little resolution."
         )
     sentences.append("Each k > 1 costs k table reads and updates per step.")
-    return _wrap(" ".join(sentences))
+    return wrap(" ".join(sentences))
 
 
 BLOCKS: dict[str, Callable[[Path], str]] = {

@@ -40,17 +40,17 @@ import argparse
 import json
 import os
 import platform
-import re
 import shutil
 import statistics
 import subprocess
 import sys
-import textwrap
 import time
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from sdql.reproduction.document import wrap
 
 ROOT = Path(__file__).resolve().parents[1]
 STORED = "docs/guide/double-integrator.json"
@@ -188,25 +188,6 @@ def _seconds(x: float) -> str:
     return f"{x:.0f}" if x >= 1.5 else f"{x:.1f}"
 
 
-#: "T = 0.4 s": kept on one line by :func:`_wrap`.
-_KEEP = re.compile(r"\S+ [=>≥] \S+( s\b)?")
-#: A line that Markdown would read as a list item, heading, quote, table row or rule.
-_STRUCTURE = re.compile(r"([-+*] |\d+[.)] |#|>|\||=+$|-+$)")
-
-
-def _wrap(text: str, width: int = 88) -> str:
-    """``text`` wrapped as the guide's prose is, no line starting a Markdown structure
-    (as ``benchmarks/cartpole_grids.py`` wraps its paragraphs)."""
-    text = _KEEP.sub(lambda m: m[0].replace(" ", "\N{NO-BREAK SPACE}"), text)
-    lines: list[str] = []
-    for line in textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False):
-        if lines and _STRUCTURE.match(line):
-            lines[-1] += " " + line
-        else:
-            lines.append(line)
-    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")
-
-
 def _machine(data: dict[str, Any]) -> str:
     machine = data["machine"]
     return (
@@ -279,7 +260,7 @@ def example_sentence(data: dict[str, Any]) -> str:
         " (Measured by `benchmarks/guide_examples.py`, which runs the command as written and "
         f"stores what it reports in `{STORED}`; {_machine(data)}.)"
     )
-    return _wrap(measured + timings + "." + source)
+    return wrap(measured + timings + "." + source)
 
 
 def range_sentence(data: dict[str, Any]) -> str:
@@ -351,7 +332,7 @@ def range_sentence(data: dict[str, Any]) -> str:
         " `range.png` in the study folder plots success against T per seed (this study is "
         "run, as written, by `benchmarks/guide_examples.py`)."
     )
-    return _wrap(text)
+    return wrap(text)
 
 
 #: The guide's double-integrator sentences, rendered from ``STORED`` under a root.

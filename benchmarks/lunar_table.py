@@ -36,8 +36,6 @@ import io
 import json
 import os
 import platform
-import re
-import textwrap
 import time
 import tomllib
 from collections import Counter
@@ -46,6 +44,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sdql.reproduction.document import wrap
 
 STORE = "docs/lunar-table.json"
 EPISODES = 500
@@ -153,25 +153,6 @@ def read(out: Path, commands: dict[str, float] | None = None) -> dict[str, Any]:
     }
 
 
-#: "k = 1", "T = 0.02 s": kept on one line by :func:`_wrap`.
-_KEEP = re.compile(r"\S+ [=>≥] \S+( s\b)?")
-#: A line that Markdown would read as a list item, heading, quote, table row or rule.
-_STRUCTURE = re.compile(r"([-+*] |\d+[.)] |#|>|\||=+$|-+$)")
-
-
-def _wrap(text: str, width: int = 88) -> str:
-    """``text`` wrapped as the guide's prose is, no line starting a Markdown structure."""
-    # "k = 1", "T = 0.02 s" stay on one line: their spaces are no-break while wrapping.
-    text = _KEEP.sub(lambda m: m[0].replace(" ", "\N{NO-BREAK SPACE}"), text)
-    lines: list[str] = []
-    for line in textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False):
-        if lines and _STRUCTURE.match(line):
-            lines[-1] += " " + line
-        else:
-            lines.append(line)
-    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")
-
-
 def _n(x: int) -> str:
     return f"{x:,}"
 
@@ -207,7 +188,7 @@ def table(root: Path) -> str:
         if count
     ]
     learning = tomllib.loads(r["config"])["learning"]
-    sentence = _wrap(
+    sentence = wrap(
         f"One run (seed {r['seed']}, T = {r['sample_time']:g} s, one frame per decision, "
         f"γ = {learning['gamma']:g}, ε from {learning['epsilon']['start']:g} down, success by "
         '`"auto"`: a terminal reward of at least 100, coming to rest) measured after '

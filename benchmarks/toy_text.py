@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
-import textwrap
 from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 from sdql.experiments import config as cfg
+from sdql.reproduction.document import wrap
 
 CONFIGS = ("taxi-v4", "frozenlake-v1", "cliffwalking-v1", "blackjack-v1")
 HOLDS = (1, 2, 3)
@@ -225,25 +224,6 @@ def _listed(items: list[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
-#: "T = 1", "hold of 3": kept on one line by :func:`_wrap`.
-_KEEP = re.compile(r"\S+ [=>≥] \S+( s\b)?")
-#: A line that Markdown would read as a list item, heading, quote, table row or rule.
-_STRUCTURE = re.compile(r"([-+*] |\d+[.)] |#|>|\||=+$|-+$)")
-
-
-def _wrap(text: str, width: int = 88) -> str:
-    """``text`` wrapped as the guide's prose is, no line starting a Markdown structure
-    (as ``benchmarks/cartpole_grids.py`` wraps its paragraphs)."""
-    text = _KEEP.sub(lambda m: m[0].replace(" ", "\N{NO-BREAK SPACE}"), text)
-    lines: list[str] = []
-    for line in textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False):
-        if lines and _STRUCTURE.match(line):
-            lines[-1] += " " + line
-        else:
-            lines.append(line)
-    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")
-
-
 def _stored(root: Path) -> dict[str, Any]:
     return json.loads((root / STORED).read_text("utf-8"))
 
@@ -291,7 +271,7 @@ def taxi_loops(results: dict[str, Any]) -> str:
             " Blackjack publishes no transition table, so no optimum is computed for it "
             "here; its success is the rate of won hands (draws are not wins)."
         )
-    return _wrap(text)
+    return wrap(text)
 
 
 def _largest_workable(success: dict[str, float], target: float) -> int | None:
@@ -344,7 +324,7 @@ def holding(results: dict[str, Any]) -> str:
     goal = (
         f"the {_points(target.pop())}% success target" if len(target) == 1 else "its success target"
     )
-    return _wrap(
+    return wrap(
         "**The workable rule here.** These environments have no time: T counts moves, and a "
         "larger T holds a move for several steps, a coarser set of actions rather than a "
         "slower controller. The last column of the table is the optimum when every move is "

@@ -7,7 +7,9 @@ import base64
 import html
 import io
 import json
+import re
 import statistics
+import textwrap
 from collections import Counter
 from dataclasses import dataclass, field
 from importlib import resources
@@ -15,6 +17,25 @@ from pathlib import Path
 from typing import Any
 
 from sdql import _io
+
+#: "k = 1", "T = 0.02 s": kept on one line by :func:`wrap`.
+_KEEP = re.compile(r"\S+ [=>≥] \S+( s\b)?")
+#: A line that Markdown would read as a list item, heading, quote, table row or rule.
+_STRUCTURE = re.compile(r"([-+*] |\d+[.)] |#|>|\||=+$|-+$)")
+
+
+def wrap(text: str, width: int = 88) -> str:
+    """``text`` wrapped as the hand-written docs' prose is (for a generated block of
+    ``benchmarks/docs.py``), no line starting a Markdown structure and "k = 1" or
+    "T = 0.02 s" never split."""
+    text = _KEEP.sub(lambda m: m[0].replace(" ", "\N{NO-BREAK SPACE}"), text)
+    lines: list[str] = []
+    for line in textwrap.wrap(text, width, break_long_words=False, break_on_hyphens=False):
+        if lines and _STRUCTURE.match(line):
+            lines[-1] += " " + line
+        else:
+            lines.append(line)
+    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")
 
 
 def dissertation() -> dict[str, Any]:
