@@ -14,7 +14,12 @@ unworkable, where per-state holds can win), ``--seeds`` seeds each:
 * **TempoRL** (``"temporl"``) and **adaptive** (``"adaptive"``) at ``decision_cost`` 0,
   the default, and at each cost of the system's sweep; the row "adaptive, fewest" is the
   cost with the fewest mean decisions whose evaluated success reaches the target on
-  every seed.
+  every seed;
+* **decision cost auto** (``"adaptive"`` with ``sdql.decision_cost = "auto"``, the
+  search of :mod:`sdql.learn.selection.cost`): one run per seed in place of the sweep,
+  each cost's probe the per-state rules' training (``learning.episodes`` set to it), its
+  own default budget, tolerance and settling; compared with the sweep's fewest at the
+  target and with the episodes the sweep trained.
 
 The per-state rules discount per primitive step (the smallest candidate). So that a
 second counts the same for every method, their γ is the config's γ per decision of the
@@ -39,7 +44,10 @@ import numpy as np
 
 from sdql.experiments.config import build_learner, load
 from sdql.learn.evaluation import wilson_interval
+from sdql.learn.selection import AutoCost
 from sdql.learn.selection import confidence as conf
+from sdql.learn.selection import cost as cost_search
+from sdql.learn.selection.settings import SETTLE_SHARE
 
 TARGET = 0.95
 CONFIDENCE = 0.95
@@ -119,13 +127,14 @@ def one_run(
 ) -> dict[str, Any]:
     """Train one learner, checking its greedy success as it goes, then evaluate it."""
     learner = build_learner(load(system, [f"run.seed={seed}", *spec.get("sets", []), *sets]))
-    if learner.search_ is not None:  # the workable rule spends its own budget
+    searching = learner.search_ is not None or learner.cost_search_ is not None
+    if searching:  # the workable rule and the decision-cost search spend their own budget
         episodes = learner.episodes_left(episodes)
     first_held: int | None = None
     began = time.perf_counter()
     while learner.episodes_ < episodes and not learner.search_finished_:
         learner.learn(min(spec["check"], episodes - learner.episodes_))
-        if first_held is None and learner.search_ is None:
+        if first_held is None and not searching:
             check = learner.evaluate(spec["check_rollouts"], seed=10_000 + learner.episodes_)
             if check.success_rate >= TARGET:
                 first_held = learner.episodes_
@@ -134,6 +143,10 @@ def one_run(
         first_held = (
             learner.episodes_ if learner.search_.summary(learner).get("largest_workable") else None
         )
+    costs = None
+    if learner.cost_search_ is not None:  # the cost search: episodes of its whole search
+        costs = learner.selection_summary()["decision_cost_search"]
+        first_held = learner.episodes_ if costs["lower_bound"] is not None else None
     evaluation = learner.evaluate(spec["rollouts"])
     summary = evaluation.to_dict()
     t_min = min(spec["times"])
@@ -154,6 +167,7 @@ def one_run(
         "episodes": learner.episodes_,
         "wall_s": wall,
         "holds": summary.get("hold_histogram"),
+        **({} if costs is None else {"cost_search": costs}),
     }
 
 
@@ -408,6 +422,13 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
     for cost in [0.0, *spec["costs"]]:
         key, sets = adaptive(cost)
         methods[key] = old["methods"].get(key) or _method(system, spec, seeds, sets, True)
+    # decision_cost = "auto": each cost may train what one per-state run trains
+    per_run = int(learning_of(system)["episodes"]) * spec["budget"]
+    auto_sets = [*per_state, "sdql.selection=adaptive", "sdql.decision_cost=auto",
+                 f"learning.episodes={per_run}"]  # fmt: skip
+    same_budget = earlier is not None and earlier["spec"]["budget"] == spec["budget"]
+    kept_auto = earlier.get("auto") if earlier is not None and same_budget else None
+    auto = kept_auto or _method(system, spec, seeds, auto_sets, True)
     for budget in spec.get("longer", {}).get("budgets", []):  # does more training help?
         kept = next((b for b in other_budgets if b["budget"] == budget), None)
         other_budgets = [b for b in other_budgets if b["budget"] != budget]
@@ -433,6 +454,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
         "spec": spec,
         "floor": fewest_decisions(times) if spec.get("floor") else None,
         "other_budgets": other_budgets,
+        "auto": auto,
     }
 
 
@@ -472,6 +494,8 @@ def table(result: dict[str, Any]) -> tuple[list[dict[str, Any]], dict[str, Any]]
     best = min(reaching, key=lambda r: r["decisions_mean"]) if reaching else None
     if best is not None:
         rows.append(best | {"name": f"adaptive, fewest ({best['name'].split(', ')[1]})"})
+    if result.get("auto"):
+        rows.append(row(AUTO_NAME, result["auto"]))
     return rows, {
         "truth_row": rows[0] if truth is not None else None,
         "best": best,
@@ -621,6 +645,139 @@ def summary(results: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+#: The row of ``decision_cost = "auto"`` in a system's table.
+AUTO_NAME = 'adaptive, decision cost "auto"'
+#: How close to the hand sweep's fewest decisions at the target auto must come (issue 40).
+WITHIN = 1.10
+
+
+def sweep_episodes(result: dict[str, Any]) -> list[int]:
+    """Training episodes of the hand sweep (every cost at the system's budget), per seed."""
+    runs = [v for k, v in result["methods"].items() if k.startswith("adaptive, cost ")]
+    return [sum(r[seed]["episodes"] for r in runs) for seed in range(result["seeds"])]
+
+
+def auto_seeds(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per seed: auto's cost, its final evaluation's decisions and success, whether its
+    answer was confirmed at the target, and whether it is within ``WITHIN`` of the hand
+    sweep's fewest at the target."""
+    best = table(result)[1]["best"]
+    out = []
+    for run in result["auto"]:
+        search = run["cost_search"]
+        decisions = float(np.mean(run["decisions"]))
+        bound = search["lower_bound"]
+        out.append({
+            "seed": run["seed"],
+            "cost": search["cost"],
+            "decisions": decisions,
+            "success": run["success"],
+            "confirmed": bound is not None and bound >= result["target"],
+            "within": best is not None and decisions <= WITHIN * best["decisions_mean"],
+            "episodes": run["episodes"],
+            "ended": search["ended"],
+        })  # fmt: skip
+    return out
+
+
+def auto_lines(result: dict[str, Any]) -> list[str]:
+    """What ``decision_cost = "auto"`` found on one system, against the hand sweep and the
+    fixed T*, and the episodes it trained against the sweep's."""
+    if not result.get("auto"):
+        return []
+    system, seeds = result["system"], result["seeds"]
+    _, key = table(result)
+    best, truth = key["best"], key["truth_row"]
+    per_seed = auto_seeds(result)
+    auto = row(AUTO_NAME, result["auto"])
+    costs = ", ".join("none" if p["cost"] is None else f"{p['cost']:.3g}" for p in per_seed)
+    lines = [
+        f'{system}: decision_cost = "auto" chose the costs {costs} (seeds 0 … {seeds - 1}) and '
+        f"makes {auto['decisions_mean']:.1f} decisions per episode (success {auto['success']:.1%}, "
+        f"{auto['seeds_at_target']}/{seeds} seeds at the target)."
+    ]
+    if best is not None:
+        both = sum(p["within"] and p["confirmed"] for p in per_seed)
+        ratio = auto["decisions_mean"] / best["decisions_mean"]
+        lines.append(
+            f"{system}: against the hand sweep's fewest at the target, {best['decisions_mean']:.1f} "
+            f"({best['name'].split(', ')[1]}), that is {ratio:.2f}x; {both}/{seeds} seeds make at "
+            f"most {WITHIN:.2f}x its decisions with their answer confirmed at the target (the "
+            f"one-sided bound at {result['confidence']:g} confidence >= {result['target']:g})."
+        )
+    if truth is not None:
+        ratio = auto["decisions_mean"] / truth["decisions_mean"]
+        more = "no more" if ratio <= 1.0 else "more"
+        helped = best is not None and best["decisions_mean"] < truth["decisions_mean"]
+        lines.append(
+            f"{system}: against the fixed T* = {result['truth']:g}, {truth['decisions_mean']:.1f} "
+            f"decisions, auto makes {ratio:.2f}x: {more} than the fixed T*"
+            + ("" if helped else " (no swept cost made fewer decisions than the fixed T*)")
+            + "."
+        )
+    sweep = sweep_episodes(result)
+    spent = [p["episodes"] for p in per_seed]
+    n_costs = sum(k.startswith("adaptive, cost ") for k in result["methods"])
+    lines.append(
+        f"{system}: auto trained {np.mean(spent):,.0f} episodes per seed (mean; "
+        f"{min(spent):,} … {max(spent):,}) against the sweep's {np.mean(sweep):,.0f} ({n_costs} "
+        f"costs), {np.mean(spent) / np.mean(sweep):.2f}x; fewer on {sum(a < b for a, b in zip(spent, sweep, strict=True))}/{seeds} seeds."
+    )
+    ends: dict[str, int] = {}
+    for p in per_seed:
+        ends[p["ended"]] = ends.get(p["ended"], 0) + 1
+    lines.append(
+        f"{system}: the searches ended because "
+        + "; ".join(f"{why} ({n} of {seeds})" for why, n in ends.items())
+        + "."
+    )
+    return ["", *lines]
+
+
+def auto_summary(results: list[dict[str, Any]]) -> list[str]:
+    """The table of ``decision_cost = "auto"`` against the hand sweep, per system."""
+    measured = [r for r in results if r.get("auto")]
+    if not measured:
+        return []
+    lines = [
+        '## decision_cost = "auto" against the hand sweep',
+        "",
+        'One run per seed of `sdql.decision_cost = "auto"` (the search of',
+        "`sdql.learn.selection.cost`: cost 0, then the cost-0 policy's mean |return| per",
+        "decision, doubled while confirmed, then bisected to its tolerance; each cost's",
+        "probe the per-state rules' training episodes, everything else its defaults)",
+        "against the hand sweep's fewest decisions at the target. A seed counts when its",
+        f"final evaluation makes at most {WITHIN:.2f}x the sweep's fewest decisions and its",
+        "answer was confirmed at the target.",
+        "",
+        "| system | hand sweep, fewest at the target: decisions (cost) | auto: decisions, "
+        "costs (median) | auto / sweep | seeds within and confirmed | fixed T*: decisions "
+        "| auto's episodes per seed | the sweep's | auto / sweep |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for result in measured:
+        _, key = table(result)
+        best, truth = key["best"], key["truth_row"]
+        per_seed = auto_seeds(result)
+        auto = row(AUTO_NAME, result["auto"])
+        chosen = [p["cost"] for p in per_seed if p["cost"] is not None]
+        median = f"{float(np.median(chosen)):.3g}" if chosen else "none"
+        swept = (
+            "—" if best is None else f"{best['decisions_mean']:.1f} ({best['name'].split(', ')[1]})"
+        )
+        ratio = "—" if best is None else f"{auto['decisions_mean'] / best['decisions_mean']:.2f}x"
+        both = sum(p["within"] and p["confirmed"] for p in per_seed)
+        spent = float(np.mean([p["episodes"] for p in per_seed]))
+        sweep = float(np.mean(sweep_episodes(result)))
+        t_text = "—" if truth is None else f"{truth['decisions_mean']:.1f}"
+        lines.append(
+            f"| {result['system']} | {swept} | {auto['decisions_mean']:.1f}, {median} | {ratio} "
+            f"| {both}/{result['seeds']} | {t_text} | {spent:,.0f} | {sweep:,.0f} "
+            f"| {spent / sweep:.2f}x |"
+        )
+    return [*lines, ""]
+
+
 def render(results: list[dict[str, Any]]) -> str:
     out = [
         "# A hold chosen per state: adaptive against the best fixed T and TempoRL",
@@ -663,9 +820,20 @@ def render(results: list[dict[str, Any]]) -> str:
         "  equals it only at γ = 1, its gridworlds' setting); a hold ends at a terminal state",
         "  (the repository repeats the last reward to the skip's end); greedy ties are broken",
         "  at random like every sdql choice (the repository prefers the longer skip).",
+        '- **decision cost "auto"** (`sdql.decision_cost = "auto"` with `"adaptive"`): the',
+        "  fewest greedy decisions per episode whose success is confirmed at the target, by",
+        "  the workable search's one-sided Clopper–Pearson bound and error spending, per cost.",
+        "  Cost 0 trains from scratch; the first raised cost is the cost-0 policy's mean",
+        "  |return| per decision, and each next one doubles the last confirmed, warm-started",
+        f"  from its Q table, trained 1/{SETTLE_SHARE} of a run before its first check; once one",
+        "  fails (not confirmed within one run's episodes), the cost is bisected between the",
+        f"  last confirmed and the first failed down to a factor {1 + AutoCost().tolerance:g}; growth also ends after",
+        f"  {cost_search.PLATEAU} confirmed raises without {cost_search.SAVING:.0%} fewer decisions. The answer is the confirmed",
+        "  cost with the fewest decisions, acting with the Q table it was confirmed with.",
         "",
     ]
     out += summary(results)
+    out += auto_summary(results)
     for result in results:
         rows, _ = table(result)
         out += [
@@ -727,6 +895,7 @@ def render(results: list[dict[str, Any]]) -> str:
             + ".",
             *floor_lines(result),
             *budget_lines(result),
+            *auto_lines(result),
             "",
         ]
     missing = [system for system in SYSTEMS if system not in {r["system"] for r in results}]
@@ -759,6 +928,8 @@ def decisions_figure(result: dict[str, Any]) -> None:
             points.append({"label": name, **_point(r)})
     if key["truth_row"] is not None:
         points.append({"label": key["truth_row"]["name"], **_point(key["truth_row"])})
+    if result.get("auto"):
+        points.append({"label": AUTO_NAME, **_point(row(AUTO_NAME, result["auto"]))})
     fig = decisions_against_success(
         points, f"{system}: decisions against success", result["target"]
     )

@@ -9,10 +9,24 @@ heterogeneous agents from what they learned.
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sdql._version import __version__
 from sdql.envs import register_envs
+
+if TYPE_CHECKING:  # what type checkers and IDEs see of _EXPORTS (else __getattr__'s Any)
+    from sdql.envs.base import SampledDataEnv as SampledDataEnv
+    from sdql.envs.vector import SampledDataVectorEnv as SampledDataVectorEnv
+    from sdql.learn.dynamics import DynamicsLearning as DynamicsLearning
+    from sdql.learn.evaluation import Evaluation as Evaluation
+    from sdql.learn.gym_loop import GymSDQL as GymSDQL
+    from sdql.learn.network.learner import NetworkSDQL as NetworkSDQL
+    from sdql.learn.qtable import QGrid as QGrid
+    from sdql.learn.sdql import SDQL as SDQL
+    from sdql.learn.selection import Workable as Workable
+    from sdql.systems.base import PlantBase as PlantBase
+    from sdql.tasks.base import TaskBase as TaskBase
+    from sdql.tasks.kinds import register_system as register_system
 
 register_envs()
 

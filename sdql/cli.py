@@ -271,6 +271,10 @@ def _add_study_commands(sub: Any) -> None:
     rng.add_argument("--out", type=Path, help="study folder (default runs/range-NAME)")
     rng.add_argument("--json", action="store_true", help="print the result as JSON")
 
+    _add_tune_command(sub)
+
+
+def _add_tune_command(sub: Any) -> None:
     tune = sub.add_parser(
         "tune", help="search a config's hyperparameters with Optuna (pip install 'sdql[tune]')"
     )
@@ -399,6 +403,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     elif selection["rule"] in ("adaptive", "temporl"):
         holds = ", ".join(hold(m * selection["primitive_sample_time"]) for m in selection["holds"])
         rule = f"{selection['rule']} hold per state among {holds}"
+        if "decision_cost_search" in selection:  # decision_cost = "auto"
+            from sdql.learn.selection import report
+
+            answer, notes = report.cost_lines(summary)
+            rule += f"; {answer}"
     else:
         rule = f"best T (argmax V_T) = {hold(summary['best_sample_time'])}"
     line = (

@@ -30,6 +30,9 @@ Adding a setting (the recipe):
 2. Its user: declare ``q_init: float`` on the learner class that reads it (for the
    type checker) and use ``self.q_init``; a Workable or QGrid field is added to that
    dataclass.
+3. ``python -m sdql._signatures --write``: the learners' constructor signatures that
+   type checkers and IDEs read, written out from this schema (``tests/test_signatures.py``
+   fails while one is stale).
 
 Nothing else: the config default and validation, ``sdql config show``, the signatures
 of the learners of its group, their checks and messages (by argument or by config
@@ -47,7 +50,7 @@ import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from sdql import _validate
 from sdql.envs.success import RULES as SUCCESS_RULES
@@ -202,8 +205,29 @@ class Seconds:
         return 'a list of distinct values > 0, { start, stop, step }, or "auto"'
 
 
-#: ``sdql.sample_times`` of the continuous search (``sdql.selection = "workable"``).
+#: ``sdql.sample_times`` of the continuous search (``sdql.selection = "workable"``), and
+#: ``sdql.decision_cost`` of the decision-cost search (``sdql.selection = "adaptive"``).
 AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class Cost:
+    """A decision cost >= 0, or ``"auto"`` (its search; in the Python API also its
+    settings, an ``AutoCost`` or the table a checkpoint saved of one)."""
+
+    def __call__(self, name: str, value: Any) -> Any:
+        if value == AUTO:
+            return value
+        if isinstance(value, dict) or hasattr(value, "to_config"):
+            return value  # the search's settings, checked by their own class (AutoCost)
+        try:
+            _validate.non_negative(name, value)
+        except ValueError:
+            raise ValueError(f'{name} must be a number >= 0 or "auto", got {value!r}') from None
+        return value
+
+    def describe(self) -> str:
+        return '>= 0, or "auto"'
 
 
 @dataclass(frozen=True)
@@ -530,14 +554,46 @@ class SDQLSection:
         argument="sample_time_width",
         annotation="float | None",
     )
-    decision_cost: float = setting(
+    decision_cost: Any = setting(
         0.0,
-        Real(0.0),
+        Cost(),
         "cost subtracted per decision under selection = adaptive (TaCoS/TARC): larger "
-        "makes fewer, longer holds",
+        'makes fewer, longer holds; "auto": the cost of the fewest decisions whose success '
+        "is confirmed at success_target (see sdql.learn.selection.cost)",
         unit="reward",
         argument="decision_cost",
-        annotation="float",
+        annotation="float | str | AutoCost",
+    )
+    decision_cost_low: Any = setting(
+        None,
+        Optional(
+            Real(0.0, low_open=True),
+            "left out for the cost-0 policy's mean |return| per decision",
+        ),
+        'the first cost above 0 of decision_cost = "auto"',
+        unit="reward",
+        argument="decision_cost.low",
+    )
+    decision_cost_tolerance: float = setting(
+        0.25,
+        Real(0.0, 1.0, low_open=True, high_open=True),
+        'relative precision of the cost of decision_cost = "auto": its bisection ends when '
+        "the last cost confirmed and the first that failed are a factor 1 + this apart",
+        argument="decision_cost.tolerance",
+    )
+    decision_cost_settle: Any = setting(
+        None,
+        Optional(Integer(), "left out for learning.episodes / 4"),
+        'training episodes of each raised cost of decision_cost = "auto" before its first check',
+        unit="episodes",
+        argument="decision_cost.settle",
+    )
+    decision_cost_episodes: Any = setting(
+        None,
+        Optional(Integer(), "left out for 10 × learning.episodes"),
+        'training episodes the whole search of decision_cost = "auto" may spend',
+        unit="episodes",
+        argument="decision_cost.search_episodes",
     )
     value_return: str = setting(
         "average",
@@ -638,6 +694,19 @@ class NetworkSection:
     copies: int = setting(
         8, Integer(), "copies of the environment stepped together (a vector env)",
         argument="copies", learners=NETWORK, annotation="int",
+    )  # fmt: skip
+    double_q: bool = setting(
+        False, BOOLEAN, "double DQN: the online network picks the next action, the target "
+        "network values it", argument="double_q", learners=NETWORK, annotation="bool",
+    )  # fmt: skip
+    vector: str = setting(
+        "sync", Choice(("sync", "async")), "how a Python Gymnasium environment's copies step: "
+        "gymnasium.vector.SyncVectorEnv, or AsyncVectorEnv (a process per copy)",
+        argument="vector", learners=NETWORK, annotation="str",
+    )  # fmt: skip
+    threads: int = setting(
+        1, Integer(), "PyTorch threads while the network learns or acts (set, then given back)",
+        argument="threads", learners=NETWORK, annotation="int",
     )  # fmt: skip
 
 
@@ -836,17 +905,22 @@ def check_arguments(
 #: Arguments whose values are objects checked by their own class (Workable, QGrid).
 _COMPOSITE_CHECKS = ("selection", "grid")
 
+# The decorated class itself, so that a type checker that applies class decorators
+# (Pyright) still sees the class, and its generated signature (sdql._signatures).
+_Learner = TypeVar("_Learner", bound=type)
 
-def learner_signature(*groups: str) -> Callable[[type], type]:
+
+def learner_signature(*groups: str) -> Callable[[_Learner], _Learner]:
     """Class decorator: the constructor takes every plain argument of ``groups`` as an
     explicit keyword argument with the schema's default.
 
     The class's ``__init__(self, ..., **settings)`` receives them all, defaults filled
     in; an unknown keyword is a ``TypeError`` as for any Python call, and
-    ``inspect.signature`` (``help``, IDEs) shows each with its default and type.
+    ``inspect.signature`` (``help``) shows each with its default and type. Type checkers
+    and IDEs read the same signature written out in the class by :mod:`sdql._signatures`.
     """
 
-    def decorate(cls: type) -> type:
+    def decorate(cls: _Learner) -> _Learner:
         init = cls.__dict__["__init__"]
         specs = learner_settings(tuple(groups))
         own = [
@@ -877,6 +951,8 @@ def learner_signature(*groups: str) -> Callable[[type], type]:
             init(*bound.args, **bound.kwargs)
 
         __init__.__signature__ = signature  # type: ignore[attr-defined]
+        # The constructor, whatever the body's own name (``_init``, see sdql._signatures).
+        __init__.__name__, __init__.__qualname__ = "__init__", f"{cls.__qualname__}.__init__"
         cls.__init__ = __init__  # type: ignore[misc]
         cls.settings_groups = tuple(groups)  # type: ignore[attr-defined]
         return cls

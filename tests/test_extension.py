@@ -224,6 +224,8 @@ GYM_NAMES = [
 
 @pytest.mark.parametrize("name", GYM_NAMES)
 def test_a_shipped_gymnasium_config_trains_from_the_cli(tmp_path, name):
+    if name == "lunarlander-v3-network":
+        pytest.importorskip("Box2D")  # gymnasium[box2d], not a dependency of sdql
     out = tmp_path / name
     code, _, stderr = run_cli(
         ["train", name, "--episodes", "20", "--set", "evaluation.episodes=5", "--out", str(out)]

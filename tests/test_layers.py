@@ -37,7 +37,9 @@ LAYERS = [
     # The settings schema and the learners: one layer, as the schema's checks use the
     # learners' own value types (an ε schedule) and the learners take their defaults,
     # checks and names from the schema.
-    {"sdql.settings", "sdql.learn"},
+    # sdql.logs (CSV, TensorBoard, the CLI's log echo) reads a learner's status;
+    # sdql._signatures writes the learners' typed signatures from the schema.
+    {"sdql.settings", "sdql.learn", "sdql.logs", "sdql._signatures"},
     {"sdql.plots"},  # figures
     {"sdql.experiments"},  # configs, run folders, sweeps, studies
     {"sdql.multiagent"},  # the supervisor and its missions

@@ -111,7 +111,8 @@ def prepare(
                 raise ConfigError(
                     f"--resume: checkpoint {out / CHECKPOINT_FILE} does not fit ({error})"
                 ) from None
-            if learner.search_ is None and learner.episodes_ > config["learning"]["episodes"]:
+            searching = learner.search_ is not None or learner.cost_search_ is not None
+            if not searching and learner.episodes_ > config["learning"]["episodes"]:
                 raise ConfigError(
                     f"learning.episodes must be >= the {learner.episodes_} episodes already run, "
                     f"got {config['learning']['episodes']}"
@@ -220,6 +221,9 @@ class _Progress:
                 "trying T": f"{learner.sample_times[search.current]:g} s",
                 "workable T": f"{learner.best_sample_time_:g} s",
             }
+        costs = learner.cost_search_
+        if costs is not None and not costs.finished:
+            return {"trying cost": f"{costs.cost:.3g}"}
         if learner.hold_rule != FIXED:  # no one T: the holds are chosen per state
             return {"primitive step": f"{learner.best_sample_time_:g} s"}
         return {"best T": f"{learner.best_sample_time_:g} s"}
@@ -342,7 +346,10 @@ def _train(
         mode = "bar" if progress else "off"
     total = config["learning"]["episodes"]
     bar = _Progress(
-        mode, config["name"], None if learner.search_ is not None else total, learner.episodes_
+        mode,
+        config["name"],
+        None if learner.search_ is not None or learner.cost_search_ is not None else total,
+        learner.episodes_,
     )
     from sdql.learn.gym_loop import GymSDQL
 
@@ -470,8 +477,8 @@ def finished_summary(config: dict[str, Any], out: Path) -> dict[str, Any] | None
     """The summary of a finished run of ``config`` in ``out``, or None.
 
     Finished means a readable summary of this format version for the episodes asked
-    for (under the workable search: a search that decided, with that budget per
-    candidate); anything else (none, torn, older, fewer episodes) is a run still to finish.
+    for (under the workable search or the decision-cost search: a search that decided,
+    with that budget per candidate or cost); anything else (none, torn, older, fewer episodes) is a run still to finish.
     """
     try:
         summary = json.loads((out / SUMMARY_FILE).read_text("utf-8"))
@@ -483,6 +490,10 @@ def finished_summary(config: dict[str, Any], out: Path) -> dict[str, Any] | None
     selection = summary.get("selection")
     if isinstance(selection, dict) and selection.get("rule") == "workable":
         done = selection.get("finished") is True and selection.get("probe_episodes") == episodes
+        return summary if done else None
+    costs = selection.get("decision_cost_search") if isinstance(selection, dict) else None
+    if isinstance(costs, dict):  # decision_cost = "auto": a search that decided
+        done = costs.get("finished") is True and costs.get("probe_episodes") == episodes
         return summary if done else None
     return summary if summary.get("episodes") == episodes else None
 
@@ -509,9 +520,9 @@ def train_or_resume(
 
 
 def save_figures(learner: SampledDataLearner, out: Path) -> None:
-    """Save the dynamics figures, the workable search's tries (``selection.png``) and a
-    hold chosen per state's map (``holds.png``), as PNG under ``out/figures`` (each
-    written atomically)."""
+    """Save the dynamics figures, the workable search's tries (``selection.png``), a
+    hold chosen per state's map (``holds.png``) and the decision-cost search's costs
+    (``decision-cost.png``), as PNG under ``out/figures`` (each written atomically)."""
     per_state = learner.hold_rule != FIXED
     if getattr(learner, "dynamics", None) is None and learner.search_ is None and not per_state:
         return  # only these have figures; matplotlib is not worth importing
@@ -523,6 +534,11 @@ def save_figures(learner: SampledDataLearner, out: Path) -> None:
     figures = dynamics_figures(learner) if getattr(learner, "dynamics", None) else {}
     if learner.search_ is not None:
         figures["selection"] = report.plot(learner.selection_summary())
+    if learner.cost_search_ is not None:
+        from sdql.plots.decision_cost import decision_cost_search
+
+        search = learner.selection_summary()["decision_cost_search"]
+        figures["decision-cost"] = decision_cost_search(search)
     if per_state:
         from sdql.plots.holds import hold_map
 

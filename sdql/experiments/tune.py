@@ -253,6 +253,72 @@ def tune(
         ``progress(done, total, failed)`` in trials, after each batch.
     """
     optuna = optuna_module()
+    raw, base, dims, seed, chunk, meta = _plan(
+        source, trials, seeds, episodes, space, overrides, seed, out, batch
+    )
+    _check_continues(out, meta)
+    study = optuna.create_study(
+        direction="maximize",
+        sampler=optuna.samplers.TPESampler(seed=seed),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=PRUNER_STARTUP),
+    )
+    study.enqueue_trial({d.key: d.internal(d.default) for d in dims})
+    report = progress if progress is not None else _progress.current()
+    began = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    made = backend is None
+    backend = backend or make_backend(address, workers)
+    try:
+        _io.make_folder(out)
+        if not isinstance(backend, SerialBackend):
+            compile_ahead([base])
+        if report:
+            report(0, trials, 0)
+        if isinstance(report, _progress.Reporter):  # the ETA counts runs, not compiles
+            report.restart()
+        runs = _Runs(backend)
+        while len(rows) < trials:
+            asked = [study.ask() for _ in range(min(batch, trials - len(rows)))]
+            rows.extend(
+                _run_batch(
+                    study, asked, dims, base, source, meta["overrides"], out, seeds, chunk, runs
+                )
+            )
+            meta.update(
+                backend=backend.describe(),
+                skipped_runs=runs.skipped,
+                wall_time_s=time.perf_counter() - began,
+            )
+            result = _result(out, rows, meta)
+            _io.atomic_write_text(out / TUNE_CSV, _csv(rows))
+            _io.atomic_write_json(out / TUNE_JSON, result.to_dict())
+            if report:
+                report(len(rows), trials, sum(r["state"] == "failed" for r in rows))
+    finally:
+        if made:
+            backend.close()
+    if rows[0]["state"] != "complete":  # nothing to compare with
+        failed = sum(r["state"] == "failed" for r in rows)
+        first = f"the default (trial 0): {rows[0]['error']}"
+        raise RunsFailed(failed, len(rows), first, str(out / TUNE_CSV))
+    write_best(result, raw)
+    return result
+
+
+def _plan(
+    source: str,
+    trials: int,
+    seeds: int,
+    episodes: int | None,
+    space: Sequence[str],
+    overrides: Sequence[str],
+    seed: int | None,
+    out: Path,
+    batch: int,
+) -> tuple[dict[str, Any], dict[str, Any], list[Any], int, int, dict[str, Any]]:
+    """A tune's arguments checked: the raw and resolved config, the space, the sampler's
+    seed, the seeds a trial runs before the pruner looks, and what ``tune.json`` records
+    of the settings (a resumed tune must have the same)."""
     _validate.positive_int("--trials", trials)
     _validate.positive_int("--seeds", seeds)
     _validate.positive_int("--batch", batch)
@@ -287,53 +353,7 @@ def tune(
             else "none (one seed a trial)"
         ),
     }
-    _check_continues(out, meta)
-    study = optuna.create_study(
-        direction="maximize",
-        sampler=optuna.samplers.TPESampler(seed=seed),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=PRUNER_STARTUP),
-    )
-    study.enqueue_trial({d.key: d.internal(d.default) for d in dims})
-    report = progress if progress is not None else _progress.current()
-    began = time.perf_counter()
-    rows: list[dict[str, Any]] = []
-    made = backend is None
-    backend = backend or make_backend(address, workers)
-    try:
-        _io.make_folder(out)
-        if not isinstance(backend, SerialBackend):
-            compile_ahead([base])
-        if report:
-            report(0, trials, 0)
-        if isinstance(report, _progress.Reporter):  # the ETA counts runs, not compiles
-            report.restart()
-        runs = _Runs(backend)
-        while len(rows) < trials:
-            asked = [study.ask() for _ in range(min(batch, trials - len(rows)))]
-            rows.extend(
-                _run_batch(
-                    study, asked, dims, base, source, base_overrides, out, seeds, chunk, runs
-                )
-            )
-            meta.update(
-                backend=backend.describe(),
-                skipped_runs=runs.skipped,
-                wall_time_s=time.perf_counter() - began,
-            )
-            result = _result(out, rows, meta)
-            _io.atomic_write_text(out / TUNE_CSV, _csv(rows))
-            _io.atomic_write_json(out / TUNE_JSON, result.to_dict())
-            if report:
-                report(len(rows), trials, sum(r["state"] == "failed" for r in rows))
-    finally:
-        if made:
-            backend.close()
-    if rows[0]["state"] != "complete":  # nothing to compare with
-        failed = sum(r["state"] == "failed" for r in rows)
-        first = f"the default (trial 0): {rows[0]['error']}"
-        raise RunsFailed(failed, len(rows), first, str(out / TUNE_CSV))
-    write_best(result, raw)
-    return result
+    return raw, base, dims, seed, chunk, meta
 
 
 def _run_batch(

@@ -19,7 +19,7 @@ import inspect
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
@@ -41,7 +41,7 @@ from sdql.learn.records import (
     Lookup,
 )
 from sdql.learn.schedules import EpsilonSchedule
-from sdql.learn.selection import Search, Workable, hold_rule
+from sdql.learn.selection import AutoCost, CostSearch, Search, Workable, hold_rule, parse_cost
 from sdql.learn.selection import parse as parse_selection
 from sdql.settings import VALUE_RETURNS, Namer, argument_name
 from sdql.tasks.shaping import check_sample_times, form_code, shaping_code
@@ -150,6 +150,8 @@ class SampledDataLearner:
         Per episode: ``sample_time_index``, ``average_reward``, ``steps``, ``outcome``.
     search_ : Search or None
         The workable search's state (``selection = "workable"``).
+    cost_search_ : CostSearch or None
+        The decision-cost search's state (``decision_cost = "auto"``).
     """
 
     #: Arrays a subclass adds to the checkpoint, restored by ``set_state_arrays``.
@@ -172,10 +174,20 @@ class SampledDataLearner:
     share: str
     sample_time_width: float | None
     value_return: str
-    decision_cost: float
+    decision_cost: float | str | AutoCost
+
+    #: The decision-cost search (``decision_cost = "auto"``); a learner that never
+    #: searches (the network learner) keeps this None.
+    cost_search_: CostSearch | None = None
 
     #: The schema's learner groups whose settings this class takes (see sdql.settings).
     settings_groups: ClassVar[tuple[str, ...]] = (settings.COMMON,)
+    #: Whether the learner steps a Gymnasium environment of the user's (GymSDQL: ``env``,
+    #: ``inner_steps_``, ``env_step_``, ``env_again``) rather than a compiled plant.
+    steps_gymnasium: ClassVar[bool] = False
+    #: Whether :func:`sdql.learn.controller.evaluation_pair` can replay its evaluation
+    #: rollout for rollout (not the network learner's, whose copies step together).
+    replays_evaluation: ClassVar[bool] = True
 
     #: Constructor arguments :meth:`get_params` leaves out (saved another way, or not at
     #: all); every other argument is saved, SB3's habit, so a new one needs no edit there.
@@ -315,6 +327,10 @@ class SampledDataLearner:
         self.search_: Search | None = (
             None if self._workable is None else Search(self._workable, self.sample_times)
         )
+        auto_cost = parse_cost(self.decision_cost)
+        self.cost_search_ = (
+            None if auto_cost is None else CostSearch(auto_cost, self.primitive_index)
+        )
 
     def _stream(self, stream: streams.Stream) -> np.random.SeedSequence:
         """This learner's child of ``SeedSequence(seed)`` for ``stream``."""
@@ -335,7 +351,7 @@ class SampledDataLearner:
             self._learns_policy(),
             VALUE_RETURNS.index(self.value_return),
             self.hold_rule,
-            float(self.decision_cost),
+            self.decision_cost_,
             self.holds(),
         )
 
@@ -413,7 +429,7 @@ class SampledDataLearner:
         chunk: int = 250,
         progress_bar: bool = False,
         verbose: int = 0,
-    ) -> Any:
+    ) -> Self:
         """Run up to ``episodes`` more episodes, calling ``callback(self)`` after every ``chunk``.
 
         With ``selection = "workable"`` the episodes go to one candidate at a time and
@@ -460,7 +476,9 @@ class SampledDataLearner:
         began = time.perf_counter()
         self._run_episodes(start, start, curves, -1)
         self.compile_time_s_ += time.perf_counter() - began
-        search = self.search_
+        # The workable search, or the decision-cost search (whose costs all train the
+        # holds chosen per state, in primitive steps of the smallest T).
+        search = self.search_ if self.search_ is not None else self.cost_search_
         try:
             run.start(self, episodes)  # a callback's refusal still trims the records
             while self.episodes_ < stop and not self.search_finished_:
@@ -472,7 +490,7 @@ class SampledDataLearner:
                     candidate = -1 if self.hold_rule == FIXED else self.primitive_index
                 else:
                     upto = first + search.next_segment(self, first, stop, size)
-                    candidate = search.current
+                    candidate = search.current if search is self.search_ else self.primitive_index
                 began = time.perf_counter()
                 try:
                     self._run_episodes(first, upto, curves, candidate)
@@ -518,18 +536,41 @@ class SampledDataLearner:
 
     @property
     def search_finished_(self) -> bool:
-        """Whether the workable search has decided (always False under the value rule)."""
+        """Whether the workable search, or the decision-cost search, has decided (always
+        False without one)."""
+        if self.cost_search_ is not None:
+            return self.cost_search_.finished
         return self.search_ is not None and self.search_.finished
+
+    @property
+    def decision_cost_(self) -> float:
+        """The decision cost in effect: ``decision_cost``, or under ``"auto"`` the cost
+        its search trains (once ended, the cost it chose)."""
+        if self.cost_search_ is not None:
+            return self.cost_search_.cost
+        return float(self.decision_cost)  # type: ignore[arg-type]  # a number unless "auto"
+
+    def policy_snapshot(self) -> np.ndarray:
+        """A copy of the whole policy as it is now (the decision-cost search keeps the
+        policy it confirmed at a cost): the Q table."""
+        return np.array(self.q_table_, copy=True)
+
+    def restore_policy(self, snapshot: np.ndarray) -> None:
+        """Act and train on from a :meth:`policy_snapshot` (copied in, not shared)."""
+        self.q_table_[...] = snapshot
 
     def episodes_left(self, budget: int) -> int:
         """Episodes a run of ``budget`` episodes still has to learn.
 
         The value rule learns ``budget`` episodes in all. The workable search gives
         each candidate at most ``probe_episodes`` and ends on its own, so it has
-        episodes left until it has decided, whatever ``budget`` says.
+        episodes left until it has decided, whatever ``budget`` says; so does the
+        decision-cost search, within its own budget.
         """
         if self.search_ is not None:
             return self.search_.remaining_bound(self)
+        if self.cost_search_ is not None:
+            return self.cost_search_.remaining_bound(self)
         return max(budget - self.episodes_, 0)
 
     def _grow_records(self, start: int, stop: int) -> None:
@@ -554,11 +595,13 @@ class SampledDataLearner:
         """``summary.json["selection"]``: the rule and, for the workable search, its
         outcome and each candidate's measured success and training episodes."""
         if self.search_ is None and self.hold_rule != FIXED:
+            searched = self.cost_search_
             return {
                 "rule": self.selection,
                 "primitive_sample_time": self.best_sample_time_,
                 "holds": [int(m) for m in self.holds()],
-                "decision_cost": float(self.decision_cost),
+                "decision_cost": self.decision_cost_,
+                **({} if searched is None else {"decision_cost_search": searched.summary(self)}),
             }
         if self.search_ is None:
             return {"rule": "value"}
@@ -862,6 +905,8 @@ class SampledDataLearner:
         arrays.update({f"curve_{name}": arr for name, arr in self.curves_.items()})
         if self.search_ is not None:
             arrays.update(self.search_.arrays())
+        if self.cost_search_ is not None:
+            arrays.update(self.cost_search_.arrays())
         return arrays
 
     #: Arrays whose shape the settings fix: a checkpoint of another shape is refused.
@@ -890,13 +935,15 @@ class SampledDataLearner:
         self._episodes_done = int(arrays.get("episodes", self.curves_["steps"].shape[0]))
         if self.search_ is not None:
             self.search_.restore(arrays)
+        if self.cost_search_ is not None:
+            self.cost_search_.restore(arrays)
 
     def save(self, path: str | Path) -> None:
         """Save hyper-parameters and learned state to one ``.npz`` file, atomically."""
         checkpoint.write(path, self)
 
     @classmethod
-    def load(cls, path: str | Path, **context: Any) -> Any:
+    def load(cls, path: str | Path, **context: Any) -> Self:
         """Rebuild a learner saved by :meth:`save` (of this class or a subclass)."""
         learner = checkpoint.load(path, **context)
         if not isinstance(learner, cls):

@@ -40,7 +40,7 @@ A hold chosen per state cannot be a wrapper: the hold is chosen with the action.
 from __future__ import annotations
 
 import numbers
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -51,9 +51,6 @@ from sdql.learn import streams
 from sdql.learn.records import FIXED, Episode
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
-
-if TYPE_CHECKING:
-    from sdql.learn.base import SampledDataLearner
 
 #: What ``rng`` may be: a seed, a SeedSequence, an xoshiro256** state, or None.
 Rng = int | np.random.SeedSequence | np.ndarray | None
@@ -92,7 +89,7 @@ def final_epsilon(schedule: EpsilonSchedule) -> float:
 
 
 def exploration(
-    learner: SampledDataLearner, deterministic: bool, rng: Rng, epsilon: float | None
+    learner: Any, deterministic: bool, rng: Rng, epsilon: float | None
 ) -> tuple[np.ndarray | None, float]:
     """``(generator or None, ε)`` of a ``predict`` call: no generator when deterministic;
     ε by default the learner's :func:`final_epsilon`."""
@@ -105,7 +102,7 @@ def exploration(
     return (None if deterministic else generator(rng)), eps
 
 
-def decision_episode(learner: SampledDataLearner, epsilon: float) -> Episode:
+def decision_episode(learner: Any, epsilon: float) -> Episode:
     """The record one decision of the compiled choice reads (ε, the hold rule, the holds);
     nothing is learned."""
     t = learner.best_sample_time_
@@ -120,7 +117,7 @@ def decision_episode(learner: SampledDataLearner, epsilon: float) -> Episode:
         dyn_epsilon=0.0,
         learn_dyn=False,
         rule=learner.hold_rule,
-        cost=float(learner.decision_cost),
+        cost=learner.decision_cost_,
         holds=learner.holds(),
     )
 
@@ -171,7 +168,7 @@ class HoldController:
 
     def __init__(
         self,
-        learner: SampledDataLearner,
+        learner: Any,
         sample_time: float | None = None,
         epsilon: float | None = None,
         rng: Rng = None,
@@ -204,9 +201,7 @@ class HoldController:
 
     # -------------------------------------------------------------- the environment
     def _gym(self) -> Any:
-        from sdql.learn.gym_loop import GymSDQL
-
-        return self.learner if isinstance(self.learner, GymSDQL) else None
+        return self.learner if self.learner.steps_gymnasium else None
 
     def _twin(self) -> Any:
         """The plant of a compiled twin of a Gymnasium environment (which runs as that
@@ -216,27 +211,23 @@ class HoldController:
 
     def _env_steps_per_sample(self) -> int:
         """Steps of :meth:`make_env`'s environment in one sample of ``sample_time_``."""
-        from sdql.learn.gym_loop import _inner_steps
-
         gym_learner = self._gym()
-        if self._twin() is not None:
-            learner: Any = self.learner
-            return _inner_steps(self.sample_time_, float(learner.h), "sample_time")
+        if self._twin() is not None:  # its T is a whole number of steps of h (checked)
+            return round(self.sample_time_ / float(self.learner.h))
         if gym_learner is None or gym_learner.inner_steps_ is None:
             return 1  # a SampledDataEnv sampled at sample_time_
         return int(gym_learner.inner_steps_[self._policy])
 
     @property
     def env_step_(self) -> float | None:
-        from sdql.learn.gym_loop import env_step
-
         gym_learner = self._gym()
         if self._twin() is not None:
             learner: Any = self.learner
             return float(learner.h)
         if gym_learner is None or gym_learner.inner_steps_ is None:
             return self.sample_time_
-        return env_step(gym_learner.env, gym_learner.inner_dt)
+        step: float | None = gym_learner.env_step_
+        return step
 
     def make_env(self) -> gym.Env:
         """An environment this controller runs on, stepping its own base step.
@@ -251,8 +242,6 @@ class HoldController:
         whose generator stepping it then moves.
         """
         from sdql.envs.base import SampledDataEnv
-        from sdql.envs.spaces import remake
-        from sdql.learn.gym_loop import rebuild_spec
 
         gym_learner = self._gym()
         twin = self._twin()
@@ -264,10 +253,8 @@ class HoldController:
         base = gym_learner.env.unwrapped
         if isinstance(base, SampledDataEnv):
             return SampledDataEnv(base.plant, base.task, self.sample_time_, base.h)
-        spec = rebuild_spec(gym_learner.env)
-        if spec is None:
-            return gym_learner.env
-        return remake(spec["id"], dict(spec["kwargs"]), spec["wrappers"])
+        again: gym.Env | None = gym_learner.env_again()
+        return gym_learner.env if again is None else again
 
     # ------------------------------------------------------------------ deciding
     def _held(self, state: Any, n: int) -> np.ndarray:
@@ -374,7 +361,7 @@ class _FirstResetSeed(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 def evaluation_pair(
-    learner: SampledDataLearner, seed: int | None = None, sample_time: float | None = None
+    learner: Any, seed: int | None = None, sample_time: float | None = None
 ) -> tuple[gym.Env, HoldController]:
     """An environment and a controller that replay ``learner.evaluate(n, seed=seed,
     sample_time=sample_time)`` rollout for rollout, for n up to
@@ -402,10 +389,7 @@ def evaluation_pair(
     stream where the Gymnasium environment it runs as draws them from its own
     ``np_random``.
     """
-    from sdql.learn.gym_loop import GymSDQL, _seed_int
-    from sdql.learn.sdql import SDQL
-
-    if not isinstance(learner, SDQL | GymSDQL):
+    if not learner.replays_evaluation:
         raise ValueError(
             f"evaluation_pair replays the evaluations of SDQL and GymSDQL, not of a "
             f"{type(learner).__name__}: its copies step together and the first episodes to "
@@ -421,8 +405,8 @@ def evaluation_pair(
     draws = _rng.new_state(stream)
     controller = HoldController(learner, sample_time, epsilon=0.0, rng=draws)
     env = controller.make_env()
-    if isinstance(learner, GymSDQL):
-        env = _FirstResetSeed(env, _seed_int(stream))
+    if learner.steps_gymnasium:
+        env = _FirstResetSeed(env, streams.seed_int(stream))
         controller._uniforms_per_episode = learner._n_uniforms
     else:
         env.unwrapped.np_random = _StreamUniforms(draws)  # type: ignore[assignment]

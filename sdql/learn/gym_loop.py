@@ -43,8 +43,8 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Mapping
-from typing import Any, NamedTuple, cast
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import gymnasium as gym
 import numpy as np
@@ -62,7 +62,9 @@ from sdql.learn.base import SampledDataLearner
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.qtable import QGrid, lookup_scratch
 from sdql.learn.records import FIXED, PLANT_STEPS, Curves, Episode
+from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.sdql import EVALUATION_BLOCK
+from sdql.learn.selection import AutoCost, Workable
 from sdql.learn.selection import parse as parse_selection
 from sdql.settings import Namer, argument_name
 from sdql.tasks.base import BOUNDARY, GOAL, OUTCOME_NAMES, TIMEOUT
@@ -72,11 +74,6 @@ from sdql.tasks.shaping import form_code, shaped_reward, shaping_code, shaping_f
 _MULTIPLE_TOLERANCE = 1e-9
 
 _OUTCOME_CODES = {name: code for code, name in OUTCOME_NAMES.items()}
-
-
-def _seed_int(sequence: np.random.SeedSequence) -> int:
-    """An integer environment seed from a child of ``sequence`` (not its own words)."""
-    return int(sequence.spawn(1)[0].generate_state(1, np.uint32)[0])
 
 
 def _episode_end(
@@ -246,6 +243,8 @@ class GymSDQL(SampledDataLearner):
     whatever the backend; so is an evaluation of one block.
     """
 
+    steps_gymnasium = True
+
     inner_dt: float | None  # settings this class reads (see sdql.settings)
     success: str
     action_bins: int | list[int] | tuple[int, ...] | None
@@ -253,7 +252,7 @@ class GymSDQL(SampledDataLearner):
     #: The environment is saved as its Gymnasium spec (see ``get_params``), not as itself.
     _unsaved_params = ("env",)
 
-    def __init__(
+    def _init(
         self,
         env: gym.Env,
         grid: QGrid | None = None,
@@ -267,6 +266,39 @@ class GymSDQL(SampledDataLearner):
         self.action_bins = action_bins
         self._validate()
         self.reset_learning()
+
+    # BEGIN GymSDQL.__init__: generated from sdql.settings by `python -m sdql._signatures --write`
+    if TYPE_CHECKING:
+
+        def __init__(
+            self,
+            env: gym.Env,
+            grid: QGrid | None = None,
+            *,
+            action_bins: int | list[int] | tuple[int, ...] | None = None,
+            alpha: float = 0.1,
+            gamma: float = 0.9,
+            epsilon: EpsilonSchedule | float = 0.1,
+            memory_budget: int = 2147483648,
+            record_curves: bool = True,
+            sample_times: Sequence[float] = (0.01,),
+            shaping: str = "none",
+            shaping_form: str = "multiplicative",
+            epsilon_sample_time: EpsilonSchedule | float = 0.7,
+            alpha_sample_time: float | None = None,
+            selection: str | Workable = "value",
+            share: str = "none",
+            sample_time_width: float | None = None,
+            decision_cost: float | str | AutoCost = 0.0,
+            value_return: str = "average",
+            seed: int = 0,
+            inner_dt: float | None = None,
+            success: str = "auto",
+        ) -> None: ...
+
+    else:
+        __init__ = _init
+    # END GymSDQL.__init__
 
     @staticmethod
     def _resolved_grid(adapted: gym.Env, grid: QGrid | None) -> Any:
@@ -376,7 +408,7 @@ class GymSDQL(SampledDataLearner):
 
     def reset_learning(self) -> None:
         super().reset_learning()
-        self._env_seed: int | None = _seed_int(self._stream(streams.ENVIRONMENT))
+        self._env_seed: int | None = streams.seed_int(self._stream(streams.ENVIRONMENT))
 
     def _reset_options(self, sample_time: float, name: str) -> dict[str, Any]:
         if self._sampled_data:
@@ -488,7 +520,7 @@ class GymSDQL(SampledDataLearner):
             dyn_epsilon=0.0,
             learn_dyn=False,
             rule=self.hold_rule,
-            cost=float(self.decision_cost),
+            cost=self.decision_cost_,
             holds=self.holds(),
         )
 
@@ -537,6 +569,17 @@ class GymSDQL(SampledDataLearner):
     @property
     def env_steps_(self) -> int:
         return int(self.counters_[PLANT_STEPS])
+
+    @property
+    def env_step_(self) -> float | None:
+        """One step of ``env`` in s (None for a SampledDataEnv, which holds any T)."""
+        return env_step(self.env, self.inner_dt)
+
+    def env_again(self) -> gym.Env | None:
+        """``env`` made again by ``gymnasium.make`` from its spec (id, arguments,
+        ``max_episode_steps``, recorded wrappers); None where it cannot be."""
+        spec = rebuild_spec(self.env)
+        return None if spec is None else remake(spec["id"], dict(spec["kwargs"]), spec["wrappers"])
 
     # ------------------------------------------------------------- evaluating
     def _rollouts(
@@ -597,7 +640,7 @@ class GymSDQL(SampledDataLearner):
         options = self._reset_options(run_t, "sample_time")
         greedy = self._episode_record(run_t, 0.0, False)
         rng = _rng.new_state(stream)
-        env_seed: int | None = _seed_int(stream)
+        env_seed: int | None = streams.seed_int(stream)
         outcomes = np.zeros(episodes, dtype=np.int64)
         successes = np.zeros(episodes, dtype=bool)
         steps = np.zeros(episodes, dtype=np.int64)

@@ -4,8 +4,8 @@ Both run each decision's hold as whole primitive steps of the smallest candidate
 the candidates must be whole multiples of it: every shorter candidate's transition
 inside a long hold then starts and ends on a primitive step, and is learned from
 exactly (see :mod:`sdql.learn.kernels`). The candidates keep their own Q slices
-(``sdql.share = "none"``). ``decision_cost`` is the adaptive rule's price of a decision;
-TempoRL has none.
+(``sdql.share = "none"``). ``decision_cost`` is the adaptive rule's price of a decision
+(``"auto"``: searched, see :mod:`sdql.learn.selection.cost`); TempoRL has none.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from sdql.learn.records import ADAPTIVE, FIXED, TEMPORL
+from sdql.learn.selection.settings import parse_cost
 from sdql.settings import Namer, argument_name
 
 #: Largest relative distance between a candidate and its multiple of the smallest.
@@ -36,12 +37,14 @@ def hold_multiples(sample_times: Any) -> np.ndarray:
 def check_holds(rule: int, values: Mapping[str, Any], name: Namer = argument_name) -> None:
     """Refuse, in one line, settings a hold rule cannot use (``values``: argument ->
     value; ``name`` names the arguments, see ``SampledDataLearner.check_common``)."""
-    cost = float(values.get("decision_cost", 0.0))
+    cost = values.get("decision_cost", 0.0)
     selection = values["selection"]
-    if rule != ADAPTIVE and cost != 0.0:
+    searched = parse_cost(cost) is not None
+    if rule != ADAPTIVE and (searched or float(cost) != 0.0):
         shown = selection if isinstance(selection, str) else "workable"
+        given = '"auto"' if searched else f"{float(cost):g}"
         raise ValueError(
-            f"{name('decision_cost')} = {cost:g} applies only to {name('selection')} = "
+            f"{name('decision_cost')} = {given} applies only to {name('selection')} = "
             f"'adaptive', got {name('selection')} = {shown!r}; leave it out or set it to 0"
         )
     if rule == FIXED:

@@ -8,8 +8,8 @@ Gymnasium learner lives in :class:`~sdql.learn.base.SampledDataLearner`.
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
-from typing import Any, ClassVar
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -32,7 +32,8 @@ from sdql.learn.records import (
     greedy_episode,
     no_dynamics,
 )
-from sdql.learn.schedules import SCHEDULE_COLUMNS
+from sdql.learn.schedules import SCHEDULE_COLUMNS, EpsilonSchedule
+from sdql.learn.selection import AutoCost, Workable
 from sdql.learn.selection import parse as parse_selection
 from sdql.settings import Namer, argument_name
 from sdql.tasks import is_success
@@ -94,7 +95,7 @@ class SDQL(SampledDataLearner):
         "dynamics_rng_state",
     )
 
-    def __init__(
+    def _init(
         self,
         plant: Any,
         task: Any,
@@ -112,6 +113,41 @@ class SDQL(SampledDataLearner):
         self.learn_policy = learn_policy
         self._validate()
         self.reset_learning()
+
+    # BEGIN SDQL.__init__: generated from sdql.settings by `python -m sdql._signatures --write`
+    if TYPE_CHECKING:
+
+        def __init__(
+            self,
+            plant: Any,
+            task: Any,
+            grid: QGrid,
+            *,
+            dynamics: DynamicsLearning | None = None,
+            learn_policy: bool = True,
+            alpha: float = 0.1,
+            gamma: float = 0.9,
+            epsilon: EpsilonSchedule | float = 0.1,
+            h: float = 0.01,
+            memory_budget: int = 2147483648,
+            hold: str = "exact",
+            record_curves: bool = True,
+            sample_times: Sequence[float] = (0.01,),
+            shaping: str = "none",
+            shaping_form: str = "multiplicative",
+            epsilon_sample_time: EpsilonSchedule | float = 0.7,
+            alpha_sample_time: float | None = None,
+            selection: str | Workable = "value",
+            share: str = "none",
+            sample_time_width: float | None = None,
+            decision_cost: float | str | AutoCost = 0.0,
+            value_return: str = "average",
+            seed: int = 0,
+        ) -> None: ...
+
+    else:
+        __init__ = _init
+    # END SDQL.__init__
 
     # ------------------------------------------------------------------ setup
     @property

@@ -50,3 +50,8 @@ STREAMS = {
 def child(seed: int, stream: Stream) -> np.random.SeedSequence:
     """Child ``stream.number`` of ``SeedSequence(seed)``."""
     return np.random.SeedSequence(seed).spawn(stream.number + 1)[stream.number]
+
+
+def seed_int(sequence: np.random.SeedSequence) -> int:
+    """An integer environment seed from a child of ``sequence`` (not its own words)."""
+    return int(sequence.spawn(1)[0].generate_state(1, np.uint32)[0])

@@ -297,8 +297,9 @@ def gym_clips(
     ``render_mode="rgb_array"``, its first reset seeded as the evaluation seeds it.
     """
     from sdql.learn import rng as _rng
+    from sdql.learn import streams
     from sdql.learn.controller import HoldController
-    from sdql.learn.gym_loop import _seed_int, env_step
+    from sdql.learn.gym_loop import env_step
 
     evaluation = learner.evaluate(episodes, keep=episodes, seed=seed)
     outcomes = _outcomes(learner, evaluation)
@@ -310,7 +311,7 @@ def gym_clips(
     def players() -> tuple[Any, HoldController, int]:
         stream = np.random.SeedSequence(seed)  # as evaluation_pair draws from it
         controller = HoldController(learner, None, epsilon=0.0, rng=_rng.new_state(stream))
-        return _render_env(learner), controller, _seed_int(stream)
+        return _render_env(learner), controller, streams.seed_int(stream)
 
     def row(obs: Any) -> np.ndarray:
         return np.asarray(learner._observation_rows(obs)[0][0], dtype=np.float64)

@@ -21,7 +21,7 @@ from sdql.learn import checkpoint
 from sdql.learn.dynamics import DynamicsLearning
 from sdql.learn.qtable import QGrid, check_grid
 from sdql.learn.sdql import SDQL
-from sdql.learn.selection import AutoRange, Workable
+from sdql.learn.selection import AutoCost, AutoRange, Workable
 from sdql.tasks.kinds import import_env_module
 from sdql.tasks.kinds import lookup as lookup_kind
 
@@ -31,22 +31,35 @@ def is_gymnasium(config: dict[str, Any]) -> bool:
     return bool(config["system"]["kind"] == "gymnasium")
 
 
-def make_env(config: dict[str, Any]) -> Any:
+def make_env(config: dict[str, Any], network: bool = False) -> Any:
     """The Gymnasium environment of a resolved ``kind = "gymnasium"`` config, with its
-    success rule, its actions binned and its observation as the Q grid reads it."""
+    success rule, its actions binned and its observation as the Q grid reads it (with
+    ``network``, as the network reads it: a Box of any shape flattened)."""
     import gymnasium as gym
 
     system, task = config["system"], config["task"]
     import_env_module(system["id"])
     try:
         env = gym.make(system["id"], **system["kwargs"])
+    except gym.error.DependencyNotInstalled as error:
+        if "Box2D" in str(error):
+            raise ConfigError(
+                f"system.id {system['id']!r} needs Box2D, which is not installed: "
+                'pip install "gymnasium[box2d]" (not a dependency of sdql)'
+            ) from None
+        raise ConfigError(f"system.id {system['id']!r}: {error}") from None
     except gym.error.Error as error:
         raise ConfigError(f"system.id {system['id']!r}: {error}") from None
     except TypeError as error:
         raise ConfigError(f"system.kwargs do not fit {system['id']}: {error}") from None
     try:
         success_rules.check_time_limit(env)
-        env = spaces.adapt(env, system["action_bins"])
+        if network:
+            from sdql.learn.network.copies import adapt as network_adapt
+
+            env = network_adapt(env, system["action_bins"])
+        else:
+            env = spaces.adapt(env, system["action_bins"])
         rule = task["success"]
         threshold = task.get(success_rules.THRESHOLD_KEYS.get(rule, ""))
         return success_rules.with_rule(env, rule, threshold)
@@ -137,6 +150,7 @@ def learner_arguments(config: dict[str, Any], groups: tuple[str, ...]) -> dict[s
     resolved config through the schema (values already checked)."""
     arguments: dict[str, Any] = {}
     parts: dict[str, dict[str, Any]] = {"grid": {}, "selection": {}, "dynamics": {}}
+    parts["decision_cost"] = {}
     for section, cls in _sections(config).items():
         for key, spec in settings.settings(cls).items():
             if spec.argument is None:
@@ -153,6 +167,8 @@ def learner_arguments(config: dict[str, Any], groups: tuple[str, ...]) -> dict[s
     if arguments["selection"] == "workable":
         auto = config["sdql"]["sample_times"] == settings.AUTO
         arguments["selection"] = Workable(**parts["selection"], auto=auto)
+    if arguments.get("decision_cost") == settings.AUTO:
+        arguments["decision_cost"] = AutoCost.from_parts(parts["selection"], parts["decision_cost"])
     if settings.COMPILED in groups and "dynamics" in config:
         arguments["dynamics"] = DynamicsLearning.from_config(config["dynamics"])
         arguments["learn_policy"] = not config["dynamics"]["policy"]
@@ -318,19 +334,31 @@ def _twin_learner(config: dict[str, Any]) -> SDQL:
 
 def network_parts(config: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
     """The plant, task and learner arguments of a ``[network]`` config, checked, naming
-    config keys: a built-in plant or a compiled twin (``system.compiled = true``)."""
+    config keys: a built-in plant or a compiled twin (``system.compiled = true``). For a
+    Python Gymnasium environment, only what needs no environment is checked, and the
+    plant and task are None: :func:`gym_network_parts` makes it and checks the rest."""
     from sdql.learn.network.learner import NetworkSDQL
 
     if "dynamics" in config:
         raise ConfigError("[dynamics] does not run on [network] yet; leave one of them out")
+    if is_gymnasium(config) and not config["system"]["compiled"]:
+        # What needs the environment (its spaces, its step) is checked when it is made
+        # (gym_network_parts), as for the table: validation makes none.
+        if config["learning"]["grid"] is not None:
+            learner_arguments(config, (settings.COMMON,))  # the grid's own checks
+        network, sdql = config["network"], config["sdql"]
+        values = {
+            **{k: network[k] for k in ("hidden", "gradient_steps", "batch_size", "buffer_size")},
+            "share": sdql["share"],
+            "selection": sdql["selection"],
+        }
+        try:
+            NetworkSDQL.check_network_values(values, settings.config_key)
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
+        return None, None, values
     arguments = learner_arguments(config, NetworkSDQL.settings_groups)
     if is_gymnasium(config):
-        if not config["system"]["compiled"]:
-            raise ConfigError(
-                "[network] runs on a compiled plant or twin: a Python Gymnasium environment "
-                "does not run on it yet; set system.compiled = true (CartPole-v1, "
-                "MountainCar-v0, Acrobot-v1) or leave [network] out"
-            )
         from sdql.envs import twins
 
         try:
@@ -355,10 +383,56 @@ def network_parts(config: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
     return plant, task, arguments
 
 
+def gym_network_parts(config: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """The environment and learner arguments of a ``[network]`` config on a Python
+    Gymnasium environment, checked, naming config keys. ``learning.grid`` left out
+    scales the input by the observation space's bounds, when they are finite."""
+    from sdql.learn.gym_loop import env_step, time_limit
+    from sdql.learn.network.gym_learner import GymNetworkSDQL, scale_of
+
+    env = make_env(config, network=True)
+    learning = dict(config["learning"])
+    if learning["grid"] is None:
+        try:
+            scale = scale_of(env, "learning.grid")
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
+        learning["grid"] = {
+            "low": list(scale.low),
+            "high": list(scale.high),
+            "bins": list(scale.bins),
+        }
+    config = {**config, "learning": learning}
+    arguments = learner_arguments(config, GymNetworkSDQL.settings_groups)
+    if config["sdql"]["sample_times"] == settings.AUTO:  # holds of whole env steps
+        step = env_step(env, config["system"]["inner_dt"])
+        arguments["sample_times"] = auto_candidates(
+            config,
+            step,
+            time_limit(env, config["system"]["inner_dt"]),
+            "max_episode_steps × inner_dt",
+            step,
+        )
+    # make_env applied the config's success rule; it reports it in info["success"].
+    arguments["success"] = "info"
+    try:
+        GymNetworkSDQL.check_env_settings(env, arguments, settings.config_key)
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
+    return env, arguments
+
+
 def network_learner(config: dict[str, Any]) -> Any:
-    """The :class:`~sdql.learn.network.learner.NetworkSDQL` of a ``[network]`` config."""
+    """The :class:`~sdql.learn.network.learner.NetworkSDQL` of a ``[network]`` config
+    (a :class:`~sdql.learn.network.gym_learner.GymNetworkSDQL` on a Python Gymnasium
+    environment)."""
     from sdql.learn.network.learner import NetworkSDQL
 
+    if is_gymnasium(config) and not config["system"]["compiled"]:
+        from sdql.learn.network.gym_learner import GymNetworkSDQL
+
+        env, gym_arguments = gym_network_parts(config)
+        return GymNetworkSDQL(env, gym_arguments.pop("grid"), **gym_arguments)
     plant, task, arguments = network_parts(config)
     grid = arguments.pop("grid")
     return NetworkSDQL(plant, task, grid, **arguments)

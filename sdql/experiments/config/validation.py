@@ -171,8 +171,11 @@ def _resolve(raw: dict[str, Any]) -> dict[str, Any]:
     for section in sections:
         resolved[section] = _section(section, settings.SECTIONS[section], raw.get(section, {}))
     if "network" in resolved:
-        # A neural Q-function (sdql[network]): its plant or twin, and its own checks.
-        _check_grid_table(resolved["learning"]["grid"])
+        # A neural Q-function (sdql[network]): its plant or twin, and its own checks. A
+        # Python Gymnasium environment's finite observation bounds may stand for the grid.
+        python_env = is_gymnasium(resolved) and not resolved["system"]["compiled"]
+        if resolved["learning"]["grid"] is not None or not python_env:
+            _check_grid_table(resolved["learning"]["grid"])
         _check_learner(resolved, None, None, sample_times_only=True)
         network_parts(resolved)
         return resolved

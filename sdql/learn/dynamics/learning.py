@@ -21,6 +21,7 @@ from sdql.learn.dynamics.kernels import (
     SPEC_SOURCE,
     SPEC_STATE,
 )
+from sdql.learn.dynamics.states import STATES
 from sdql.learn.schedules import EpsilonSchedule
 
 #: τ grid of §4.3.1 in s.
@@ -29,12 +30,6 @@ DEFAULT_TAUS = tuple(round(0.1 * i, 10) for i in range(1, 21))
 DEFAULT_OMEGAS = (2.0, 4.0, 6.0, 8.0, 10.0)
 #: ζ grid of §4.3.2.
 DEFAULT_ZETAS = (0.4, 0.8, 1.2, 1.6, 2.0)
-
-#: Learnable states: plant state name, rate state name (or None) and command input name.
-STATES = {
-    "heading": ("psi", "psi_dot", "heading_command"),
-    "speed": ("speed", None, "speed_command"),
-}
 
 
 def _grid(name: str, values: Any, minimum_zero: bool = False) -> tuple[float, ...]:

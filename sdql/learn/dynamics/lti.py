@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from sdql import _validate
+from sdql.learn.dynamics.states import STATES
 
 __all__ = [
     "MODE_ESTIMATES",
@@ -83,8 +84,6 @@ def require_control() -> Any:
 # ------------------------------------------------------- first and second order
 def _labels(state: str | None) -> dict[str, Any]:
     """Input, output and system names of a learned state of ``STATES``, if it is one."""
-    from sdql.learn.dynamics.learning import STATES
-
     if state is None:
         return {}
     plant_state, _, command = STATES.get(state, (state, None, f"{state}_command"))

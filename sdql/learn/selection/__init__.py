@@ -46,30 +46,43 @@ a hold per state among the candidates: see :mod:`sdql.learn.holds`):
     smaller T's policy is workable: the answer is a T where a greedy policy was
     confirmed, whatever came before. Each check's rollouts come from their own seed
     stream (child 3 of the root seed, then the check's number), apart from training.
+
+Under ``adaptive``, ``sdql.decision_cost = "auto"`` searches the price of a decision the
+same way (:mod:`~sdql.learn.selection.cost`): the cost of the fewest greedy decisions
+per episode whose success is confirmed at the target, by the same bound and error
+spending, per cost.
 """
 
 from sdql.learn.selection import confidence
+from sdql.learn.selection.cost import CostSearch
 from sdql.learn.selection.search import ENDED_NAMES, STATUS_NAMES, Search
 from sdql.learn.selection.settings import (
     DEFAULT_BUDGET_RUNS,
+    DEFAULT_COST_BUDGET_RUNS,
     GROWTH,
     SELECTIONS,
+    AutoCost,
     AutoRange,
     Workable,
     hold_rule,
     parse,
+    parse_cost,
 )
 
 __all__ = [
     "DEFAULT_BUDGET_RUNS",
+    "DEFAULT_COST_BUDGET_RUNS",
     "ENDED_NAMES",
     "GROWTH",
     "SELECTIONS",
     "STATUS_NAMES",
+    "AutoCost",
     "AutoRange",
+    "CostSearch",
     "Search",
     "Workable",
     "confidence",
     "hold_rule",
     "parse",
+    "parse_cost",
 ]

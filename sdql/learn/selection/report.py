@@ -1,4 +1,5 @@
-"""What a workable search says about itself: the printed lines and the figure of its tries.
+"""What a search says about itself: the printed lines (the workable search's and the
+decision-cost search's) and the figure of the workable search's tries.
 
 Every sentence here is made from ``summary.json``'s numbers, so the printed answer, its
 confirmation and the final evaluation always appear with the reason they may differ.
@@ -10,6 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sdql._figure import subplots
+from sdql.learn.selection import cost
 from sdql.learn.selection.search import ENDED_NAMES, TOP_WORKABLE
 from sdql.progress import percent
 
@@ -142,3 +144,80 @@ def plot(selection: dict[str, Any], ax: Any = None) -> Any:
     ax.set_title(f"workable search ({selection['search']}): the T tried, in order")
     ax.legend(fontsize=7, loc="lower left")
     return fig if fig is not None else ax.figure
+
+
+# ------------------------------------------------------- decision_cost = "auto"
+def cost_answer(search: dict[str, Any]) -> str:
+    """``decision cost auto = …`` beside the cost-0 policy's decisions, with its
+    confirmation, or why there is none (``search``: the summary's
+    ``selection["decision_cost_search"]``)."""
+    tried = search["tried"]
+    if search["cost"] is None:
+        zero = tried[0]
+        measured = "" if zero["success"] is None else f", measured {_pct(zero['success'])}"
+        text = (
+            f"decision cost auto: cost 0 was not confirmed at the target "
+            f"{search['target']:g} within {zero['episodes']:,} episodes{measured}, so no "
+            "cost was searched; train longer (learning.episodes, each cost's probe)"
+        )
+    elif search["cost"] == 0.0:
+        text = (
+            f"decision cost auto = 0: no raised cost was confirmed with fewer decisions "
+            f"than cost 0's {search['decisions']:.1f} per episode"
+        )
+    else:
+        chosen = next(r for r in tried if r["cost"] == search["cost"])
+        text = (
+            f"decision cost auto = {search['cost']:.3g}: {search['decisions']:.1f} decisions "
+            f"per episode against {search['cost_0_decisions']:.1f} at cost 0 "
+            f"({search['decisions_ratio']:.2f}x), "
+        )
+        if chosen["measured_by"] == "confirmation":
+            text += (
+                f"confirmed {_pct(chosen['success'])} on {chosen['rollouts']} rollouts (lower "
+                f"bound {_pct(chosen['lower_bound'])} >= target {search['target']:g} at "
+                f"{search['confidence']:g} confidence)"
+            )
+        else:
+            text += f"screened {_pct(chosen['success'])} on {chosen['rollouts']} rollouts"
+    text += f"; {len(tried)} costs tried in {search['training_episodes']:,} episodes"
+    if search["finished"]:
+        text += f", ended: {search['ended']}"
+    else:
+        text += f", search unfinished (training cost {search['training']:.3g})"
+    return text
+
+
+def cost_notes(search: dict[str, Any], best: dict[str, Any] | None = None) -> list[str]:
+    """The lines under :func:`cost_answer`: a budget that ran out, and a final evaluation
+    (``best``, the summary's ``evaluation["best"]``) below the target."""
+    notes = []
+    if search["ended"] == cost.ENDED_NAMES[cost.BUDGET]:
+        last = search["tried"][-1]
+        kept = (
+            "no cost was confirmed"
+            if search["cost"] is None
+            else f"the confirmed cost with the fewest decisions, {search['cost']:.3g}, is kept"
+        )
+        notes.append(
+            f"the search budget of {search['budget_episodes']:,} episodes "
+            f"(sdql.decision_cost_episodes) ran out at cost {last['cost']:.3g} "
+            f"({last['status']}); {kept}"
+        )
+    target = search["target"]
+    if best is not None and search["cost"] is not None and best["success_rate"] < target:
+        low, high = best["success_ci95"]
+        notes.append(
+            f"final evaluation {_pct(best['success_rate'])} (95% interval {_pct(low)}–"
+            f"{_pct(high)}) is below the target {target:g}: the confirmation may be one of "
+            f"the {1 - search['confidence']:.0%} errors its confidence allows, or a fresh "
+            "sample landed below it; evaluate more rollouts (sdql evaluate --episodes)"
+        )
+    return notes
+
+
+def cost_lines(summary: dict[str, Any]) -> tuple[str, list[str]]:
+    """The decision-cost search's answer in a run's summary, and the notes under it."""
+    search = summary["selection"]["decision_cost_search"]
+    best = summary.get("evaluation", {}).get("best")
+    return cost_answer(search), cost_notes(search, best)

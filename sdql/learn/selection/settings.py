@@ -1,4 +1,5 @@
-"""The settings of the workable search, and the candidates of ``sdql.sample_times = "auto"``."""
+"""The settings of the workable search, the candidates of ``sdql.sample_times = "auto"``
+and the settings of ``sdql.decision_cost = "auto"``."""
 
 from __future__ import annotations
 
@@ -17,8 +18,18 @@ from sdql.settings import SELECTIONS
 #: of ``probe_episodes`` (the episodes of one fixed-T run).
 DEFAULT_BUDGET_RUNS = 3
 
-#: The factor by which the continuous search grows T until one fails.
+#: The factor by which the continuous search grows T until one fails (and the decision
+#: cost search its cost).
 GROWTH = 2.0
+
+#: The training budget of a decision-cost search when ``decision_cost_episodes`` is left
+#: out, in runs of ``probe_episodes``: below a hand sweep of six costs of one run each,
+#: and room for the cost-0 policy, a few raises and three costs that fail a whole probe.
+DEFAULT_COST_BUDGET_RUNS = 10
+
+#: A raised cost trains 1/SETTLE_SHARE of ``probe_episodes`` before its first check when
+#: ``decision_cost_settle`` is left out.
+SETTLE_SHARE = 4
 
 
 @dataclass(frozen=True)
@@ -179,3 +190,97 @@ class AutoRange:
             if k >= 1 and (not steps or k > steps[-1]):
                 steps.append(k)
         return tuple(round(k * self.step, 12) for k in steps)
+
+
+#: The fields a decision-cost search shares with the workable search (checked, and read
+#: from a config, under the same settings).
+_SHARED = ("target", "probe_episodes", "check_every", "check_episodes", "confirm_episodes",
+           "confidence")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class AutoCost:
+    """Settings of ``decision_cost = "auto"`` (see :mod:`sdql.learn.selection.cost`).
+
+    Parameters
+    ----------
+    target, probe_episodes, check_every, check_episodes, confirm_episodes, confidence
+        As for :class:`Workable`, per cost instead of per candidate T: a cost whose
+        greedy policy is not confirmed at ``target`` within ``probe_episodes`` training
+        episodes fails, and the j-th confirmation of one cost is tested at level
+        (1 − confidence)·6/(π² j²).
+    low : float or None
+        The first cost above 0, in reward units; ``None``: the mean |return| per
+        decision of the cost-0 policy's confirmation rollouts (the reward's own scale;
+        1 when that is 0).
+    tolerance : float
+        In (0, 1): the bisection ends when the last cost confirmed and the first that
+        failed above it are at most a factor 1 + tolerance apart.
+    settle : int or None
+        Training episodes a raised cost runs before its first check: until then the
+        warm-started policy is still mostly the last cost's, whose check says little
+        about this one. ``None``: a quarter of ``probe_episodes`` (at least
+        ``check_every``).
+    search_episodes : int or None
+        Training episodes of the whole search; ``None``: ``DEFAULT_COST_BUDGET_RUNS`` ×
+        ``probe_episodes``.
+    """
+
+    target: float = 0.95
+    probe_episodes: int = 10_000
+    check_every: int = 250
+    check_episodes: int = 100
+    confirm_episodes: int = 500
+    confidence: float = 0.95
+    low: float | None = None
+    tolerance: float = 0.25
+    settle: int | None = None
+    search_episodes: int | None = None
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            head = "selection" if field.name in _SHARED else "decision_cost"
+            spec = settings.argument_setting(f"{head}.{field.name}")
+            if spec is not None:
+                spec.check(field.name, getattr(self, field.name))
+
+    @property
+    def total_episodes(self) -> int:
+        """The search's whole training budget."""
+        if self.search_episodes is not None:
+            return int(self.search_episodes)
+        return DEFAULT_COST_BUDGET_RUNS * self.probe_episodes
+
+    @property
+    def settle_episodes(self) -> int:
+        """Training episodes of a raised cost before its first check."""
+        if self.settle is not None:
+            return int(self.settle)
+        return max(self.probe_episodes // SETTLE_SHARE, self.check_every)
+
+    def to_config(self) -> dict[str, Any]:
+        return {"rule": settings.AUTO, **dataclasses.asdict(self)}
+
+    @classmethod
+    def from_parts(cls, selection: dict[str, Any], cost: dict[str, Any]) -> AutoCost:
+        """From a config's parts: the workable search's (``selection.*``: target, checks,
+        confidence, probe) and its own (``decision_cost.*``)."""
+        return cls(**{k: v for k, v in selection.items() if k in _SHARED}, **cost)
+
+
+def parse_cost(decision_cost: Any) -> AutoCost | None:
+    """The decision-cost search's settings, else ``None`` (a fixed cost).
+
+    Accepts a number, ``"auto"`` (default settings), an :class:`AutoCost`, or what
+    :meth:`AutoCost.to_config` wrote (a checkpoint's parameters).
+    """
+    if isinstance(decision_cost, AutoCost):
+        return decision_cost
+    if isinstance(decision_cost, dict):
+        fields = {k: v for k, v in decision_cost.items() if k != "rule"}
+        if decision_cost.get("rule", settings.AUTO) != settings.AUTO:
+            raise ValueError(
+                f'decision_cost must be a number >= 0 or "auto", got {decision_cost!r}'
+            )
+        return AutoCost(**fields)
+    return AutoCost() if decision_cost == settings.AUTO else None
