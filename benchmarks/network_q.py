@@ -1,13 +1,31 @@
-"""The neural Q-function against the table, on the same systems and seeds, in one run.
+"""The neural Q-function against the table, and against SB3's DQN, in one run each.
 
 For each system, trains the table's config and the network's (``[network]``) with
 ``sdql train`` over the same seeds, reads each run's ``summary.json`` (the final
 evaluation's greedy success and its 95% interval, the T the run reports, episodes,
 decisions and training wall time), and renders ``docs/network-q.md`` from the JSON.
 
+``--lunar N`` measures the anchor comparison on LunarLander-v3 at a one-frame hold, on
+seeds 0 to N − 1, alternating per seed: sdql's ``lunarlander-v3-network`` and
+Stable-Baselines3's DQN with the RL Zoo's hyperparameters (:data:`SB3_DQN`), each to
+the same budget of environment steps, each training in a process of its own (PyTorch
+at its own thread setting: sdql's ``network.threads``, SB3's default). Both are then
+evaluated by the same rule on the same rollouts: :data:`ROLLOUTS` greedy episodes of
+the raw ``LunarLander-v3`` from seeds ``EVALUATION_SEED + i``, success by sdql's
+``SuccessRule`` (``"auto"``: a terminal reward of at least 100, the lander at rest),
+with the Wilson interval, the mean return, environment steps per second and the wall
+time of training. ``--lunar-steps`` lists the budgets sdql's first ``--long-seeds``
+seeds go on to after every seed has its comparison, evaluated at each along one run
+(the learner is not changed by being evaluated; its checkpoint resumes bit for bit).
+``--one-thread-seeds K`` runs SB3 once more on the first K seeds with PyTorch at one
+thread, as sdql runs it, for reference. SB3 and Box2D are needed for this part only
+(``pip install stable-baselines3 "gymnasium[box2d]"``).
+
 Usage::
 
     nice -n 10 python benchmarks/network_q.py [--seeds 3] [--out runs/network-q]
+    nice -n 5 python benchmarks/network_q.py --lunar 5 --lunar-steps 100000,200000,300000 \
+        [--long-seeds 5] [--one-thread-seeds 1]
     python benchmarks/network_q.py --render docs/network-q.json
 """
 
@@ -15,7 +33,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +57,198 @@ SYSTEMS: dict[str, tuple[str, list[tuple[str, str, list[str]]]]] = {
         ],
     ),
 }
+
+
+#: The LunarLander comparison: sdql's config, the environment, the step budget.
+LUNAR_CONFIG = "lunarlander-v3-network"
+LUNAR_ID = "LunarLander-v3"
+LUNAR_STEPS = 100_000
+#: Greedy rollouts of each trained learner, from seeds EVALUATION_SEED + i.
+ROLLOUTS = 100
+EVALUATION_SEED = 1_000_000
+#: The RL Zoo's DQN on LunarLander (hyperparams/dqn.yml), as SB3's DQN takes them.
+SB3_DQN: dict[str, Any] = {
+    "learning_rate": 6.3e-4,
+    "batch_size": 128,
+    "buffer_size": 50_000,
+    "learning_starts": 0,
+    "gamma": 0.99,
+    "target_update_interval": 250,
+    "train_freq": 4,
+    "gradient_steps": -1,
+    "exploration_fraction": 0.12,
+    "exploration_final_eps": 0.1,
+    "policy_kwargs": {"net_arch": [256, 256]},
+}
+
+
+def greedy_rollouts(policy: Any, episodes: int = ROLLOUTS) -> dict[str, Any]:
+    """``episodes`` rollouts of ``policy(obs) -> action`` on the raw environment, episode
+    i reset from seed EVALUATION_SEED + i, success by sdql's rule for it (``"auto"``)."""
+    import gymnasium as gym
+
+    from sdql.envs.success import with_rule
+    from sdql.learn.evaluation import wilson_interval
+
+    env = with_rule(gym.make(LUNAR_ID), "auto")
+    returns, successes, lengths = [], [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=EVALUATION_SEED + i)
+        total, steps, done = 0.0, 0, False
+        info: dict[str, Any] = {}
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            total += float(reward)
+            steps += 1
+            done = bool(terminated or truncated)
+        returns.append(total)
+        successes.append(bool(info["success"]))
+        lengths.append(steps)
+    env.close()
+    landed = sum(successes)
+    return {
+        "rollouts": episodes,
+        "landed": landed,
+        "success": landed / episodes,
+        "success_ci95": list(wilson_interval(landed, episodes)),
+        "mean_return": statistics.fmean(returns),
+        "returns": returns,
+        "mean_length": statistics.fmean(lengths),
+    }
+
+
+def lunar_sdql(seed: int, budgets: list[int], path: Path) -> dict[str, Any]:
+    """sdql's config trained on ``seed`` to each budget of environment steps in turn
+    (one run), evaluated at each; the wall time is the whole of ``learn``. The result
+    is written to ``path`` and the learner to ``path`` with ``.npz`` after each budget,
+    so a later call with more budgets continues the same run (a checkpoint resumes bit
+    for bit), its wall time added to the one stored."""
+    from sdql.experiments import config as cfg
+    from sdql.learn.network import GymNetworkSDQL
+
+    saved = path.with_suffix(".npz")
+    if path.is_file() and saved.is_file():
+        result = json.loads(path.read_text("utf-8"))
+        learner = GymNetworkSDQL.load(saved)
+    else:
+        learner = cfg.build_learner(cfg.load(LUNAR_CONFIG, [f"run.seed={seed}"]))
+        result = {
+            "learner": "sdql",
+            "seed": seed,
+            "threads": learner.threads,
+            "copies": learner.copies,
+            "load_average": os.getloadavg()[0],
+            "budgets": [],
+        }
+    done = {b["budget"] for b in result["budgets"]}
+    wall = result["budgets"][-1]["wall_s"] if result["budgets"] else 0.0
+    for budget in sorted(set(budgets) - done):
+        began = time.perf_counter()
+        # An episode a call: learning stops at the first episode to end at or after the
+        # budget (the copies' episodes in flight carry over, so the calls learn what one
+        # call would).
+        while learner.decisions_ < budget:
+            learner.learn(1)
+        wall += time.perf_counter() - began
+        steps = int(learner.counters_[1])
+        result["budgets"].append(
+            {
+                "budget": budget,
+                "env_steps": steps,
+                "episodes": learner.episodes_,
+                "wall_s": wall,
+                "steps_per_s": steps / wall,
+                "load_average": os.getloadavg()[0],
+                "evaluation": greedy_rollouts(lambda obs: learner.predict(obs)),
+            }
+        )
+        learner.save(saved)
+        path.write_text(json.dumps(result, indent=2) + "\n", "utf-8")
+        summary = {**result["budgets"][-1]["evaluation"], "returns": None}
+        print(json.dumps({"sdql": seed, "budget": budget, "wall_s": wall, **summary}), flush=True)
+    learner.close()
+    return result
+
+
+def lunar_sb3(seed: int, steps: int, threads: int | None = None) -> dict[str, Any]:
+    """SB3's DQN with the Zoo's hyperparameters trained on ``seed`` for ``steps``, with
+    PyTorch at its default threads or at ``threads``."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import DQN
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+
+    model = DQN("MlpPolicy", gym.make(LUNAR_ID), seed=seed, device="cpu", verbose=0, **SB3_DQN)
+    load = os.getloadavg()[0]
+    began = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    wall = time.perf_counter() - began
+    evaluation = greedy_rollouts(lambda obs: int(model.predict(obs, deterministic=True)[0]))
+    return {
+        "learner": "sb3-dqn" if threads is None else f"sb3-dqn-threads{threads}",
+        "seed": seed,
+        "threads": torch.get_num_threads(),
+        "load_average": load,
+        "budgets": [
+            {
+                "budget": steps,
+                "env_steps": int(model.num_timesteps),
+                "episodes": len(model.get_env().env_method("get_episode_lengths")[0]),
+                "wall_s": wall,
+                "steps_per_s": model.num_timesteps / wall,
+                "evaluation": evaluation,
+            }
+        ],
+    }
+
+
+def lunar_run(learner: str, seed: int, budgets: list[int], out: Path) -> dict[str, Any]:
+    """One learner on one seed, in a process of its own, its result kept in ``out``
+    (a killed measurement resumes from the runs it has; sdql's continues its run to
+    budgets it has not reached)."""
+    path = out / f"lunar-{learner}-seed{seed}.json"
+    have = json.loads(path.read_text("utf-8")) if path.is_file() else {"budgets": []}
+    if not set(budgets) <= {b["budget"] for b in have["budgets"]}:
+        out.mkdir(parents=True, exist_ok=True)
+        argv = [sys.executable, __file__, "--lunar-one", learner, "--seed", str(seed)]
+        argv += ["--lunar-steps", ",".join(map(str, budgets)), "--json", str(path)]
+        subprocess.run(argv, check=True)
+    return json.loads(path.read_text("utf-8"))
+
+
+def measure_lunar(
+    seeds: int, sdql_budgets: list[int], long_seeds: int, one_thread_seeds: int, out: Path
+) -> dict[str, Any]:
+    """Per seed, sdql then SB3 (alternating, so both see the machine's load alike); sdql
+    on the first ``long_seeds`` seeds continues to every budget of ``sdql_budgets``,
+    after every seed has its comparison; then SB3 on the first ``one_thread_seeds``
+    seeds again with PyTorch at one thread, as sdql runs it (a reference)."""
+    runs: dict[str, list[dict[str, Any]]] = {"sdql": [], "sb3-dqn": []}
+    for seed in range(seeds):
+        runs["sdql"].append(lunar_run("sdql", seed, [LUNAR_STEPS], out))
+        runs["sb3-dqn"].append(lunar_run("sb3-dqn", seed, [LUNAR_STEPS], out))
+    for seed in range(min(long_seeds, seeds)):
+        runs["sdql"][seed] = lunar_run("sdql", seed, sdql_budgets, out)
+    if one_thread_seeds:
+        runs["sb3-dqn-threads1"] = [
+            lunar_run("sb3-dqn-threads1", seed, [LUNAR_STEPS], out)
+            for seed in range(min(one_thread_seeds, seeds))
+        ]
+    from sdql.experiments import config as cfg
+
+    config = cfg.load(LUNAR_CONFIG)
+    return {
+        "config": LUNAR_CONFIG,
+        "sdql_settings": {"epsilon": config["learning"]["epsilon"], **config["network"]},
+        "env": LUNAR_ID,
+        "steps": LUNAR_STEPS,
+        "rollouts": ROLLOUTS,
+        "evaluation_seed": EVALUATION_SEED,
+        "sb3_hyperparameters": SB3_DQN,
+        "runs": runs,
+    }
 
 
 def train(config: str, overrides: list[str], seed: int, folder: Path) -> dict[str, Any]:
@@ -127,7 +341,134 @@ def render(results: dict[str, Any]) -> str:
                 f"{_percent(network)}, is {relation} the table's, {_percent(table)}."
             )
     lines += ["", *sentences, ""]
+    if "lunarlander" in results:
+        lines += render_lunar(results["lunarlander"])
     return "\n".join(lines)
+
+
+def _compare(a: float, b: float) -> str:
+    return "above" if a > b else "equal to" if a == b else "below"
+
+
+def _per_steps(budget: dict[str, Any], steps: int) -> float:
+    """Wall time scaled to ``steps`` environment steps."""
+    return float(budget["wall_s"]) * steps / float(budget["env_steps"])
+
+
+def render_lunar(lunar: dict[str, Any]) -> list[str]:
+    """The LunarLander section, every figure and sentence from ``lunar``."""
+    steps, rollouts = lunar["steps"], lunar["rollouts"]
+    sdql_runs, sb3_runs = lunar["runs"]["sdql"], lunar["runs"]["sb3-dqn"]
+    seeds = sorted({r["seed"] for r in sdql_runs} & {r["seed"] for r in sb3_runs})
+    hyper = lunar["sb3_hyperparameters"]
+    mine = lunar["sdql_settings"]
+    eps = mine["epsilon"]
+
+    def at(run: dict[str, Any], budget: int) -> dict[str, Any]:
+        return next(b for b in run["budgets"] if b["budget"] == budget)
+
+    seed_list = ", ".join(str(s) for s in seeds)
+    lines = [
+        "## LunarLander-v3: sdql's network against SB3's DQN",
+        "",
+        f"Measured by `nice -n 5 python benchmarks/network_q.py --lunar {len(seeds)}` on "
+        f"{len(seeds)} seed{'s' if len(seeds) != 1 else ''} ({seed_list}), LunarLander-v3 at "
+        "one frame (0.02 s) per decision. Per seed, in turn and each in a process of its "
+        f"own: sdql's `{lunar['config']}` and Stable-Baselines3's DQN with the RL Zoo's "
+        f"hyperparameters (learning rate {hyper['learning_rate']:g}, batch "
+        f"{hyper['batch_size']}, buffer {hyper['buffer_size']:,}, learning_starts "
+        f"{hyper['learning_starts']}, target update every {hyper['target_update_interval']} "
+        f"steps, train_freq {hyper['train_freq']}, gradient_steps "
+        f"{hyper['gradient_steps']}, ε from 1 to {hyper['exploration_final_eps']:g} over "
+        f"the first {hyper['exploration_fraction']:.0%} of the steps, hidden layers "
+        f"{' × '.join(map(str, hyper['policy_kwargs']['net_arch']))}), each trained for "
+        f"{steps:,} environment steps. sdql runs the same updates on "
+        f"{mine['copies']} copies (one gradient step of {mine['batch_size']} per "
+        f"transition, double Q {'on' if mine['double_q'] else 'off'}), ε from "
+        f"{eps['start']:g} to {eps['end']:g} over its first {eps['episodes']:g} episodes, "
+        "and stops at the first episode to end at or after the budget. Each trained "
+        f"learner is evaluated on the same {rollouts} greedy episodes of the raw "
+        f"environment (episode i from seed {lunar['evaluation_seed']:,} + i), a landing a "
+        "success when its last reward is at least 100 (the lander at rest, sdql's "
+        "`success = \"auto\"`). Wall time is training's, on this machine's 2 cores shared "
+        "with other work (the load average as each run began is in the JSON).",
+        "",
+        "| seed | learner | environment steps | landing success (95% CI) | mean return "
+        "| environment steps/s | training s | PyTorch threads |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    first: dict[str, list[dict[str, Any]]] = {"sdql": [], "sb3-dqn": []}
+    for seed in seeds:
+        for name, runs in (("sdql", sdql_runs), ("sb3-dqn", sb3_runs)):
+            run = next(r for r in runs if r["seed"] == seed)
+            budget = at(run, steps)
+            first[name].append(budget)
+            ev = budget["evaluation"]
+            low, high = ev["success_ci95"]
+            lines.append(
+                f"| {seed} | {'sdql' if name == 'sdql' else 'SB3 DQN'} "
+                f"| {budget['env_steps']:,} | {_percent(ev['success'])} "
+                f"({_percent(low)}–{_percent(high)}) | {ev['mean_return']:.1f} "
+                f"| {budget['steps_per_s']:.0f} | {budget['wall_s']:.0f} | {run['threads']} |"
+            )
+    med = {
+        name: {
+            "success": statistics.median(b["evaluation"]["success"] for b in budgets),
+            "return": statistics.median(b["evaluation"]["mean_return"] for b in budgets),
+            "wall": statistics.median(_per_steps(b, steps) for b in budgets),
+        }
+        for name, budgets in first.items()
+    }
+    a, b = med["sdql"], med["sb3-dqn"]
+    over = f"over {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
+    lines += [
+        "",
+        f"At {steps:,} steps ({over}), sdql's median landing success, "
+        f"{_percent(a['success'])}, is {_compare(a['success'], b['success'])} SB3 DQN's, "
+        f"{_percent(b['success'])}, and its median mean return, {a['return']:.1f}, is "
+        f"{_compare(a['return'], b['return'])} SB3 DQN's, {b['return']:.1f}.",
+        f"Training wall time per {steps:,} environment steps (median {over}): sdql "
+        f"{a['wall']:.0f} s, SB3 DQN {b['wall']:.0f} s; sdql took "
+        f"{a['wall'] / b['wall']:.0%} of SB3's time.",
+    ]
+    for run in lunar["runs"].get("sb3-dqn-threads1", []):
+        budget = at(run, steps)
+        mine_at = at(next(r for r in sdql_runs if r["seed"] == run["seed"]), steps)
+        ev = budget["evaluation"]
+        lines.append(
+            f"For reference, SB3 DQN on seed {run['seed']} again with PyTorch at "
+            f"{run['threads']} thread, as sdql runs it: {budget['wall_s']:.0f} s of "
+            f"training ({budget['steps_per_s']:.0f} environment steps/s), landing success "
+            f"{_percent(ev['success'])}, mean return {ev['mean_return']:.1f}; sdql's "
+            f"{_per_steps(mine_at, steps):.0f} s per {steps:,} steps on that seed were "
+            f"{_per_steps(mine_at, steps) / _per_steps(budget, steps):.0%} of it."
+        )
+    longer = [r for r in sdql_runs if any(x["budget"] > steps for x in r["budgets"])]
+    for run in longer:
+        parts = [
+            f"{x['env_steps']:,} steps: mean return {x['evaluation']['mean_return']:.1f}, "
+            f"landing success {_percent(x['evaluation']['success'])}"
+            for x in run["budgets"]
+        ]
+        reached = [
+            x
+            for x in run["budgets"]
+            if x["evaluation"]["mean_return"] >= 200 and x["evaluation"]["success"] >= 0.8
+        ]
+        verdict = (
+            f"it first had a greedy mean return of at least 200 with at least 80% landing "
+            f"success after {reached[0]['env_steps']:,} steps"
+            if reached
+            else "it had no evaluation with a greedy mean return of at least 200 and at "
+            "least 80% landing success"
+        )
+        lines.append(
+            f"sdql on seed {run['seed']}, evaluated along one run at "
+            f"{'; '.join(parts)}: {verdict} ({len(longer)} of the "
+            f"{len(seeds)} seeds ran past {steps:,} steps)."
+        )
+    lines.append("")
+    return lines
 
 
 def main() -> None:
@@ -136,10 +477,48 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/network-q"))
     parser.add_argument("--json", type=Path, default=Path("docs/network-q.json"))
     parser.add_argument("--render", type=Path, help="render this JSON to the .md beside it")
+    parser.add_argument("--lunar", type=int, help="seeds of the LunarLander comparison")
+    parser.add_argument(
+        "--lunar-steps",
+        default=str(LUNAR_STEPS),
+        help="sdql's budgets on seed 0, comma-separated (the first must be the comparison's)",
+    )
+    parser.add_argument(
+        "--long-seeds", type=int, default=1, help="seeds whose sdql run goes to every budget"
+    )
+    parser.add_argument(
+        "--one-thread-seeds",
+        type=int,
+        default=0,
+        help="seeds on which SB3 also runs with PyTorch at one thread (a reference)",
+    )
+    parser.add_argument(
+        "--lunar-one", choices=("sdql", "sb3-dqn", "sb3-dqn-threads1"), help=argparse.SUPPRESS
+    )
+    parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    budgets = [int(b) for b in args.lunar_steps.split(",")]
+    if args.lunar_one is not None:  # one run, in its own process (see lunar_run)
+        if args.lunar_one == "sdql":
+            lunar_sdql(args.seed, budgets, args.json)
+        else:
+            threads = 1 if args.lunar_one == "sb3-dqn-threads1" else None
+            result = lunar_sb3(args.seed, budgets[0], threads)
+            args.json.write_text(json.dumps(result, indent=2) + "\n", "utf-8")
+        return
     if args.render is not None:
         results = json.loads(args.render.read_text("utf-8"))
         args.render.with_suffix(".md").write_text(render(results), "utf-8")
+        return
+    if args.lunar is not None:
+        if budgets[0] != LUNAR_STEPS:
+            raise SystemExit(f"--lunar-steps must start with {LUNAR_STEPS}")
+        results = json.loads(args.json.read_text("utf-8"))
+        results["lunarlander"] = measure_lunar(
+            args.lunar, budgets, args.long_seeds, args.one_thread_seeds, args.out
+        )
+        args.json.write_text(json.dumps(results, indent=2) + "\n", "utf-8")
+        args.json.with_suffix(".md").write_text(render(results), "utf-8")
         return
     results = measure(args.seeds, args.out)
     args.json.write_text(json.dumps(results, indent=2) + "\n", "utf-8")

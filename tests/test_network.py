@@ -6,6 +6,13 @@ resumed from a checkpoint bit for bit (from Python and from the command line); t
 workable search's warm start copies a head; ``predict`` and ``evaluate`` of a loaded
 run; bad ``[network]`` values, and the extra missing, refused in one line with exit
 status 2 and nothing written.
+
+Python Gymnasium environments (``GymNetworkSDQL``): CartPole-v1 through the Python path
+and a small environment of a 2 × 2 ``Box`` observation and a binned ``Box`` action
+train from a config alone, the same for the same seed, in SyncVectorEnv and
+AsyncVectorEnv alike, and resume bit for bit; finite observation bounds scale the
+input when ``learning.grid`` is left out, infinite ones are refused; the LunarLander
+config without Box2D is refused in one line naming the install.
 """
 
 from __future__ import annotations
@@ -13,14 +20,15 @@ from __future__ import annotations
 import json
 import sys
 
+import gymnasium
 import numpy as np
 import pytest
 
 pytest.importorskip("torch")
 
-from sdql.cli import main  # noqa: E402
-from sdql.experiments import config as cfg  # noqa: E402
-from sdql.experiments import runner  # noqa: E402
+from sdql.cli import main
+from sdql.experiments import config as cfg
+from sdql.experiments import runner
 
 CONFIG = "cartpole-v1-network"
 # Small runs: what is under test is the machinery, not the learning.
@@ -73,7 +81,9 @@ def test_the_same_seed_learns_the_same_and_another_seed_does_not():
     for learner in (first, second, other):
         learner.learn(30)
     assert_same_state(first, second)
-    assert not np.array_equal(first.state_arrays()["net_0_weight"], other.state_arrays()["net_0_weight"])
+    assert not np.array_equal(
+        first.state_arrays()["net_0_weight"], other.state_arrays()["net_0_weight"]
+    )
 
 
 def test_chunks_learn_what_one_call_learns():
@@ -169,7 +179,8 @@ def test_a_loaded_run_predicts_and_evaluates_as_it_did(tmp_path):
         ("network.gradient_steps=0", "network.gradient_steps must be an integer >= 1, or -1"),
         ("sdql.share=knn", "sdql.share = 'knn' is not for [network]"),
         ("sdql.selection=adaptive", "does not run on [network] yet"),
-        ("system.compiled=false", "a Python Gymnasium environment does not run on it yet"),
+        ("network.vector=async", "network.vector = 'async' is for a Python Gymnasium environment"),
+        ("network.double_q=1", "network.double_q"),
     ],
 )
 def test_bad_network_values_are_one_line_and_exit_2(tmp_path, capsys, override, words):
@@ -197,3 +208,190 @@ def test_without_the_extra_a_network_config_names_it(tmp_path, capsys, monkeypat
         assert not out.exists()
     finally:
         torch_setup.torch.cache_clear()
+
+
+# ---------------------------------------------------------------- Python environments
+PYTHON = [*SMALL, "system.compiled=false", "network.copies=3"]
+
+
+def python_learner(seed: int = 0, *extra: str):
+    return cfg.build_learner(cfg.load(CONFIG, [*PYTHON, f"run.seed={seed}", *extra]))
+
+
+class Plane(gymnasium.Env):
+    """A point to bring within 0.15 of a target on a line: observation a 2 × 2 Box
+    ([[position, velocity], [target, 0]], finite bounds), action a force in [-1, 1]."""
+
+    def __init__(self):
+        self.observation_space = gymnasium.spaces.Box(-2.0, 2.0, (2, 2), np.float32)
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def _obs(self):
+        return np.array([[self.x, self.v], [self.target, 0.0]], dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.v = float(self.np_random.uniform(-1, 1)), 0.0
+        self.target = float(self.np_random.uniform(-1, 1))
+        return self._obs(), {}
+
+    def step(self, action):
+        self.v = float(np.clip(0.8 * self.v + 0.1 * float(action[0]), -2, 2))
+        self.x = float(np.clip(self.x + self.v + self.np_random.normal(0, 0.01), -2, 2))
+        reached = abs(self.x - self.target) < 0.15
+        return self._obs(), (1.0 if reached else -0.01), reached, False, {}
+
+
+PLANE_ID = "sdql-test/Plane-v0"
+gymnasium.register(PLANE_ID, entry_point=Plane, max_episode_steps=40)
+PLANE = f"""
+name = "plane"
+[system]
+kind = "gymnasium"
+id = "{PLANE_ID}"
+inner_dt = 0.1
+action_bins = 3
+[task]
+success = "terminated"
+[learning]
+episodes = 40
+gamma = 0.95
+epsilon = {{ schedule = "linear", start = 1.0, end = 0.05, episodes = 30 }}
+[sdql]
+sample_times = [0.1, 0.2]
+[network]
+hidden = [16]
+batch_size = 16
+buffer_size = 500
+learning_starts = 32
+train_every = 8
+gradient_steps = 2
+target_update = 50
+copies = 2
+"""
+
+
+def test_cartpole_through_the_python_path_trains_and_is_the_same_for_a_seed():
+    from sdql.learn.network.gym_learner import GymNetworkSDQL
+
+    first, second, other = python_learner(3), python_learner(3), python_learner(4)
+    assert isinstance(first, GymNetworkSDQL)
+    for learner in (first, second, other):
+        learner.learn(25)
+    assert_same_state(first, second)
+    assert first.counters_[0] == first.counters_[1] > 0  # a one-step hold: one env step each
+    assert not np.array_equal(
+        first.state_arrays()["net_0_weight"], other.state_arrays()["net_0_weight"]
+    )
+    one, two = first.evaluate(12), second.evaluate(12)
+    assert np.array_equal(one.returns, two.returns) and one.state_names == first.obs_names
+
+
+def test_a_python_env_resumes_bit_for_bit_sync_and_async(tmp_path):
+    from sdql.learn.network.gym_learner import GymNetworkSDQL
+
+    whole = python_learner(6).learn(30)
+    half = python_learner(6, 'network.vector="async"').learn(13)  # processes, the same run
+    half.save(tmp_path / "half.npz")
+    half.close()
+    resumed = GymNetworkSDQL.load(tmp_path / "half.npz")
+    assert resumed.vector == "async"
+    resumed.learn(17)
+    assert_same_state(whole, resumed)
+    resumed.close()
+
+
+def test_a_python_env_resumes_from_the_command_line(tmp_path):
+    argv = ["train", CONFIG, *[f"--set={s}" for s in PYTHON], "--no-eval"]
+    first = tmp_path / "resumed"
+    assert main([*argv, "--episodes", "15", "--out", str(first)]) == 0
+    assert main([*argv, "--episodes", "35", "--out", str(first), "--resume"]) == 0
+    whole = tmp_path / "whole"
+    assert main([*argv, "--episodes", "35", "--out", str(whole)]) == 0
+    a, b = np.load(first / "checkpoint.npz"), np.load(whole / "checkpoint.npz")
+    for key in a.files:
+        if key not in ("meta", "wall_time_s"):
+            assert np.array_equal(a[key], b[key]), key
+    summary = json.loads((whole / "summary.json").read_text())
+    assert summary["env_steps"] == summary["decisions"] > 0
+
+
+def test_a_box_of_any_shape_and_binned_actions_train_from_a_config(tmp_path):
+    path = tmp_path / "plane.toml"
+    path.write_text(PLANE)
+    out = tmp_path / "run"
+    assert main(["train", str(path), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    # Decisions at T = 0.2 s hold two steps of 0.1 s.
+    assert summary["episodes"] == 40 and summary["env_steps"] > summary["decisions"]
+    learner, config = runner.load_run(out)
+    # The bounds of the 2 x 2 Box scale the input (no learning.grid), as config.toml states.
+    assert config["learning"]["grid"]["low"] == [-2.0] * 4
+    assert learner.grid.high == (2.0,) * 4
+    # An observation as the environment gives it, or flattened; an action of the
+    # config's environment (its actions binned: an index of a bin).
+    obs = np.array([[0.5, 0.0], [-0.5, 0.0]], dtype=np.float32)
+    action = learner.predict(obs)
+    assert action in (0, 1, 2) and learner.predict(obs.reshape(-1)) == action
+    assert learner.predict(np.stack([obs, obs])).tolist() == [action, action]
+    with pytest.raises(ValueError, match="observation must be 4 numbers"):
+        learner.predict(np.zeros(3))
+    again, _ = runner.load_run(out)
+    assert np.array_equal(learner.evaluate(10).returns, again.evaluate(10).returns)
+
+
+@pytest.mark.parametrize(
+    "overrides, words",
+    [
+        (["sdql.selection=adaptive"], "does not run on [network] yet"),
+        (["sdql.sample_times=[0.03]"], "a whole multiple (>= 1) of the environment step"),
+        (["system.action_bins=3"], "system.action_bins bins a Box action space"),
+    ],
+)
+def test_python_env_refusals_are_one_line_and_exit_2(tmp_path, capsys, overrides, words):
+    out = tmp_path / "run"
+    argv = ["train", CONFIG, "--set", "system.compiled=false"]
+    for override in overrides:
+        argv += ["--set", override]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sdql: error:") and words in err, err
+    assert not out.exists()
+
+
+def test_infinite_bounds_without_a_grid_are_refused(tmp_path, capsys):
+    # CartPole-v1's velocities are unbounded: nothing to scale them by.
+    path = tmp_path / "cartpole.toml"
+    path.write_text(
+        'name = "cartpole"\n[system]\nkind = "gymnasium"\nid = "CartPole-v1"\n'
+        "[sdql]\nsample_times = [0.02]\n[network]\nhidden = [8]\n"
+    )
+    assert main(["train", str(path), "--out", str(tmp_path / "run")]) == 2
+    assert capsys.readouterr().err == (
+        "sdql: error: learning.grid is required: obs[1], obs[3] of 4 observation dimensions "
+        "have no finite bounds to scale the network's input by; give low and high per "
+        "dimension (bins are unused), e.g. from `sdql grid suggest`\n"
+    )
+
+
+def test_the_lunarlander_config_without_box2d_names_the_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "Box2D", None)  # as if Box2D were not installed
+    for name in [m for m in sys.modules if m.startswith("gymnasium.envs.box2d")]:
+        monkeypatch.delitem(sys.modules, name)
+    out = tmp_path / "run"
+    assert main(["train", "lunarlander-v3-network", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        "sdql: error: system.id 'LunarLander-v3' needs Box2D, which is not installed: "
+        'pip install "gymnasium[box2d]" (not a dependency of sdql)\n'
+    )
+    assert not out.exists()
+
+
+@pytest.mark.expensive
+def test_the_lunarlander_config_trains_and_evaluates(tmp_path):
+    pytest.importorskip("Box2D")
+    out = tmp_path / "run"
+    argv = ["train", "lunarlander-v3-network", "--episodes", "30", "--out", str(out)]
+    assert main([*argv, "--set", "evaluation.episodes=10"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 30 and summary["evaluation"]["best"]["episodes"] == 10

@@ -1,4 +1,4 @@
-"""SDQL with DQN in place of the table, on N copies of a compiled plant at once.
+"""SDQL with DQN in place of the table, on N copies of a plant or environment at once.
 
 The learner is :class:`~sdql.learn.base.SampledDataLearner` (V_T, the choice of T, the
 workable search, ``learn``, evaluation, persistence) with the table replaced:
@@ -8,10 +8,14 @@ workable search, ``learn``, evaluation, persistence) with the table replaced:
   [−1, 1] by the grid's ``low`` and ``high`` (its ``bins`` and ``k`` are unused). Its
   targets are r + γ max_a' Q_target(s', T, a') from a target network copied every
   ``target_update`` transitions, with no bootstrap at a goal or a boundary (a timeout
-  bootstraps, as in the table's loop); the loss is the Huber loss, the optimiser Adam,
-  the gradient clipped to ``max_grad_norm``: DQN as Stable-Baselines3 trains it.
+  bootstraps, as in the table's loop); the loss is the Huber loss, the optimiser Adam
+  (fused), the gradient clipped to ``max_grad_norm``: DQN as Stable-Baselines3 trains
+  it. With ``double_q`` the online network chooses a' and the target network values it
+  (double DQN, van Hasselt et al., 2016). PyTorch runs on ``threads`` threads meanwhile.
 * **The episodes** run on ``copies`` copies of the plant in one
-  :class:`~sdql.envs.vector.SampledDataVectorEnv`, each copy its own episode at its own
+  :class:`~sdql.envs.vector.SampledDataVectorEnv` (of a Python Gymnasium environment in
+  a Gymnasium vector env: :class:`~sdql.learn.network.gym_learner.GymNetworkSDQL`),
+  each copy its own episode at its own
   T (chosen at its start by ε_T-greedy on V_T, Alg. 3.1, or given by the workable
   search). Episodes are counted as they end; one that ends beyond the range asked for
   is counted at the start of the next, and the copies' episodes in flight carry over,
@@ -27,13 +31,13 @@ workable search, ``learn``, evaluation, persistence) with the table replaced:
   that candidate then acts, is evaluated and warm-starts the next one with the copy.
 
 What the table does that this does not do yet: ``sdql.selection = "adaptive"`` and
-``"temporl"``, ``sdql.share = "knn"``, FODL/SODL, and Python Gymnasium environments
-(a compiled twin runs); each is refused in one line.
+``"temporl"``, ``sdql.share = "knn"`` and FODL/SODL; each is refused in one line.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -45,8 +49,11 @@ from sdql.learn.choice import epsilon_greedy
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.network import model
 from sdql.learn.network.replay import FIELDS, ReplayBuffer
-from sdql.learn.network.torch_setup import torch
+from sdql.learn.network.torch_setup import threads, torch
+from sdql.learn.qtable import QGrid
 from sdql.learn.records import DECISIONS, PLANT_STEPS, Curves
+from sdql.learn.schedules import EpsilonSchedule
+from sdql.learn.selection import AutoCost, Workable
 from sdql.learn.selection import parse as parse_selection
 from sdql.settings import VALUE_RETURNS, Namer, argument_name
 from sdql.tasks import is_success
@@ -107,6 +114,8 @@ class NetworkSDQL(SampledDataLearner):
     ``gradient_steps``, ``target_update``, ``max_grad_norm`` and ``copies``.
     """
 
+    replays_evaluation = False  # its copies step together: see evaluation_pair
+
     h: float
     hold: str
     hidden: tuple[int, ...]
@@ -119,6 +128,9 @@ class NetworkSDQL(SampledDataLearner):
     target_update: int
     max_grad_norm: float
     copies: int
+    double_q: bool
+    vector: str
+    threads: int
 
     _fixed_shapes: ClassVar[tuple[str, ...]] = ()
     #: The checkpoint's arrays beyond the table-free layout (see ``checkpoint.read``).
@@ -131,7 +143,7 @@ class NetworkSDQL(SampledDataLearner):
         *(f"replay_{name}" for name in (*FIELDS, "cursor")),
     )
 
-    def __init__(self, plant: Any, task: Any, grid: Any, **values: Any):
+    def _init(self, plant: Any, task: Any, grid: Any, **values: Any):
         torch()  # the extra, or one line naming it
         super().__init__(grid, **values)
         self.hidden = tuple(int(w) for w in self.hidden)
@@ -142,6 +154,52 @@ class NetworkSDQL(SampledDataLearner):
         low, high = np.asarray(grid.low, dtype=np.float64), np.asarray(grid.high, dtype=np.float64)
         self._center, self._half = (high + low) / 2.0, (high - low) / 2.0
         self.reset_learning()
+
+    # BEGIN NetworkSDQL.__init__: generated from sdql.settings by `python -m sdql._signatures --write`
+    if TYPE_CHECKING:
+
+        def __init__(
+            self,
+            plant: Any,
+            task: Any,
+            grid: Any,
+            *,
+            alpha: float = 0.1,
+            gamma: float = 0.9,
+            epsilon: EpsilonSchedule | float = 0.1,
+            h: float = 0.01,
+            memory_budget: int = 2147483648,
+            hold: str = "exact",
+            record_curves: bool = True,
+            sample_times: Sequence[float] = (0.01,),
+            shaping: str = "none",
+            shaping_form: str = "multiplicative",
+            epsilon_sample_time: EpsilonSchedule | float = 0.7,
+            alpha_sample_time: float | None = None,
+            selection: str | Workable = "value",
+            share: str = "none",
+            sample_time_width: float | None = None,
+            decision_cost: float | str | AutoCost = 0.0,
+            value_return: str = "average",
+            seed: int = 0,
+            hidden: Sequence[int] = (256, 256),
+            learning_rate: float = 0.00063,
+            batch_size: int = 128,
+            buffer_size: int = 50000,
+            learning_starts: int = 0,
+            train_every: int = 4,
+            gradient_steps: int = -1,
+            target_update: int = 250,
+            max_grad_norm: float = 10.0,
+            copies: int = 8,
+            double_q: bool = False,
+            vector: str = "sync",
+            threads: int = 1,
+        ) -> None: ...
+
+    else:
+        __init__ = _init
+    # END NetworkSDQL.__init__
 
     # ------------------------------------------------------------------ setup
     @property
@@ -160,12 +218,39 @@ class NetworkSDQL(SampledDataLearner):
         from sdql.integrate import check_step
 
         check_problem(plant, task)
-        cls.check_common(
-            values, cls.settings_groups, int(task.n_actions), tuple(task.obs_names), name
-        )
+        cls.check_network(values, int(task.n_actions), tuple(task.obs_names), name)
         check_step(plant, values["sample_times"], values["h"], values["hold"], name("h"))
         cls.check_time_limit(values["sample_times"], float(task.max_time), "task.max_time", name)
         probe(plant, task, float(min(values["sample_times"])))
+        if values["hold"] == "rounded":
+            raise ValueError(
+                f"{name('hold')} = 'rounded' is not for [network]: the network's plant is held "
+                "exactly"
+            )
+        if values["vector"] == "async":
+            raise ValueError(
+                f"{name('vector')} = 'async' is for a Python Gymnasium environment: a compiled "
+                "plant's copies step in one compiled call"
+            )
+
+    @classmethod
+    def check_network(
+        cls, values: dict[str, Any], n_actions: int, obs_names: tuple[str, ...], name: Namer
+    ) -> None:
+        """The checks of every network learner, whatever its environment: the common
+        ones (no memory budget: a network holds no table, so its grid's cells cost
+        nothing), then :meth:`check_network_values`."""
+        grid, times = values["grid"], values["sample_times"]
+        if isinstance(grid, QGrid) and not isinstance(times, str):
+            table = grid.n_cells * len(times) * n_actions * 8
+            values = {**values, "memory_budget": max(values["memory_budget"], table)}
+        cls.check_common(values, cls.settings_groups, n_actions, obs_names, name)
+        cls.check_network_values(values, name)
+
+    @staticmethod
+    def check_network_values(values: dict[str, Any], name: Namer) -> None:
+        """The checks that need no environment: the layers, the updates, and what a
+        network does not do (``share = "knn"``, a hold per state)."""
         if not values["hidden"]:
             raise ValueError(f"{name('hidden')} must list at least one layer width, got []")
         steps = values["gradient_steps"]
@@ -178,13 +263,11 @@ class NetworkSDQL(SampledDataLearner):
                 f"{name('batch_size')} = {values['batch_size']} must be <= "
                 f"{name('buffer_size')} = {values['buffer_size']}: a batch is drawn from the buffer"
             )
-        refused = {
-            "share": ("knn", "a network shares what it learns across T through its weights"),
-            "hold": ("rounded", "the network's plant is held exactly"),
-        }
-        for key, (value, why) in refused.items():
-            if values[key] == value:
-                raise ValueError(f"{name(key)} = {value!r} is not for [network]: {why}")
+        if values["share"] == "knn":
+            raise ValueError(
+                f"{name('share')} = 'knn' is not for [network]: a network shares what it "
+                "learns across T through its weights"
+            )
         if values["selection"] in ("adaptive", "temporl"):
             raise ValueError(
                 f"{name('selection')} = {values['selection']!r} does not run on [network] yet; "
@@ -222,19 +305,17 @@ class NetworkSDQL(SampledDataLearner):
             len(self.obs_names), self.hidden, n_heads, self.n_actions, seed
         )
         self._target.load_state_dict(self._online.state_dict())
+        # Fused: one kernel for every parameter's update (0.3 ms a step here, against
+        # 0.7 ms for foreach on the Zoo's 256 x 256 network).
         self._optimizer = torch().optim.Adam(
-            self._online.parameters(), lr=self.learning_rate, foreach=True
+            self._online.parameters(), lr=self.learning_rate, fused=True
         )
         self._replay = ReplayBuffer(self.buffer_size, len(self.obs_names))
         # [transitions, since the last update, at the last target copy, episodes started]
         self.learning_counters_ = np.zeros(4, dtype=np.int64)
-        self._env = SampledDataVectorEnv(
-            self.plant, self.task, self.sample_times[0], self.copies, self.h
+        self._env = self._start_copies(
+            [int(s.generate_state(1, np.uint32)[0]) for s in starts.spawn(self.copies)]
         )
-        self._env.reset(
-            seed=[int(s.generate_state(1, np.uint32)[0]) for s in starts.spawn(self.copies)]
-        )
-        self._env._resetting[:] = True  # every copy starts its first episode at the first step
         n = self.copies
         self.copy_sample_time_ = np.zeros(n, dtype=np.int64)
         self.copy_total_ = np.zeros(n)
@@ -244,6 +325,61 @@ class NetworkSDQL(SampledDataLearner):
         self.pending_ = np.zeros((0, 4))
         # The network as the workable search confirmed each candidate (see keep_policy).
         self._kept: dict[int, Any] = {}
+
+    # ------------------------------------------------------------ the copies
+    def _start_copies(self, seeds: list[int]) -> Any:
+        """The training copies, seeded with ``seeds``, each to start its first episode
+        at the first step (its T chosen before it)."""
+        env = SampledDataVectorEnv(self.plant, self.task, self.sample_times[0], self.copies, self.h)
+        env.reset(seed=seeds)
+        env._resetting[:] = True
+        return env
+
+    def _evaluation_copies(self, n: int, run_t: float) -> Any:
+        """``n`` copies sampled at ``run_t`` for greedy rollouts, not yet reset."""
+        return SampledDataVectorEnv(self.plant, self.task, run_t, n, self.h)
+
+    @property
+    def _state_names(self) -> tuple[str, ...]:
+        """What a kept rollout's states are: the plant's states."""
+        return tuple(self.plant.state_names)
+
+    def _copies_arrays(self) -> dict[str, np.ndarray]:
+        """The training copies' state, as the checkpoint holds it."""
+        env = self._env
+        return {
+            "env_states": env.states,
+            "env_prev": env._prev,
+            "env_ctrls": env._ctrls,
+            "env_us": env._us,
+            "env_obs": env._obs,
+            "env_times": env.times,
+            "env_sample_times": env.sample_times,
+            "env_resetting": env._resetting,
+            "env_generators": np.stack([generator_words(g) for g in env._generators]),
+        }
+
+    def _restore_copies(self, arrays: dict[str, np.ndarray]) -> None:
+        """The training copies as :meth:`_copies_arrays` saved them."""
+        env = self._env
+        for key, target in (
+            ("env_states", env.states),
+            ("env_prev", env._prev),
+            ("env_ctrls", env._ctrls),
+            ("env_us", env._us),
+            ("env_obs", env._obs),
+            ("env_times", env.times),
+            ("env_sample_times", env.sample_times),
+            ("env_resetting", env._resetting),
+        ):
+            if arrays[key].shape != target.shape:
+                raise ValueError(
+                    f"checkpoint {key} has shape {arrays[key].shape}, the config gives "
+                    f"{target.shape} (network.copies)"
+                )
+            target[...] = arrays[key]
+        for g, words in zip(env._generators, arrays["env_generators"], strict=True):
+            set_generator_words(g, words)
 
     # ---------------------------------------------------------------- the network
     def _values(self, obs: np.ndarray, network: Any = None) -> np.ndarray:
@@ -282,7 +418,12 @@ class NetworkSDQL(SampledDataLearner):
             x_next = th.from_numpy((next_obs - scale[0]) / scale[1])
             shape = (self.batch_size, len(self.sample_times), self.n_actions)
             with th.no_grad():
-                following = self._target(x_next).reshape(shape)[rows, heads_t].max(dim=1).values
+                values_next = self._target(x_next).reshape(shape)[rows, heads_t]
+                if self.double_q:  # van Hasselt et al. (2016): the online network chooses
+                    chosen = self._online(x_next).reshape(shape)[rows, heads_t].argmax(dim=1)
+                    following = values_next[rows, chosen]
+                else:
+                    following = values_next.max(dim=1).values
                 goes_on = th.from_numpy((~terminal).astype(np.float32))
                 target = th.from_numpy(rewards) + float(self.gamma) * goes_on * following
             q = self._online(x).reshape(shape)[rows, heads_t, actions_t]
@@ -315,7 +456,8 @@ class NetworkSDQL(SampledDataLearner):
         the lowest among ties, or ε-greedy drawn from ``draws``. Each observation is its
         own forward pass, so an action does not depend on the batch it came in (a
         batched float32 product may round otherwise)."""
-        values = self._values(obs[None, :], self._acting(i_t))[0, i_t].astype(np.float64)
+        with threads(self.threads):
+            values = self._values(obs[None, :], self._acting(i_t))[0, i_t].astype(np.float64)
         if draws is None:
             return i_t, int(np.argmax(values))
         return i_t, int(epsilon_greedy(values, self.n_actions, epsilon, draws))
@@ -323,9 +465,10 @@ class NetworkSDQL(SampledDataLearner):
     # --------------------------------------------------------------- learning
     def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
         done = self._count_ended(start, stop, curves)
-        while done < stop:
-            self._step(candidate)
-            done = self._count_ended(done, stop, curves)
+        with threads(self.threads):
+            while done < stop:
+                self._step(candidate)
+                done = self._count_ended(done, stop, curves)
 
     def _count_ended(self, done: int, stop: int, curves: Curves) -> int:
         """Count ended episodes, oldest first, until ``stop``: their curves, V_T and visits."""
@@ -436,8 +579,18 @@ class NetworkSDQL(SampledDataLearner):
         """Greedy rollouts of head ``i_t`` with the plant sampled at ``run_t``, on up to
         :data:`EVALUATION_COPIES` copies; the first ``episodes`` to end, in the order
         they ended. ``backend`` is not used: the copies step together here."""
+        with threads(self.threads):
+            return self._greedy_copies(i_t, run_t, episodes, stream, keep)
+
+    def _success(self, outcome: int, info: dict[str, Any], i: int) -> bool:
+        """Whether copy ``i``'s episode, ended with ``outcome`` at this step, succeeded."""
+        return bool(is_success(self.task, outcome))
+
+    def _greedy_copies(
+        self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int
+    ) -> Evaluation:
         n = min(episodes, EVALUATION_COPIES)
-        env = SampledDataVectorEnv(self.plant, self.task, run_t, n, self.h)
+        env = self._evaluation_copies(n, run_t)
         seeds = [int(s.generate_state(1, np.uint32)[0]) for s in stream.spawn(n)]
         obs, _ = env.reset(seed=seeds)
         factor = shaping_factor(shaping_code(self.shaping), run_t)
@@ -448,7 +601,8 @@ class NetworkSDQL(SampledDataLearner):
         tracks: dict[int, tuple[list[np.ndarray], list[int]]] = {
             int(i): ([env.states[i].copy()], []) for i in range(min(keep, n))
         }
-        results: list[tuple[int, int, float, int]] = []  # (outcome, steps, return, episode)
+        # (outcome, steps, return, episode, success)
+        results: list[tuple[int, int, float, int, bool]] = []
         kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         restarting = np.zeros(n, dtype=bool)
         network = self._acting(i_t)
@@ -470,8 +624,9 @@ class NetworkSDQL(SampledDataLearner):
                     track[1].append(int(actions[i]))
             restarting = terminated | truncated
             for i in np.flatnonzero(restarting):
-                episode = int(started[i])
-                results.append((int(info["outcome"][i]), int(steps[i]), float(total[i]), episode))
+                episode, outcome = int(started[i]), int(info["outcome"][i])
+                success = self._success(outcome, info, int(i))
+                results.append((outcome, int(steps[i]), float(total[i]), episode, success))
                 if episode in tracks:
                     states, acts = tracks.pop(episode)
                     kept[episode] = (np.array(states), np.array(acts, dtype=np.int64))
@@ -481,11 +636,11 @@ class NetworkSDQL(SampledDataLearner):
         return Evaluation(
             run_t,
             outcomes,
-            np.array([is_success(self.task, int(o)) for o in outcomes], dtype=bool),
+            np.array([r[4] for r in results], dtype=bool),
             np.array([r[1] for r in results], dtype=np.int64),
             np.array([r[2] for r in results]),
             [kept[e] for e in sorted(kept) if e < keep and e in {r[3] for r in results}],
-            tuple(self.plant.state_names),
+            self._state_names,
         )
 
     # ---------------------------------------------------------- persistence
@@ -495,20 +650,7 @@ class NetworkSDQL(SampledDataLearner):
         arrays.update(model.parameters_as_arrays(self._target, "target_"))
         arrays.update(model.optimizer_as_arrays(self._optimizer, "adam_"))
         arrays.update({f"replay_{k}": v for k, v in self._replay.arrays().items()})
-        env = self._env
-        arrays.update(
-            {
-                "env_states": env.states,
-                "env_prev": env._prev,
-                "env_ctrls": env._ctrls,
-                "env_us": env._us,
-                "env_obs": env._obs,
-                "env_times": env.times,
-                "env_sample_times": env.sample_times,
-                "env_resetting": env._resetting,
-                "env_generators": np.stack([generator_words(g) for g in env._generators]),
-            }
-        )
+        arrays.update(self._copies_arrays())
         arrays["generator_words"] = generator_words(self._generator)
         arrays["kept_candidates"] = np.array(sorted(self._kept), dtype=np.int64)
         for i, kept in self._kept.items():
@@ -523,25 +665,7 @@ class NetworkSDQL(SampledDataLearner):
         self._replay.restore(
             {k[len("replay_") :]: v for k, v in arrays.items() if k.startswith("replay_")}
         )
-        env = self._env
-        for key, target in (
-            ("env_states", env.states),
-            ("env_prev", env._prev),
-            ("env_ctrls", env._ctrls),
-            ("env_us", env._us),
-            ("env_obs", env._obs),
-            ("env_times", env.times),
-            ("env_sample_times", env.sample_times),
-            ("env_resetting", env._resetting),
-        ):
-            if arrays[key].shape != target.shape:
-                raise ValueError(
-                    f"checkpoint {key} has shape {arrays[key].shape}, the config gives "
-                    f"{target.shape} (network.copies)"
-                )
-            target[...] = arrays[key]
-        for g, words in zip(env._generators, arrays["env_generators"], strict=True):
-            set_generator_words(g, words)
+        self._restore_copies(arrays)
         set_generator_words(self._generator, arrays["generator_words"])
         self.pending_ = np.array(arrays["pending"]).reshape(-1, 4)
         self._kept = {}

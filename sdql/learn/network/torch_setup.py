@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator
 from typing import Any
 
 from sdql.errors import ConfigError
@@ -24,3 +26,21 @@ def torch() -> Any:
     # Bit-identical results for a seed: no algorithm whose result varies between calls.
     module.use_deterministic_algorithms(True)
     return module
+
+
+@contextlib.contextmanager
+def threads(count: int) -> Iterator[None]:
+    """PyTorch's intra-op threads set to ``count`` inside, the process's own setting
+    given back after. The network's products are small (a batch of 128 through 256 ×
+    256 units): on this machine's 2 shared cores one gradient step took 3.4 ms on one
+    thread and 25.7 ms on two, whose threads wait on each other and on other work."""
+    module = torch()
+    before = module.get_num_threads()
+    if before == count:
+        yield
+        return
+    module.set_num_threads(count)
+    try:
+        yield
+    finally:
+        module.set_num_threads(before)
