@@ -173,3 +173,19 @@ def test_frame_indices():
     assert clips.auto_stride([100], 0.01, 20.0) == 5
     assert clips.auto_stride([100], 0.2, 20.0) == 1
     assert clips.frame_count([5000], clips.auto_stride([5000], 0.01, 20.0)) <= clips.MAX_FRAMES
+
+
+def test_a_missing_pygame_is_named_in_one_line(runs, tmp_path, monkeypatch):
+    # Gymnasium's classic-control environments draw their frames with pygame (the render
+    # extra); without it the command says so, as on an install without the extra.
+    import gymnasium as gym
+
+    from sdql.plots import animate
+
+    def no_pygame(*args, **kwargs):
+        raise gym.error.DependencyNotInstalled("pygame is not installed")
+
+    monkeypatch.setattr(animate, "gym_clips", no_pygame)
+    out = tmp_path / "x.gif"
+    assert_refused(*run_cli(["render", str(runs["gym"]), "--out", str(out)]), "sdql[render]")
+    assert not out.exists()

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from sdql import _io, _validate
@@ -429,12 +430,18 @@ def render(
         _validate.positive_int("stride", stride)
     check_output(out, fps)
     plant, _ = plant_task(learner)
-    if isinstance(learner, GymSDQL) and plant is None:
-        clips, timeline, stride = gym_clips(learner, episodes, seed, fps, stride)
-    else:
-        clips, timeline = plant_clips(learner, episodes, seed)
-        if stride is None:
-            sample = None if timeline.unit != "s" else timeline.sample
-            stride = auto_stride([c.length for c in clips], sample, fps)
-    frames, scene = animate(learner, clips, timeline, out, fps, stride, title, progress)
+    try:
+        if isinstance(learner, GymSDQL) and plant is None:
+            clips, timeline, stride = gym_clips(learner, episodes, seed, fps, stride)
+        else:
+            clips, timeline = plant_clips(learner, episodes, seed)
+            if stride is None:
+                sample = None if timeline.unit != "s" else timeline.sample
+                stride = auto_stride([c.length for c in clips], sample, fps)
+        frames, scene = animate(learner, clips, timeline, out, fps, stride, title, progress)
+    except gym.error.DependencyNotInstalled as missing:  # Gymnasium draws with pygame
+        raise ValueError(
+            f"the environment's own frames need what Gymnasium draws with ({missing}); "
+            'python -m pip install "sdql[render]" installs pygame'
+        ) from None
     return Rendered(out, frames, len(clips), stride, fps, scene, timeline)
