@@ -176,8 +176,8 @@ class SampledDataLearner:
     value_return: str
     decision_cost: float | str | AutoCost
 
-    #: The decision-cost search (``decision_cost = "auto"``); a learner that never
-    #: searches (the network learner) keeps this None.
+    # The decision-cost search (``decision_cost = "auto"``, documented above); a learner
+    # that never searches (the network learner) keeps this None.
     cost_search_: CostSearch | None = None
 
     #: The schema's learner groups whose settings this class takes (see sdql.settings).

@@ -46,9 +46,9 @@ class Evaluation:
         Whether each rollout counts as a success for the task.
     steps, returns : numpy.ndarray
         Decisions and total shaped reward of each rollout.
-    trajectories : list of (states, actions)
-        States (one row per sample, the last after the final step) and actions of the
-        first rollouts, in the plant's state order.
+    trajectories : list of tuple
+        Each (states, actions) of the first rollouts: states one row per sample (the last
+        after the final step), in the plant's state order, and the actions.
     state_names : tuple of str
         Names of the state columns.
     policy_sample_time : float or None

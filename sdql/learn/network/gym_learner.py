@@ -109,6 +109,8 @@ class GymNetworkSDQL(NetworkSDQL):
     action_bins : int, list of int or None
         Bins per dimension of a ``Box`` action space (``system.action_bins``).
 
+    Notes
+    -----
     The other keyword arguments are the settings of :mod:`sdql.settings`, groups
     ``common``, ``gym`` (``inner_dt``, ``success``) and ``network``.
     """

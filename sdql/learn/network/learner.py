@@ -107,6 +107,8 @@ class NetworkSDQL(SampledDataLearner):
         Each observation's scale: its ``low`` and ``high`` map to −1 and 1 at the
         network's input.
 
+    Notes
+    -----
     The other keyword arguments are the settings of :mod:`sdql.settings` (groups
     ``common``, ``compiled`` and ``network``; ``inspect.signature(NetworkSDQL)`` lists
     them): those of the table's learner, and ``hidden``, ``learning_rate``,

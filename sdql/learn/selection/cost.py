@@ -13,7 +13,7 @@ cost tested at (1 − confidence)·6/(π² j²). One cost trains at a time:
 1. **Cost 0** trains from scratch, checked every ``check_every`` episodes, until it is
    confirmed; not confirmed within ``probe_episodes`` (one run's training), the search
    ends there: there is no working policy to save decisions from.
-2. **Growth.** The first raised cost is ``low`` or, left out, the mean |return| per
+2. **Growth.** The first raised cost is ``low`` or, left out, the mean absolute return per
    decision of the cost-0 policy's confirmation rollouts: the reward's own scale, what
    one decision earns, which is what a price of a decision must be compared with (1
    when the returns are all 0). Each next cost is ``GROWTH`` times the last one
@@ -44,7 +44,7 @@ falls with the cost above the answer (it does not look above a failed cost), and
 cost's guarantee is the workable search's per candidate: a cost whose greedy success is
 below the target is confirmed with probability at most 1 − confidence.
 
-The state is arrays (the costs, the |returns| measured and the first cost as float64,
+The state is arrays (the costs, the absolute returns measured and the first cost as float64,
 the rest as int64, and the two kept Q tables, so a search holds three tables in memory),
 saved in checkpoints, so a resumed search continues exactly. The search reaches the
 learner only through ``episodes_``, ``seed``, ``greedy_rollouts``, ``policy_snapshot``
@@ -112,6 +112,8 @@ class CostSearch:
         The candidate whose greedy rollouts are checked (the primitive step's: under a
         hold chosen per state every hold acts, whichever is named).
 
+    Notes
+    -----
     Per cost ``k``, in the order tried: ``costs[k]``, ``status[k]``
     (:data:`STATUS_NAMES`), ``begun[k]`` (the learner's episodes when it started),
     ``allowed[k]`` (the episodes it may train: ``probe_episodes``, less where the budget
@@ -120,7 +122,7 @@ class CostSearch:
     (successes and rollouts of its last screening and confirmation),
     ``confirmations[k]`` (drawn, for the error spending), ``decisions[k, r]`` (decisions
     summed over, and the number of, the rollouts of its last screening, r = 0, and
-    confirmation, r = 1) and ``returns[k, r]`` (their |return| summed). Scalars:
+    confirmation, r = 1) and ``returns[k, r]`` (their absolute return summed). Scalars:
     ``current`` (the cost training, −1 once ended), ``count`` (costs tried),
     ``check_draws``, ``check_rollouts``, ``ended`` (:data:`ENDED_NAMES`), ``best`` (the
     answer so far, −1 for none), ``warm`` (the last cost confirmed) and ``first`` (the

@@ -210,7 +210,7 @@ class AutoCost:
         episodes fails, and the j-th confirmation of one cost is tested at level
         (1 − confidence)·6/(π² j²).
     low : float or None
-        The first cost above 0, in reward units; ``None``: the mean |return| per
+        The first cost above 0, in reward units; ``None``: the mean absolute return per
         decision of the cost-0 policy's confirmation rollouts (the reward's own scale;
         1 when that is 0).
     tolerance : float
