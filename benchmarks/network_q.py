@@ -63,6 +63,12 @@ SYSTEMS: dict[str, tuple[str, list[tuple[str, str, list[str]]]]] = {
 LUNAR_CONFIG = "lunarlander-v3-network"
 LUNAR_ID = "LunarLander-v3"
 LUNAR_STEPS = 100_000
+#: sdql's learners: the shipped config, and the config with the Zoo's own network and
+#: updates (256 x 256, a gradient step per transition collected).
+SDQL_VARIANTS: dict[str, list[str]] = {
+    "sdql": [],
+    "sdql-zoo": ["network.hidden=[256, 256]", "network.train_every=4", "network.gradient_steps=-1"],
+}
 #: Greedy rollouts of each trained learner, from seeds EVALUATION_SEED + i.
 ROLLOUTS = 100
 EVALUATION_SEED = 1_000_000
@@ -117,9 +123,10 @@ def greedy_rollouts(policy: Any, episodes: int = ROLLOUTS) -> dict[str, Any]:
     }
 
 
-def lunar_sdql(seed: int, budgets: list[int], path: Path) -> dict[str, Any]:
-    """sdql's config trained on ``seed`` to each budget of environment steps in turn
-    (one run), evaluated at each; the wall time is the whole of ``learn``. The result
+def lunar_sdql(seed: int, budgets: list[int], path: Path, variant: str = "sdql") -> dict[str, Any]:
+    """sdql's config (with the overrides of ``variant``, :data:`SDQL_VARIANTS`) trained
+    on ``seed`` to each budget of environment steps in turn (one run), evaluated at
+    each; the wall time is the whole of ``learn``. The result
     is written to ``path`` and the learner to ``path`` with ``.npz`` after each budget,
     so a later call with more budgets continues the same run (a checkpoint resumes bit
     for bit), its wall time added to the one stored."""
@@ -131,9 +138,10 @@ def lunar_sdql(seed: int, budgets: list[int], path: Path) -> dict[str, Any]:
         result = json.loads(path.read_text("utf-8"))
         learner = GymNetworkSDQL.load(saved)
     else:
-        learner = cfg.build_learner(cfg.load(LUNAR_CONFIG, [f"run.seed={seed}"]))
+        overrides = [*SDQL_VARIANTS[variant], f"run.seed={seed}"]
+        learner = cfg.build_learner(cfg.load(LUNAR_CONFIG, overrides))
         result = {
-            "learner": "sdql",
+            "learner": variant,
             "seed": seed,
             "threads": learner.threads,
             "copies": learner.copies,
@@ -219,15 +227,23 @@ def lunar_run(learner: str, seed: int, budgets: list[int], out: Path) -> dict[st
 
 
 def measure_lunar(
-    seeds: int, sdql_budgets: list[int], long_seeds: int, one_thread_seeds: int, out: Path
+    seeds: int,
+    sdql_budgets: list[int],
+    long_seeds: int,
+    one_thread_seeds: int,
+    zoo_seeds: int,
+    out: Path,
 ) -> dict[str, Any]:
-    """Per seed, sdql then SB3 (alternating, so both see the machine's load alike); sdql
-    on the first ``long_seeds`` seeds continues to every budget of ``sdql_budgets``,
-    after every seed has its comparison; then SB3 on the first ``one_thread_seeds``
-    seeds again with PyTorch at one thread, as sdql runs it (a reference)."""
-    runs: dict[str, list[dict[str, Any]]] = {"sdql": [], "sb3-dqn": []}
+    """Per seed, sdql (and on the first ``zoo_seeds`` seeds sdql with the Zoo's network
+    and updates) then SB3 (alternating, so both see the machine's load alike); sdql on
+    the first ``long_seeds`` seeds continues to every budget of ``sdql_budgets``, after
+    every seed has its comparison; then SB3 on the first ``one_thread_seeds`` seeds
+    again with PyTorch at one thread, as sdql runs it (a reference)."""
+    runs: dict[str, list[dict[str, Any]]] = {"sdql": [], "sdql-zoo": [], "sb3-dqn": []}
     for seed in range(seeds):
         runs["sdql"].append(lunar_run("sdql", seed, [LUNAR_STEPS], out))
+        if seed < zoo_seeds:
+            runs["sdql-zoo"].append(lunar_run("sdql-zoo", seed, [LUNAR_STEPS], out))
         runs["sb3-dqn"].append(lunar_run("sb3-dqn", seed, [LUNAR_STEPS], out))
     for seed in range(min(long_seeds, seeds)):
         runs["sdql"][seed] = lunar_run("sdql", seed, sdql_budgets, out)
@@ -242,6 +258,8 @@ def measure_lunar(
     return {
         "config": LUNAR_CONFIG,
         "sdql_settings": {"epsilon": config["learning"]["epsilon"], **config["network"]},
+        "zoo_overrides": SDQL_VARIANTS["sdql-zoo"],
+        "zoo_settings": cfg.load(LUNAR_CONFIG, SDQL_VARIANTS["sdql-zoo"])["network"],
         "env": LUNAR_ID,
         "steps": LUNAR_STEPS,
         "rollouts": ROLLOUTS,
@@ -355,117 +373,164 @@ def _per_steps(budget: dict[str, Any], steps: int) -> float:
     return float(budget["wall_s"]) * steps / float(budget["env_steps"])
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _seeds(seeds: list[int]) -> str:
+    return f"{_plural(len(seeds), 'seed')} ({', '.join(map(str, seeds))})"
+
+
+LEARNER_NAMES = {
+    "sdql": "sdql",
+    "sdql-zoo": "sdql, the Zoo's network and updates",
+    "sb3-dqn": "SB3 DQN",
+}
+
+
 def render_lunar(lunar: dict[str, Any]) -> list[str]:
     """The LunarLander section, every figure and sentence from ``lunar``."""
     steps, rollouts = lunar["steps"], lunar["rollouts"]
-    sdql_runs, sb3_runs = lunar["runs"]["sdql"], lunar["runs"]["sb3-dqn"]
-    seeds = sorted({r["seed"] for r in sdql_runs} & {r["seed"] for r in sb3_runs})
-    hyper = lunar["sb3_hyperparameters"]
-    mine = lunar["sdql_settings"]
+    runs = lunar["runs"]
+    by_seed = {name: {r["seed"]: r for r in runs.get(name, [])} for name in LEARNER_NAMES}
+    seeds = sorted(set(by_seed["sdql"]) & set(by_seed["sb3-dqn"]))
+    hyper, mine = lunar["sb3_hyperparameters"], lunar["sdql_settings"]
     eps = mine["epsilon"]
 
     def at(run: dict[str, Any], budget: int) -> dict[str, Any]:
         return next(b for b in run["budgets"] if b["budget"] == budget)
 
-    seed_list = ", ".join(str(s) for s in seeds)
+    def update_rate(settings: dict[str, Any]) -> str:
+        if settings["gradient_steps"] == -1:
+            return "one gradient step per transition collected"
+        return (
+            f"{settings['gradient_steps']} gradient steps every {settings['train_every']} "
+            "transitions"
+        )
+
     lines = [
         "## LunarLander-v3: sdql's network against SB3's DQN",
         "",
         f"Measured by `nice -n 5 python benchmarks/network_q.py --lunar {len(seeds)}` on "
-        f"{len(seeds)} seed{'s' if len(seeds) != 1 else ''} ({seed_list}), LunarLander-v3 at "
-        "one frame (0.02 s) per decision. Per seed, in turn and each in a process of its "
-        f"own: sdql's `{lunar['config']}` and Stable-Baselines3's DQN with the RL Zoo's "
-        f"hyperparameters (learning rate {hyper['learning_rate']:g}, batch "
-        f"{hyper['batch_size']}, buffer {hyper['buffer_size']:,}, learning_starts "
-        f"{hyper['learning_starts']}, target update every {hyper['target_update_interval']} "
-        f"steps, train_freq {hyper['train_freq']}, gradient_steps "
-        f"{hyper['gradient_steps']}, ε from 1 to {hyper['exploration_final_eps']:g} over "
-        f"the first {hyper['exploration_fraction']:.0%} of the steps, hidden layers "
+        f"{_seeds(seeds)}, LunarLander-v3 at one frame (0.02 s) per decision. Per seed, in "
+        f"turn and each in a process of its own: sdql's `{lunar['config']}` and "
+        "Stable-Baselines3's DQN with the RL Zoo's hyperparameters (learning rate "
+        f"{hyper['learning_rate']:g}, batch {hyper['batch_size']}, buffer "
+        f"{hyper['buffer_size']:,}, learning_starts {hyper['learning_starts']}, target "
+        f"update every {hyper['target_update_interval']} steps, train_freq "
+        f"{hyper['train_freq']}, gradient_steps {hyper['gradient_steps']} (one gradient "
+        f"step per step), ε from 1 to {hyper['exploration_final_eps']:g} over the first "
+        f"{hyper['exploration_fraction']:.0%} of the steps, hidden layers "
         f"{' × '.join(map(str, hyper['policy_kwargs']['net_arch']))}), each trained for "
-        f"{steps:,} environment steps. sdql runs the same updates on "
-        f"{mine['copies']} copies (one gradient step of {mine['batch_size']} per "
-        f"transition, double Q {'on' if mine['double_q'] else 'off'}), ε from "
-        f"{eps['start']:g} to {eps['end']:g} over its first {eps['episodes']:g} episodes, "
-        "and stops at the first episode to end at or after the budget. Each trained "
-        f"learner is evaluated on the same {rollouts} greedy episodes of the raw "
-        f"environment (episode i from seed {lunar['evaluation_seed']:,} + i), a landing a "
-        "success when its last reward is at least 100 (the lander at rest, sdql's "
-        "`success = \"auto\"`). Wall time is training's, on this machine's 2 cores shared "
-        "with other work (the load average as each run began is in the JSON).",
+        f"{steps:,} environment steps. sdql's config takes the Zoo's learning rate, batch, "
+        f"buffer and target updates, with hidden layers {' × '.join(map(str, mine['hidden']))}, "
+        f"{update_rate(mine)}, double Q {'on' if mine['double_q'] else 'off'}, "
+        f"{mine['copies']} copies in a SyncVectorEnv and ε from {eps['start']:g} to "
+        f"{eps['end']:g} over its first {eps['episodes']:g} episodes; it stops at the first "
+        "episode to end at or after the budget. Each trained learner is evaluated on the "
+        f"same {rollouts} greedy episodes of the raw environment (episode i from seed "
+        f"{lunar['evaluation_seed']:,} + i), a landing a success when its last reward is at "
+        'least 100 (the lander at rest, sdql\'s `success = "auto"`). Wall time is '
+        "training's, on this machine's 2 cores shared with other work: the load average "
+        "as each run began is in the table.",
         "",
         "| seed | learner | environment steps | landing success (95% CI) | mean return "
-        "| environment steps/s | training s | PyTorch threads |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| environment steps/s | training s | PyTorch threads | load average |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    first: dict[str, list[dict[str, Any]]] = {"sdql": [], "sb3-dqn": []}
-    for seed in seeds:
-        for name, runs in (("sdql", sdql_runs), ("sb3-dqn", sb3_runs)):
-            run = next(r for r in runs if r["seed"] == seed)
+    for seed in sorted(set().union(*(set(v) for v in by_seed.values()))):
+        for name, label in LEARNER_NAMES.items():
+            run = by_seed[name].get(seed)
+            if run is None:
+                continue
             budget = at(run, steps)
-            first[name].append(budget)
             ev = budget["evaluation"]
             low, high = ev["success_ci95"]
             lines.append(
-                f"| {seed} | {'sdql' if name == 'sdql' else 'SB3 DQN'} "
-                f"| {budget['env_steps']:,} | {_percent(ev['success'])} "
+                f"| {seed} | {label} | {budget['env_steps']:,} | {_percent(ev['success'])} "
                 f"({_percent(low)}–{_percent(high)}) | {ev['mean_return']:.1f} "
-                f"| {budget['steps_per_s']:.0f} | {budget['wall_s']:.0f} | {run['threads']} |"
+                f"| {budget['steps_per_s']:.0f} | {budget['wall_s']:.0f} | {run['threads']} "
+                f"| {run['load_average']:.1f} |"
             )
-    med = {
-        name: {
+
+    def medians(name: str, over: list[int]) -> dict[str, float]:
+        budgets = [at(by_seed[name][s], steps) for s in over]
+        return {
             "success": statistics.median(b["evaluation"]["success"] for b in budgets),
             "return": statistics.median(b["evaluation"]["mean_return"] for b in budgets),
             "wall": statistics.median(_per_steps(b, steps) for b in budgets),
         }
-        for name, budgets in first.items()
-    }
-    a, b = med["sdql"], med["sb3-dqn"]
-    over = f"over {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
+
+    a, b = medians("sdql", seeds), medians("sb3-dqn", seeds)
+    worst = max(
+        _per_steps(at(by_seed["sdql"][s], steps), steps)
+        / _per_steps(at(by_seed["sb3-dqn"][s], steps), steps)
+        for s in seeds
+    )
     lines += [
         "",
-        f"At {steps:,} steps ({over}), sdql's median landing success, "
+        f"At {steps:,} steps, over {_seeds(seeds)}: sdql's median landing success, "
         f"{_percent(a['success'])}, is {_compare(a['success'], b['success'])} SB3 DQN's, "
         f"{_percent(b['success'])}, and its median mean return, {a['return']:.1f}, is "
-        f"{_compare(a['return'], b['return'])} SB3 DQN's, {b['return']:.1f}.",
-        f"Training wall time per {steps:,} environment steps (median {over}): sdql "
-        f"{a['wall']:.0f} s, SB3 DQN {b['wall']:.0f} s; sdql took "
-        f"{a['wall'] / b['wall']:.0%} of SB3's time.",
+        f"{_compare(a['return'], b['return'])} SB3 DQN's, {b['return']:.1f}. Training wall "
+        f"time per {steps:,} environment steps (medians): sdql {a['wall']:.0f} s, SB3 DQN "
+        f"{b['wall']:.0f} s, so sdql took {a['wall'] / b['wall']:.0%} of SB3's time; on the "
+        f"seed where the ratio was largest, {worst:.0%}.",
     ]
-    for run in lunar["runs"].get("sb3-dqn-threads1", []):
+    zoo_seeds = sorted(set(by_seed["sdql-zoo"]) & set(by_seed["sb3-dqn"]))
+    if zoo_seeds:
+        zoo = lunar["zoo_settings"]
+        z, zb = medians("sdql-zoo", zoo_seeds), medians("sb3-dqn", zoo_seeds)
+        lines.append(
+            f"With the Zoo's own network and updates instead (hidden layers "
+            f"{' × '.join(map(str, zoo['hidden']))}, {update_rate(zoo)}; the rest as the "
+            f"config), over {_seeds(zoo_seeds)}: median landing success "
+            f"{_percent(z['success'])} and mean return {z['return']:.1f} against SB3 DQN's "
+            f"{_percent(zb['success'])} and {zb['return']:.1f} on those seeds, in "
+            f"{z['wall']:.0f} s per {steps:,} steps against SB3's {zb['wall']:.0f} s "
+            f"({z['wall'] / zb['wall']:.0%})."
+        )
+    for run in runs.get("sb3-dqn-threads1", []):
         budget = at(run, steps)
-        mine_at = at(next(r for r in sdql_runs if r["seed"] == run["seed"]), steps)
+        ours = _per_steps(at(by_seed["sdql"][run["seed"]], steps), steps)
         ev = budget["evaluation"]
         lines.append(
             f"For reference, SB3 DQN on seed {run['seed']} again with PyTorch at "
-            f"{run['threads']} thread, as sdql runs it: {budget['wall_s']:.0f} s of "
-            f"training ({budget['steps_per_s']:.0f} environment steps/s), landing success "
-            f"{_percent(ev['success'])}, mean return {ev['mean_return']:.1f}; sdql's "
-            f"{_per_steps(mine_at, steps):.0f} s per {steps:,} steps on that seed were "
-            f"{_per_steps(mine_at, steps) / _per_steps(budget, steps):.0%} of it."
+            f"{_plural(run['threads'], 'thread')}, as sdql runs it: {budget['wall_s']:.0f} s "
+            f"of training ({budget['steps_per_s']:.0f} environment steps/s, load average "
+            f"{run['load_average']:.1f}), landing success {_percent(ev['success'])}, mean "
+            f"return {ev['mean_return']:.1f}; sdql's {ours:.0f} s per {steps:,} steps on "
+            f"that seed were {ours / _per_steps(budget, steps):.0%} of it."
         )
-    longer = [r for r in sdql_runs if any(x["budget"] > steps for x in r["budgets"])]
-    for run in longer:
-        parts = [
-            f"{x['env_steps']:,} steps: mean return {x['evaluation']['mean_return']:.1f}, "
-            f"landing success {_percent(x['evaluation']['success'])}"
-            for x in run["budgets"]
-        ]
-        reached = [
-            x
-            for x in run["budgets"]
-            if x["evaluation"]["mean_return"] >= 200 and x["evaluation"]["success"] >= 0.8
-        ]
-        verdict = (
-            f"it first had a greedy mean return of at least 200 with at least 80% landing "
-            f"success after {reached[0]['env_steps']:,} steps"
-            if reached
-            else "it had no evaluation with a greedy mean return of at least 200 and at "
-            "least 80% landing success"
-        )
+    for name in ("sdql", "sdql-zoo"):
+        longer = [r for r in runs.get(name, []) if any(x["budget"] > steps for x in r["budgets"])]
+        if not longer:
+            continue
+        reached = []
+        for run in longer:
+            first = next(
+                (
+                    x
+                    for x in run["budgets"]
+                    if x["evaluation"]["mean_return"] >= 200 and x["evaluation"]["success"] >= 0.8
+                ),
+                None,
+            )
+            reached.append(first is not None)
+            parts = "; ".join(
+                f"{x['env_steps']:,} steps: mean return {x['evaluation']['mean_return']:.1f}, "
+                f"landing success {_percent(x['evaluation']['success'])}"
+                for x in run["budgets"]
+            )
+            lines.append(
+                f"{LEARNER_NAMES[name][0].upper()}{LEARNER_NAMES[name][1:]} on seed "
+                f"{run['seed']}, evaluated along one run at {parts}."
+            )
+        top = max(x["budget"] for r in longer for x in r["budgets"])
         lines.append(
-            f"sdql on seed {run['seed']}, evaluated along one run at "
-            f"{'; '.join(parts)}: {verdict} ({len(longer)} of the "
-            f"{len(seeds)} seeds ran past {steps:,} steps)."
+            f"Within {top:,} steps, {LEARNER_NAMES[name]} reached a greedy mean return of at "
+            f"least 200 with at least 80% landing success on {sum(reached)} of the "
+            f"{_plural(len(longer), 'seed')} run that far ({', '.join(str(r['seed']) for r in longer)})."
         )
     lines.append("")
     return lines
@@ -487,20 +552,28 @@ def main() -> None:
         "--long-seeds", type=int, default=1, help="seeds whose sdql run goes to every budget"
     )
     parser.add_argument(
+        "--zoo-seeds",
+        type=int,
+        default=0,
+        help="seeds on which sdql also runs with the Zoo's network and updates",
+    )
+    parser.add_argument(
         "--one-thread-seeds",
         type=int,
         default=0,
         help="seeds on which SB3 also runs with PyTorch at one thread (a reference)",
     )
     parser.add_argument(
-        "--lunar-one", choices=("sdql", "sb3-dqn", "sb3-dqn-threads1"), help=argparse.SUPPRESS
+        "--lunar-one",
+        choices=(*SDQL_VARIANTS, "sb3-dqn", "sb3-dqn-threads1"),
+        help=argparse.SUPPRESS,
     )
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     budgets = [int(b) for b in args.lunar_steps.split(",")]
     if args.lunar_one is not None:  # one run, in its own process (see lunar_run)
-        if args.lunar_one == "sdql":
-            lunar_sdql(args.seed, budgets, args.json)
+        if args.lunar_one in SDQL_VARIANTS:
+            lunar_sdql(args.seed, budgets, args.json, args.lunar_one)
         else:
             threads = 1 if args.lunar_one == "sb3-dqn-threads1" else None
             result = lunar_sb3(args.seed, budgets[0], threads)
@@ -515,12 +588,16 @@ def main() -> None:
             raise SystemExit(f"--lunar-steps must start with {LUNAR_STEPS}")
         results = json.loads(args.json.read_text("utf-8"))
         results["lunarlander"] = measure_lunar(
-            args.lunar, budgets, args.long_seeds, args.one_thread_seeds, args.out
+            args.lunar, budgets, args.long_seeds, args.one_thread_seeds, args.zoo_seeds, args.out
         )
         args.json.write_text(json.dumps(results, indent=2) + "\n", "utf-8")
         args.json.with_suffix(".md").write_text(render(results), "utf-8")
         return
     results = measure(args.seeds, args.out)
+    if args.json.is_file():  # the LunarLander comparison is measured on its own (--lunar)
+        kept = json.loads(args.json.read_text("utf-8")).get("lunarlander")
+        if kept is not None:
+            results["lunarlander"] = kept
     args.json.write_text(json.dumps(results, indent=2) + "\n", "utf-8")
     args.json.with_suffix(".md").write_text(render(results), "utf-8")
 

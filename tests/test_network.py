@@ -344,6 +344,8 @@ def test_a_box_of_any_shape_and_binned_actions_train_from_a_config(tmp_path):
     "overrides, words",
     [
         (["sdql.selection=adaptive"], "does not run on [network] yet"),
+        (["sdql.selection=temporl"], "does not run on [network] yet"),
+        (["dynamics.noise=0.0"], "[dynamics] does not run on [network] yet"),
         (["sdql.sample_times=[0.03]"], "a whole multiple (>= 1) of the environment step"),
         (["system.action_bins=3"], "system.action_bins bins a Box action space"),
     ],
