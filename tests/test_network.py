@@ -178,7 +178,6 @@ def test_a_loaded_run_predicts_and_evaluates_as_it_did(tmp_path):
         ("network.learning_rate=0.0", "network.learning_rate"),
         ("network.gradient_steps=0", "network.gradient_steps must be an integer >= 1, or -1"),
         ("sdql.share=knn", "sdql.share = 'knn' is not for [network]"),
-        ("sdql.selection=adaptive", "does not run on [network] yet"),
         ("network.vector=async", "network.vector = 'async' is for a Python Gymnasium environment"),
         ("network.double_q=1", "network.double_q"),
     ],
@@ -343,8 +342,10 @@ def test_a_box_of_any_shape_and_binned_actions_train_from_a_config(tmp_path):
 @pytest.mark.parametrize(
     "overrides, words",
     [
-        (["sdql.selection=adaptive"], "does not run on [network] yet"),
-        (["sdql.selection=temporl"], "does not run on [network] yet"),
+        (
+            ["sdql.selection=adaptive", "sdql.sample_times=[0.02, 0.04]", "sdql.decision_cost=auto"],
+            'sdql.decision_cost = "auto" does not run on [network] yet',
+        ),
         (["dynamics.noise=0.0"], "[dynamics] does not run on [network] yet"),
         (["sdql.sample_times=[0.03]"], "a whole multiple (>= 1) of the environment step"),
         (["system.action_bins=3"], "system.action_bins bins a Box action space"),

@@ -34,6 +34,36 @@ def greedy_holds(learner: Any) -> np.ndarray:
     return out.reshape(learner.grid.bins)
 
 
+#: Points per dimension of a network's hold map.
+CUT_POINTS = 41
+
+
+def network_cut(learner: Any) -> tuple[np.ndarray, list[str], list[float], list[float]]:
+    """A network learner's greedy hold on a plane of :data:`CUT_POINTS` × CUT_POINTS
+    points over two observation dimensions (a preferred pair, else the first two), the
+    others at the middle of their scale (``learning.grid``'s low and high): ``(holds,
+    names, lows, highs)`` of that plane, as :func:`hold_map` draws it."""
+    names = list(learner.obs_names)
+    low, high = np.asarray(learner.grid.low, float), np.asarray(learner.grid.high, float)
+    pair = next(
+        ((names.index(f), names.index(s)) for f, s in _PREFERRED if f in names and s in names), None
+    )
+    a, b = pair if pair is not None else (0, min(1, len(names) - 1))
+    if a == b:  # one observation: a line
+        rows = np.tile((low + high) / 2.0, (CUT_POINTS, 1))
+        rows[:, a] = np.linspace(low[a], high[a], CUT_POINTS)
+        return np.asarray(learner.predict_hold(rows)[0]), [names[a]], [low[a]], [high[a]]
+    mesh_a, mesh_b = np.meshgrid(
+        np.linspace(low[a], high[a], CUT_POINTS),
+        np.linspace(low[b], high[b], CUT_POINTS),
+        indexing="ij",
+    )
+    rows = np.tile((low + high) / 2.0, (CUT_POINTS * CUT_POINTS, 1))
+    rows[:, a], rows[:, b] = mesh_a.reshape(-1), mesh_b.reshape(-1)
+    holds = np.asarray(learner.predict_hold(rows)[0]).reshape(CUT_POINTS, CUT_POINTS)
+    return holds, [names[a], names[b]], [low[a], low[b]], [high[a], high[b]]
+
+
 def map_dimensions(names: Sequence[str], holds: np.ndarray) -> tuple[int, int]:
     """The two dimensions a hold map spans: a preferred pair of names, else the two
     along which the greedy hold varies most."""
@@ -69,14 +99,16 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
     The others sit where that plane was learned most (:func:`map_cut`), except that
     with (x, y) the first other dimension (a robot's heading) gets ``panels`` panels
     across its grid."""
-    holds = greedy_holds(learner)
-    names = list(learner.obs_names)
     grid = learner.grid
+    if getattr(learner, "q_table_", None) is None:  # a network: no cells to read
+        holds, names, lows, highs = network_cut(learner)
+    else:
+        holds = greedy_holds(learner)
+        names = list(learner.obs_names)
+        lows, highs = list(grid.low), list(grid.high)
     if holds.ndim == 1:
         holds = holds[:, None]
-        names, lows, highs = [names[0], ""], [grid.low[0], 0.0], [grid.high[0], 1.0]
-    else:
-        lows, highs = list(grid.low), list(grid.high)
+        names, lows, highs = [names[0], ""], [lows[0], 0.0], [highs[0], 1.0]
     a, b = map_dimensions(names, holds)
     others = [d for d in range(holds.ndim) if d not in (a, b)]
     cuts: list[dict[int, int]] = [map_cut(holds, a, b)]
@@ -106,6 +138,8 @@ def hold_map(learner: Any, panels: int = 4) -> Any:
             f"{names[d]} = {np.linspace(lows[d], highs[d], holds.shape[d])[i]:.3g}"
             for d, i in cut.items()
         )
+        if getattr(learner, "q_table_", None) is None and len(learner.obs_names) > 2:
+            fixed = "the other observations at the middle of their scale"
         ax.set_title(fixed or "greedy hold", fontsize=9)
     fig.colorbar(image, ax=axes[0].tolist(), label="greedy hold [s] (blank: never learned)")
     fig.suptitle(f"Greedy hold ({learner.selection}) over {names[a]} and {names[b]}")

@@ -351,6 +351,7 @@ def network_parts(config: dict[str, Any]) -> tuple[Any, Any, dict[str, Any]]:
             **{k: network[k] for k in ("hidden", "gradient_steps", "batch_size", "buffer_size")},
             "share": sdql["share"],
             "selection": sdql["selection"],
+            "decision_cost": sdql["decision_cost"],
         }
         try:
             NetworkSDQL.check_network_values(values, settings.config_key)

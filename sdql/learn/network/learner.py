@@ -30,8 +30,18 @@ workable search, ``learn``, evaluation, persistence) with the table replaced:
   candidate, the learner keeps a copy of the network as it was (:meth:`keep_policy`);
   that candidate then acts, is evaluated and warm-starts the next one with the copy.
 
-What the table does that this does not do yet: ``sdql.selection = "adaptive"`` and
-``"temporl"``, ``sdql.share = "knn"`` and FODL/SODL; each is refused in one line.
+* **A hold chosen per state** (``sdql.selection = "adaptive"``): the heads are then
+  the candidate holds, each a whole number of primitive steps (the smallest T), and the
+  network's outputs Q(s, hold, action). A copy decides by ε-greedy over every pair,
+  holds the action for the hold's primitive steps, and every shorter candidate inside
+  the hold enters the buffer as its own transition
+  (:mod:`sdql.learn.network.holding`); targets bootstrap from the best pair, discounted
+  by γ per primitive step, minus ``decision_cost`` per decision. With one candidate it
+  is the fixed-T learner bit for bit.
+
+What the table does that this does not do yet: ``sdql.selection = "temporl"``,
+``sdql.decision_cost = "auto"``, ``sdql.share = "knn"`` and FODL/SODL; each is
+refused in one line.
 """
 
 from __future__ import annotations
@@ -48,10 +58,13 @@ from sdql.learn.base import SampledDataLearner
 from sdql.learn.choice import epsilon_greedy
 from sdql.learn.evaluation import Evaluation
 from sdql.learn.network import model
+from sdql.learn.network.holding import ARRAYS as HOLD_ARRAYS
+from sdql.learn.network.holding import HoldTraces
 from sdql.learn.network.replay import FIELDS, ReplayBuffer
+from sdql.learn.network.temporl import SkipNetwork
 from sdql.learn.network.torch_setup import threads, torch
 from sdql.learn.qtable import QGrid
-from sdql.learn.records import DECISIONS, PLANT_STEPS, Curves
+from sdql.learn.records import ADAPTIVE, DECISIONS, FIXED, PLANT_STEPS, TEMPORL, Curves
 from sdql.learn.schedules import EpsilonSchedule
 from sdql.learn.selection import AutoCost, Workable
 from sdql.learn.selection import parse as parse_selection
@@ -142,7 +155,8 @@ class NetworkSDQL(SampledDataLearner):
     _extra_state: ClassVar[tuple[str, ...]] = (
         "generator_words",
         "learning_counters",
-        *(f"replay_{name}" for name in (*FIELDS, "cursor")),
+        # hold_steps: a checkpoint written before holds per state ran here has none
+        *(f"replay_{name}" for name in (*FIELDS, "cursor") if name != "hold_steps"),
     )
 
     def _init(self, plant: Any, task: Any, grid: Any, **values: Any):
@@ -212,6 +226,12 @@ class NetworkSDQL(SampledDataLearner):
     def obs_names(self) -> tuple[str, ...]:
         return tuple(self.task.obs_names)
 
+    @property
+    def _n_heads(self) -> int:
+        """Heads of action values: one per candidate, or TempoRL's one action network
+        (its holds have a network of their own, :mod:`sdql.learn.network.temporl`)."""
+        return 1 if self.hold_rule == TEMPORL else len(self.sample_times)
+
     @classmethod
     def check_settings(
         cls, plant: Any, task: Any, values: dict[str, Any], name: Namer = argument_name
@@ -270,10 +290,10 @@ class NetworkSDQL(SampledDataLearner):
                 f"{name('share')} = 'knn' is not for [network]: a network shares what it "
                 "learns across T through its weights"
             )
-        if values["selection"] in ("adaptive", "temporl"):
+        if isinstance(values.get("decision_cost"), str | AutoCost):
             raise ValueError(
-                f"{name('selection')} = {values['selection']!r} does not run on [network] yet; "
-                "use 'value' or 'workable', or the table (no [network] section)"
+                f'{name("decision_cost")} = "auto" does not run on [network] yet; give '
+                "a number, or use the table (no [network] section)"
             )
 
     def reset_learning(self) -> None:
@@ -298,7 +318,7 @@ class NetworkSDQL(SampledDataLearner):
         weights, draws, starts = root.spawn(3)
         self.rng_state_ = np.zeros(4, dtype=np.uint64)  # the table's generator: unused here
         self._generator = _generator(draws)
-        n_heads = len(self.sample_times)
+        n_heads = self._n_heads
         seed = int(weights.generate_state(1, np.uint32)[0])
         self._online = model.q_network(
             len(self.obs_names), self.hidden, n_heads, self.n_actions, seed
@@ -327,6 +347,15 @@ class NetworkSDQL(SampledDataLearner):
         self.pending_ = np.zeros((0, 4))
         # The network as the workable search confirmed each candidate (see keep_policy).
         self._kept: dict[int, Any] = {}
+        # TempoRL's skip network, of a seed of its own.
+        skip_seed = int(weights.generate_state(2, np.uint32)[1])
+        self._skip = SkipNetwork(self, skip_seed) if self.hold_rule == TEMPORL else None
+        # Under a hold chosen per state, the hold each copy is in.
+        self._holds = (
+            None
+            if self.hold_rule == FIXED
+            else HoldTraces(n, self.holds(), len(self.obs_names), float(self.gamma))
+        )
 
     # ------------------------------------------------------------ the copies
     def _start_copies(self, seeds: list[int]) -> Any:
@@ -387,10 +416,10 @@ class NetworkSDQL(SampledDataLearner):
     def _values(self, obs: np.ndarray, network: Any = None) -> np.ndarray:
         """Q of every head for a batch of observations: (batch, n_T, actions), from the
         online network or ``network``."""
-        x = torch().from_numpy(((obs - self._center) / self._half).astype(np.float32))
+        x = torch().from_numpy(self._scaled(obs))
         with torch().no_grad():
             out = (self._online if network is None else network)(x).numpy()
-        return out.reshape(obs.shape[0], len(self.sample_times), self.n_actions)
+        return out.reshape(obs.shape[0], self._n_heads, self.n_actions)
 
     def _acting(self, i_t: int) -> Any:
         """The network candidate ``i_t`` acts with: the one kept when it was confirmed
@@ -401,39 +430,64 @@ class NetworkSDQL(SampledDataLearner):
         """Keep a copy of the network as candidate ``i`` was confirmed with. The heads
         share the hidden layers, so training another candidate afterwards changes what
         ``i``'s head computes: the search's answer acts, and is evaluated, with this copy."""
-        kept = model.q_network(
-            len(self.obs_names), self.hidden, len(self.sample_times), self.n_actions, 0
-        )
+        kept = model.q_network(len(self.obs_names), self.hidden, self._n_heads, self.n_actions, 0)
         kept.load_state_dict(self._online.state_dict())
         self._kept[i] = kept
 
     def _gradient_steps(self, count: int) -> None:
+        """``count`` updates of the online network on batches from the buffer. The
+        target bootstraps from the next observation's best action of the transition's
+        head at a fixed T, and from its best (hold, action) pair under a hold chosen per
+        state, discounted by γ to the transition's primitive steps there (SMDP
+        Q-learning, as the table's ``learn_sub_step``)."""
         th = torch()
         scale = (self._center.astype(np.float32), self._half.astype(np.float32))
+        per_state = self.hold_rule == ADAPTIVE
         for _ in range(count):
-            obs, actions, rewards, next_obs, terminal, heads = self._replay.sample(
+            obs, actions, rewards, next_obs, terminal, heads, powers = self._replay.sample(
                 self._generator, self.batch_size
             )
             rows = th.arange(self.batch_size)
             heads_t, actions_t = th.from_numpy(heads), th.from_numpy(actions)
             x = th.from_numpy((obs - scale[0]) / scale[1])
             x_next = th.from_numpy((next_obs - scale[0]) / scale[1])
-            shape = (self.batch_size, len(self.sample_times), self.n_actions)
+            shape = (self.batch_size, self._n_heads, self.n_actions)
             with th.no_grad():
-                values_next = self._target(x_next).reshape(shape)[rows, heads_t]
+                values_next = self._bootstrap_choices(self._target, x_next, heads_t)
                 if self.double_q:  # van Hasselt et al. (2016): the online network chooses
-                    chosen = self._online(x_next).reshape(shape)[rows, heads_t].argmax(dim=1)
+                    chosen = self._bootstrap_choices(self._online, x_next, heads_t).argmax(dim=1)
                     following = values_next[rows, chosen]
                 else:
                     following = values_next.max(dim=1).values
                 goes_on = th.from_numpy((~terminal).astype(np.float32))
-                target = th.from_numpy(rewards) + float(self.gamma) * goes_on * following
+                if per_state:
+                    discount = th.from_numpy(np.power(self.gamma, powers).astype(np.float32))
+                    target = th.from_numpy(rewards) + discount * goes_on * following
+                else:
+                    target = th.from_numpy(rewards) + float(self.gamma) * goes_on * following
             q = self._online(x).reshape(shape)[rows, heads_t, actions_t]
             loss = th.nn.functional.smooth_l1_loss(q, target)
             self._optimizer.zero_grad()
             loss.backward()
             th.nn.utils.clip_grad_norm_(self._online.parameters(), self.max_grad_norm, foreach=True)
             self._optimizer.step()
+        if self._skip is not None:  # as many steps of the skip network, from the actions'
+            for _ in range(count):
+                self._skip.update(self, self._generator)
+
+    def _scaled(self, obs: np.ndarray) -> np.ndarray:
+        """Observations as the networks read them: ``learning.grid``'s low and high at
+        −1 and 1, float32."""
+        return ((obs - self._center) / self._half).astype(np.float32)
+
+    def _bootstrap_choices(self, network: Any, x_next: Any, heads: Any) -> Any:
+        """What a target bootstraps from, per transition of a batch: the actions of its
+        head at a fixed T, every (hold, action) pair under a hold chosen per state."""
+        batch = x_next.shape[0]
+        out = network(x_next).reshape(batch, self._n_heads, self.n_actions)
+        if self.hold_rule == ADAPTIVE:
+            return out.reshape(batch, -1)
+        return out[torch().arange(batch), heads]
 
     def copy_policy(self, source: int, target: int) -> None:
         """Start candidate ``target`` from ``source``'s policy (a warm start): the
@@ -459,10 +513,33 @@ class NetworkSDQL(SampledDataLearner):
         own forward pass, so an action does not depend on the batch it came in (a
         batched float32 product may round otherwise)."""
         with threads(self.threads):
-            values = self._values(obs[None, :], self._acting(i_t))[0, i_t].astype(np.float64)
+            values = self._values(obs[None, :], self._acting(i_t))[0].astype(np.float64)
+        if self._skip is not None:  # TempoRL: the action, then its hold given it
+            action = self._choose_one(values[0], draws, epsilon)
+            with threads(self.threads):
+                skips = self._skip.values(self._scaled(obs[None, :]), np.array([action]))[0]
+            return self._choose_one(skips.astype(np.float64), draws, epsilon), action
+        if self.hold_rule == FIXED:
+            values = values[i_t]
+        # Under a hold per state, one choice over every (hold, action) pair, flattened
+        # hold-major as the training copies choose.
+        flat = values.reshape(-1)
+        choice = (
+            int(np.argmax(flat))
+            if draws is None
+            else int(epsilon_greedy(flat, flat.shape[0], epsilon, draws))
+        )
+        if self.hold_rule == FIXED:
+            return i_t, choice
+        return choice // self.n_actions, choice % self.n_actions
+
+    @staticmethod
+    def _choose_one(values: np.ndarray, draws: np.ndarray | None, epsilon: float) -> int:
+        """The greedy index of ``values`` (the lowest among ties), or ε-greedy drawn
+        from ``draws``."""
         if draws is None:
-            return i_t, int(np.argmax(values))
-        return i_t, int(epsilon_greedy(values, self.n_actions, epsilon, draws))
+            return int(np.argmax(values))
+        return int(epsilon_greedy(values, values.shape[0], epsilon, draws))
 
     # --------------------------------------------------------------- learning
     def _run_episodes(self, start: int, stop: int, curves: Curves, candidate: int) -> None:
@@ -514,32 +591,70 @@ class NetworkSDQL(SampledDataLearner):
         ]
 
     def _step(self, candidate: int) -> None:
-        """One step of every copy: act, store the transitions, learn when due."""
+        """One step of every copy: act, store the transitions, learn when due. At a
+        fixed T each step is a decision and one transition; under a hold chosen per
+        state a copy decides when its last hold has ended, and each primitive step
+        stores the transitions it completes (:mod:`sdql.learn.network.holding`)."""
         env = self._env
         starting = np.flatnonzero(env._resetting)
         self._choose_sample_times(starting, candidate)
         acting = ~env._resetting
+        holds = self._holds
+        deciding = acting if holds is None else holds.deciding(acting)
         obs = env._obs.copy()
         heads = self.copy_sample_time_
-        actions = np.zeros(self.copies, dtype=np.int64)
+        actions = np.zeros(self.copies, dtype=np.int64) if holds is None else holds.action.copy()
         if acting.any():
-            greedy = self._values(obs)[np.arange(self.copies), heads].argmax(axis=1)
             eps = np.array([self.epsilon(int(e)) for e in self.copy_episode_])
             explore = self._generator.random(self.copies) < eps
-            random_actions = self._generator.integers(0, self.n_actions, self.copies)
-            actions = np.where(explore, random_actions, greedy)
+            if holds is None:
+                greedy = self._values(obs)[np.arange(self.copies), heads].argmax(axis=1)
+                random_actions = self._generator.integers(0, self.n_actions, self.copies)
+                actions = np.where(explore, random_actions, greedy)
+            elif self._skip is not None:  # TempoRL: the action, then its hold, each ε-greedy
+                greedy = self._values(obs)[:, 0].argmax(axis=1)
+                random_actions = self._generator.integers(0, self.n_actions, self.copies)
+                chosen = np.where(explore, random_actions, greedy)
+                explore_hold = self._generator.random(self.copies) < eps
+                random_holds = self._generator.integers(0, len(self.sample_times), self.copies)
+                skip = self._skip.values(self._scaled(obs), chosen).argmax(axis=1)
+                hold = np.where(explore_hold, random_holds, skip)
+                now = np.flatnonzero(deciding)
+                holds.start(now, hold[now], chosen[now], obs[now])
+                actions[now] = chosen[now]
+            else:  # ε-greedy over every (hold, action) pair, as the table's decide_hold
+                pairs = len(self.sample_times) * self.n_actions
+                greedy = self._values(obs).reshape(self.copies, pairs).argmax(axis=1)
+                chosen = np.where(explore, self._generator.integers(0, pairs, self.copies), greedy)
+                now = np.flatnonzero(deciding)
+                holds.start(
+                    now, chosen[now] // self.n_actions, chosen[now] % self.n_actions, obs[now]
+                )
+                actions[now] = chosen[now] % self.n_actions
         next_obs, rewards, terminated, truncated, info = env.step(actions)
         if not acting.any():
             return
         times = np.asarray(self.sample_times)[heads]
         factors = np.array([shaping_factor(shaping_code(self.shaping), t) for t in times])
         shaped = rewards * factors if form_code(self.shaping_form) == 0 else rewards + factors
-        self._replay.add(
-            obs[acting], actions[acting], shaped[acting], next_obs[acting],
-            terminated[acting], heads[acting],
-        )  # fmt: skip
+        if holds is None:
+            self._replay.add(
+                obs[acting], actions[acting], shaped[acting], next_obs[acting],
+                terminated[acting], heads[acting],
+            )  # fmt: skip
+        else:
+            cost = self.decision_cost_
+            held = holds.after_step(acting, shaped, next_obs, terminated, truncated, cost)
+            if self._skip is None:
+                self._replay.add(*held)
+            else:  # TempoRL: every hold to the skip network, each primitive step to the actions
+                self._skip.replay.add(*held)
+                o, a, r, o_next, end, hold, steps = held
+                one = (steps == 1) & (hold == self.primitive_index)
+                head = np.zeros(int(one.sum()), dtype=np.int64)  # the action network's one
+                self._replay.add(o[one], a[one], r[one], o_next[one], end[one], head)
         self.copy_total_[acting] += shaped[acting]
-        self.copy_steps_[acting] += 1
+        self.copy_steps_[deciding] += 1
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             rows = np.column_stack(
@@ -553,8 +668,8 @@ class NetworkSDQL(SampledDataLearner):
             self.pending_ = np.vstack([self.pending_, rows])
             self.copy_total_[ended] = 0.0
             self.copy_steps_[ended] = 0
-        collected = int(acting.sum())
-        self.counters_[DECISIONS] += collected
+        collected = int(acting.sum())  # environment steps: the updates' clock, as SB3's
+        self.counters_[DECISIONS] += int(deciding.sum())
         self.counters_[PLANT_STEPS] += int(info["rk4_steps"][acting].sum())
         counters = self.learning_counters_
         counters[0] += collected
@@ -603,17 +718,41 @@ class NetworkSDQL(SampledDataLearner):
         tracks: dict[int, tuple[list[np.ndarray], list[int]]] = {
             int(i): ([env.states[i].copy()], []) for i in range(min(keep, n))
         }
-        # (outcome, steps, return, episode, success)
-        results: list[tuple[int, int, float, int, bool]] = []
         kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         restarting = np.zeros(n, dtype=bool)
         network = self._acting(i_t)
+        # Each copy's held action, the primitive steps left of its hold, and per episode
+        # its decisions and primitive steps (equal at a fixed T: each hold is one step).
+        per_state = self.hold_rule != FIXED
+        hold_steps = self.holds()
+        held, left = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        primitive = np.zeros(n, dtype=np.int64)
+        hold_counts = np.zeros(len(self.sample_times), dtype=np.int64)
+        copy_counts = np.zeros((n, len(self.sample_times)), dtype=np.int64)  # this episode's
+        # (outcome, decisions, return, episode, success, primitive steps)
+        results: list[tuple[int, int, float, int, bool, int]] = []
         while len(results) < episodes:
-            actions = self._values(obs, network)[:, i_t].argmax(axis=1)
-            obs, rewards, terminated, truncated, info = env.step(actions)
             live = ~restarting
+            deciding = np.flatnonzero(live & (left == 0))
+            values = self._values(obs, network)
+            if self._skip is not None:  # TempoRL: the best action, then its best hold
+                chosen = values[:, 0].argmax(axis=1)
+                chosen_hold = self._skip.values(self._scaled(obs), chosen).argmax(axis=1)
+                copy_counts[deciding, chosen_hold[deciding]] += 1
+            elif per_state:  # the best (hold, action) pair, as predict_hold
+                pairs = values.reshape(n, -1).argmax(axis=1)
+                chosen_hold, chosen = pairs // self.n_actions, pairs % self.n_actions
+                copy_counts[deciding, chosen_hold[deciding]] += 1
+            else:
+                chosen_hold, chosen = np.full(n, i_t), values[:, i_t].argmax(axis=1)
+            held[deciding] = chosen[deciding]
+            left[deciding] = hold_steps[chosen_hold[deciding]]
+            steps[deciding] += 1
+            actions = held.copy()
+            obs, rewards, terminated, truncated, info = env.step(actions)
             total[live] += rewards[live] * factor if multiplicative else rewards[live] + factor
-            steps[live] += 1
+            left[live] -= 1
+            primitive[live] += 1
             for i in np.flatnonzero(restarting):
                 started[i] = next_start
                 if next_start < keep:
@@ -628,11 +767,16 @@ class NetworkSDQL(SampledDataLearner):
             for i in np.flatnonzero(restarting):
                 episode, outcome = int(started[i]), int(info["outcome"][i])
                 success = self._success(outcome, info, int(i))
-                results.append((outcome, int(steps[i]), float(total[i]), episode, success))
+                if len(results) < episodes:  # the decisions of the episodes reported
+                    hold_counts += copy_counts[i]
+                results.append(
+                    (outcome, int(steps[i]), float(total[i]), episode, success, int(primitive[i]))
+                )
+                copy_counts[i] = 0
                 if episode in tracks:
                     states, acts = tracks.pop(episode)
                     kept[episode] = (np.array(states), np.array(acts, dtype=np.int64))
-                total[i], steps[i] = 0.0, 0
+                total[i], steps[i], primitive[i], left[i] = 0.0, 0, 0, 0
         results = results[:episodes]
         outcomes = np.array([r[0] for r in results], dtype=np.int64)
         return Evaluation(
@@ -643,6 +787,9 @@ class NetworkSDQL(SampledDataLearner):
             np.array([r[2] for r in results]),
             [kept[e] for e in sorted(kept) if e < keep and e in {r[3] for r in results}],
             self._state_names,
+            primitive_steps=np.array([r[5] for r in results], dtype=np.int64),
+            hold_counts=hold_counts if per_state else None,
+            holds=self.holds_in_seconds(run_t),
         )
 
     # ---------------------------------------------------------- persistence
@@ -657,6 +804,10 @@ class NetworkSDQL(SampledDataLearner):
         arrays["kept_candidates"] = np.array(sorted(self._kept), dtype=np.int64)
         for i, kept in self._kept.items():
             arrays.update(model.parameters_as_arrays(kept, f"kept{i}_"))
+        if self._holds is not None:
+            arrays.update({f"holds_{k}": v for k, v in self._holds.arrays().items()})
+        if self._skip is not None:
+            arrays.update(self._skip.arrays())
         return arrays
 
     def set_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -673,10 +824,17 @@ class NetworkSDQL(SampledDataLearner):
         self._kept = {}
         for i in arrays.get("kept_candidates", np.zeros(0, dtype=np.int64)):
             kept = model.q_network(
-                len(self.obs_names), self.hidden, len(self.sample_times), self.n_actions, 0
+                len(self.obs_names), self.hidden, self._n_heads, self.n_actions, 0
             )
             model.load_arrays(kept, arrays, f"kept{int(i)}_")
             self._kept[int(i)] = kept
+        if self._holds is not None:
+            missing = [f"holds_{k}" for k in HOLD_ARRAYS if f"holds_{k}" not in arrays]
+            if missing:
+                raise ValueError(f"checkpoint lacks {', '.join(missing)}, the holds in flight")
+            self._holds.restore({k: arrays[f"holds_{k}"] for k in HOLD_ARRAYS})
+        if self._skip is not None:
+            self._skip.restore(arrays)
 
     @classmethod
     def from_params(cls, params: dict[str, Any]) -> NetworkSDQL:

@@ -1,0 +1,315 @@
+"""A hold chosen per state on the network against the best fixed hold, from scratch.
+
+    python benchmarks/network_holds.py [--systems a,b] [--seeds 5] [--out docs/network-holds.json]
+    python benchmarks/network_holds.py --render docs/network-holds.json   # the doc, no runs
+
+Per system (a ``[network]`` config), one candidate set, ``--seeds`` seeds each:
+
+* **fixed T**: the network at each candidate alone (``sdql.selection = "value"`` with
+  one T), from scratch; a candidate is workable when the median over the seeds of the
+  one-sided Clopper–Pearson lower bound of its final success reaches the target (the
+  range study's criterion, :mod:`sdql.experiments.range_study`). The best fixed hold is
+  the largest workable candidate: the fewest decisions a fixed hold makes at the target;
+* **adaptive** (``"adaptive"``) over every candidate at each decision cost of the
+  system's sweep; the row "adaptive, fewest" is the cost with the fewest mean decisions
+  whose final success reaches the target on every seed.
+
+Every run trains the same way: ``check`` episodes at a time, then ``check_rollouts``
+greedy rollouts, until one such check reaches the target or ``episodes`` are spent
+(DQN's greedy policy swings from one check to the next; the first check at the target
+is where a user would stop it). Then ``rollouts`` greedy rollouts, of seeds other than
+the checks', give its success and decisions. The per-state rule discounts per
+primitive step (the smallest candidate); so that a second counts the same for every
+run, its γ is the config's γ per decision raised to T_min / T*, T* the best fixed hold
+measured in the same run (adaptive_hold.py's convention).
+
+Everything is measured here; nothing is copied from elsewhere.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql.experiments.config import build_learner, load
+from sdql.learn.evaluation import wilson_interval
+from sdql.learn.selection import confidence as conf
+
+TARGET = 0.95
+CONFIDENCE = 0.95
+#: Seeds of the checks' rollouts: 10_000 + the episodes trained (the final rollouts
+#: take the learner's own evaluation stream).
+CHECK_SEED = 10_000
+
+SYSTEMS: dict[str, dict[str, Any]] = {
+    "cartpole-v1-network": {
+        "times": [0.02, 0.04, 0.08, 0.16],
+        # CartPole earns 1 a step: a cost of 1 prices a decision at one step's reward.
+        "costs": [0.5, 1.0, 2.0, 4.0],
+        # The config's own screening: 20 greedy rollouts every 25 episodes.
+        "episodes": 3000,
+        "check": 25,
+        "check_rollouts": 20,
+        "rollouts": 200,
+    },
+    "quadrotor-network": {
+        "times": [0.01, 0.02, 0.04, 0.08],
+        # The hover pays 100 at the goal and about 0.1 per step of distance before it.
+        "costs": [0.25, 1.0, 4.0],
+        "episodes": 6000,
+        "check": 250,
+        "check_rollouts": 50,
+        "rollouts": 200,
+    },
+}
+
+
+def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> dict[str, Any]:
+    """Train until a greedy check reaches the target (or the episodes are spent), then
+    evaluate."""
+    learner = build_learner(load(system, [f"run.seed={seed}", *sets]))
+    first_held: int | None = None
+    began = time.perf_counter()
+    while learner.episodes_ < spec["episodes"]:
+        learner.learn(min(spec["check"], spec["episodes"] - learner.episodes_))
+        check = learner.evaluate(spec["check_rollouts"], seed=CHECK_SEED + learner.episodes_)
+        if check.success_rate >= TARGET:
+            first_held = learner.episodes_
+            break
+    wall = time.perf_counter() - began
+    evaluation = learner.evaluate(spec["rollouts"])
+    t_min = min(spec["times"])
+    primitive = (
+        evaluation.primitive_steps
+        if evaluation.hold_counts is not None
+        else evaluation.steps * round(evaluation.sample_time / t_min)
+    )
+    return {
+        "seed": seed,
+        "successes": int(evaluation.successes.sum()),
+        "rollouts": evaluation.n,
+        "success": evaluation.success_rate,
+        "decisions": evaluation.steps.tolist(),
+        "primitive": [int(p) for p in primitive],
+        "first_held": first_held,
+        "episodes": learner.episodes_,
+        "wall_s": wall,
+        "holds": evaluation.to_dict().get("hold_histogram"),
+    }
+
+
+def runs(system: str, spec: dict[str, Any], seeds: int, sets: list[str]) -> list[dict[str, Any]]:
+    out = []
+    for seed in range(seeds):
+        run = one_run(system, spec, seed, sets)
+        print(
+            f"  {system} {' '.join(sets)} seed {seed}: success {run['success']:.3f}, "
+            f"decisions {np.mean(run['decisions']):.1f}, {run['episodes']} episodes, "
+            f"{run['wall_s']:.1f} s",
+            flush=True,
+        )
+        out.append(run)
+    return out
+
+
+def _times(values: list[float]) -> str:
+    return "[" + ", ".join(f"{t:g}" for t in values) + "]"
+
+
+def workable(fixed: list[dict[str, Any]]) -> bool:
+    """The range study's criterion over one candidate's seeds."""
+    level = 1.0 - CONFIDENCE
+    bounds = [conf.lower_bound(r["successes"], r["rollouts"], level) for r in fixed]
+    return float(np.median(bounds)) >= TARGET
+
+
+def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str, Any]:
+    """Every run of ``system``; an ``earlier`` result's runs of the same candidates and
+    seeds are kept (a longer sweep adds only its new costs)."""
+    spec = SYSTEMS[system]
+    times = spec["times"]
+    if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
+        earlier = None
+    old = earlier or {"fixed": {}, "adaptive": {}}
+    fixed = {
+        f"{t:g}": old["fixed"].get(f"{t:g}")
+        or runs(system, spec, seeds, ["sdql.selection=value", f"sdql.sample_times=[{t:g}]"])
+        for t in times
+    }
+    good = [t for t in times if workable(fixed[f"{t:g}"])]
+    truth = max(good) if good else None
+    gamma = float(load(system)["learning"]["gamma"])
+    per_state_gamma = gamma ** (min(times) / truth) if truth else gamma
+    per_state = [
+        "sdql.selection=adaptive",
+        f"sdql.sample_times={_times(times)}",
+        f"learning.gamma={per_state_gamma:.6g}",
+    ]
+    if earlier is not None and earlier.get("per_state_gamma") != float(f"{per_state_gamma:.6g}"):
+        old = {**old, "adaptive": {}}  # another truth: another γ
+    adaptive = {
+        f"{c:g}": old["adaptive"].get(f"{c:g}")
+        or runs(system, spec, seeds, [*per_state, f"sdql.decision_cost={c:g}"])
+        for c in [0.0, *spec["costs"]]
+    }
+    return {
+        "system": system,
+        "candidates": times,
+        "seeds": seeds,
+        "target": TARGET,
+        "confidence": CONFIDENCE,
+        "spec": spec,
+        "truth": truth,
+        "per_state_gamma": float(f"{per_state_gamma:.6g}"),
+        "fixed": fixed,
+        "adaptive": adaptive,
+    }
+
+
+# ----------------------------------------------------------------------- the doc
+def row(name: str, seeds: list[dict[str, Any]]) -> dict[str, Any]:
+    """One method's runs pooled: success and its interval, decisions, training."""
+    successes = sum(r["successes"] for r in seeds)
+    n = sum(r["rollouts"] for r in seeds)
+    decisions = np.concatenate([np.asarray(r["decisions"], dtype=float) for r in seeds])
+    primitive = np.concatenate([np.asarray(r["primitive"], dtype=float) for r in seeds])
+    return {
+        "name": name,
+        "success": successes / n,
+        "interval": wilson_interval(successes, n),
+        "seeds_at_target": sum(r["success"] >= TARGET for r in seeds),
+        "seeds": len(seeds),
+        "decisions": float(decisions.mean()),
+        "primitive": float(primitive.mean()),
+        "held": sum(r["first_held"] is not None for r in seeds),
+        "episodes": float(np.median([r["episodes"] for r in seeds])),
+        "wall_s": float(np.median([r["wall_s"] for r in seeds])),
+    }
+
+
+def rows(
+    result: dict[str, Any],
+) -> tuple[list[dict[str, Any]], dict[str, Any] | None, dict[str, Any] | None]:
+    """Every row, the best fixed hold's, and the fewest-decisions adaptive row."""
+    table = [row(f"fixed T = {t}", r) for t, r in result["fixed"].items()]
+    adaptive = [row(f"adaptive, cost {c}", r) for c, r in result["adaptive"].items()]
+    truth = result["truth"]
+    best_fixed = next((r for r in table if r["name"] == f"fixed T = {truth:g}"), None)
+    reaching = [r for r in adaptive if r["seeds_at_target"] == r["seeds"]]
+    fewest = min(reaching, key=lambda r: r["decisions"]) if reaching else None
+    return table + adaptive, best_fixed, fewest
+
+
+def _percent(x: float) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def verdict(result: dict[str, Any]) -> list[str]:
+    """The comparison's sentences, from the rows."""
+    system = result["system"]
+    _, best_fixed, fewest = rows(result)
+    if best_fixed is None:
+        return [
+            f"{system}: no fixed candidate is workable, so there is no best fixed hold to compare with."
+        ]
+    if fewest is None:
+        return [
+            f"{system}: no decision cost reached the target on every seed; the best fixed "
+            f"hold, T = {result['truth']:g}, makes {best_fixed['decisions']:.1f} decisions."
+        ]
+    ratio = fewest["decisions"] / best_fixed["decisions"]
+    as_good = fewest["success"] >= best_fixed["success"]
+    return [
+        f"{system}: {fewest['name']} makes {fewest['decisions']:.1f} decisions per episode "
+        f"against {best_fixed['decisions']:.1f} at the best fixed hold, T = "
+        f"{result['truth']:g}: {ratio:.2f}x ({'meets' if ratio <= 0.7 else 'misses'} the "
+        f"0.7x target), at a pooled success of {_percent(fewest['success'])} against "
+        f"{_percent(best_fixed['success'])} ({'no lower' if as_good else 'lower'})."
+    ]
+
+
+def render(results: list[dict[str, Any]]) -> str:
+    lines = [
+        "# A hold chosen per state on the network, against the best fixed hold",
+        "",
+        "Generated by `python benchmarks/network_holds.py --render docs/network-holds.json` "
+        "from the measurements in `docs/network-holds.json` (`python "
+        "benchmarks/network_holds.py` measures them). Each run is the system's `[network]` "
+        "config from scratch, trained until a greedy check reaches the target of "
+        f"{TARGET:.0%} (or its episodes are spent), then evaluated on its final greedy "
+        "rollouts; a fixed T is workable when the median over the seeds of the one-sided "
+        f"Clopper–Pearson lower bound at {CONFIDENCE:.0%} confidence reaches the target, "
+        "and the best fixed hold is the largest workable T. The adaptive rows hold per "
+        "state over the same candidates, γ per primitive step chosen so that a second "
+        'is discounted as at the best fixed hold; "adaptive, fewest" is the cost with the '
+        "fewest decisions whose final success reaches the target on every seed. Success "
+        "is pooled over the seeds with its Wilson 95% interval.",
+        "",
+    ]
+    for result in results:
+        spec = result["spec"]
+        table, _, _ = rows(result)
+        lines += [
+            f"## {result['system']}",
+            "",
+            f"Candidates {', '.join(f'{t:g}' for t in result['candidates'])} s; "
+            f"{result['seeds']} seeds; a check of {spec['check_rollouts']} greedy rollouts "
+            f"every {spec['check']} episodes, at most {spec['episodes']:,}; "
+            f"{spec['rollouts']} final rollouts per run; per-state γ "
+            f"{result['per_state_gamma']:g} per primitive step of "
+            f"{min(result['candidates']):g} s.",
+            "",
+            "| method | final success (95% interval) | seeds at target | decisions per "
+            "episode (mean) | primitive steps | checks at the target | episodes (median) "
+            "| training s (median) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in table:
+            low, high = r["interval"]
+            lines.append(
+                f"| {r['name']} | {_percent(r['success'])} ({_percent(low)}–{_percent(high)}) "
+                f"| {r['seeds_at_target']}/{r['seeds']} | {r['decisions']:.1f} "
+                f"| {r['primitive']:.1f} | {r['held']}/{r['seeds']} | {r['episodes']:,.0f} "
+                f"| {r['wall_s']:.0f} |"
+            )
+        lines += ["", *verdict(result), ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--systems", default=",".join(SYSTEMS))
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--out", default="docs/network-holds.json")
+    parser.add_argument("--render", default=None, help="render the doc from this JSON, no runs")
+    args = parser.parse_args(argv)
+    if args.render:
+        results = json.loads(Path(args.render).read_text("utf-8"))
+        Path(args.render).with_suffix(".md").write_text(render(results), "utf-8")
+        return 0
+    out = Path(args.out)
+    results = json.loads(out.read_text("utf-8")) if out.exists() else []
+    for system in args.systems.split(","):
+        if system not in SYSTEMS:
+            print(
+                f"--systems: unknown system {system!r}, one of {', '.join(SYSTEMS)}",
+                file=sys.stderr,
+            )
+            return 2
+        earlier = next((r for r in results if r["system"] == system), None)
+        results = [r for r in results if r["system"] != system]
+        results.append(measure(system, args.seeds, earlier))
+        results.sort(key=lambda r: list(SYSTEMS).index(r["system"]))
+        out.write_text(json.dumps(results, indent=1, default=float) + "\n", "utf-8")
+        out.with_suffix(".md").write_text(render(results), "utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
