@@ -12,7 +12,9 @@ Per system (a ``[network]`` config), one candidate set, ``--seeds`` seeds each:
   the largest workable candidate: the fewest decisions a fixed hold makes at the target;
 * **adaptive** (``"adaptive"``) over every candidate at each decision cost of the
   system's sweep; the row "adaptive, fewest" is the cost with the fewest mean decisions
-  whose final success reaches the target on every seed.
+  whose final success reaches the target on every seed;
+* **TempoRL's t-DQN** (``"temporl"``, :mod:`sdql.learn.network.temporl`) over the same
+  candidates.
 
 Every run trains the same way: ``check`` episodes at a time, then ``check_rollouts``
 greedy rollouts, until one such check reaches the target or ``episodes`` are spent
@@ -136,7 +138,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str
     times = spec["times"]
     if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
         earlier = None
-    old = earlier or {"fixed": {}, "adaptive": {}}
+    old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
     fixed = {
         f"{t:g}": old["fixed"].get(f"{t:g}")
         or runs(system, spec, seeds, ["sdql.selection=value", f"sdql.sample_times=[{t:g}]"])
@@ -152,12 +154,14 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str
         f"learning.gamma={per_state_gamma:.6g}",
     ]
     if earlier is not None and earlier.get("per_state_gamma") != float(f"{per_state_gamma:.6g}"):
-        old = {**old, "adaptive": {}}  # another truth: another γ
+        old = {**old, "adaptive": {}, "temporl": None}  # another truth: another γ
     adaptive = {
         f"{c:g}": old["adaptive"].get(f"{c:g}")
         or runs(system, spec, seeds, [*per_state, f"sdql.decision_cost={c:g}"])
         for c in [0.0, *spec["costs"]]
     }
+    temporl_sets = [*per_state[1:], "sdql.selection=temporl"]
+    temporl = old.get("temporl") or runs(system, spec, seeds, temporl_sets)
     return {
         "system": system,
         "candidates": times,
@@ -169,6 +173,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str
         "per_state_gamma": float(f"{per_state_gamma:.6g}"),
         "fixed": fixed,
         "adaptive": adaptive,
+        "temporl": temporl,
     }
 
 
@@ -193,17 +198,23 @@ def row(name: str, seeds: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def rows(
-    result: dict[str, Any],
-) -> tuple[list[dict[str, Any]], dict[str, Any] | None, dict[str, Any] | None]:
-    """Every row, the best fixed hold's, and the fewest-decisions adaptive row."""
-    table = [row(f"fixed T = {t}", r) for t, r in result["fixed"].items()]
-    adaptive = [row(f"adaptive, cost {c}", r) for c, r in result["adaptive"].items()]
+def rows(result: dict[str, Any]) -> dict[str, Any]:
+    """``table``: every row; ``best_fixed``: the best fixed hold's; ``fewest``: the
+    adaptive cost with the fewest decisions at the target on every seed; ``temporl``."""
     truth = result["truth"]
-    best_fixed = next((r for r in table if r["name"] == f"fixed T = {truth:g}"), None)
+    fixed = [
+        row(f"fixed T = {t}" + (" (best fixed hold)" if float(t) == truth else ""), r)
+        for t, r in result["fixed"].items()
+    ]
+    adaptive = [row(f"adaptive, cost {c}", r) for c, r in result["adaptive"].items()]
+    temporl = row("TempoRL t-DQN", result["temporl"]) if result.get("temporl") else None
+    best_fixed = next((r for r in fixed if r["name"].endswith("(best fixed hold)")), None)
     reaching = [r for r in adaptive if r["seeds_at_target"] == r["seeds"]]
     fewest = min(reaching, key=lambda r: r["decisions"]) if reaching else None
-    return table + adaptive, best_fixed, fewest
+    table = fixed + adaptive + ([temporl] if temporl else [])
+    if fewest is not None:
+        table.append(fewest | {"name": f"adaptive, fewest ({fewest['name'].split(', ')[1]})"})
+    return {"table": table, "best_fixed": best_fixed, "fewest": fewest, "temporl": temporl}
 
 
 def _percent(x: float) -> str:
@@ -212,26 +223,40 @@ def _percent(x: float) -> str:
 
 def verdict(result: dict[str, Any]) -> list[str]:
     """The comparison's sentences, from the rows."""
-    system = result["system"]
-    _, best_fixed, fewest = rows(result)
+    system, found = result["system"], rows(result)
+    best_fixed, fewest, temporl = found["best_fixed"], found["fewest"], found["temporl"]
+    lines = []
     if best_fixed is None:
-        return [
-            f"{system}: no fixed candidate is workable, so there is no best fixed hold to compare with."
-        ]
-    if fewest is None:
-        return [
+        lines.append(
+            f"{system}: no fixed candidate is workable: no best fixed hold to compare with."
+        )
+    elif fewest is None:
+        lines.append(
             f"{system}: no decision cost reached the target on every seed; the best fixed "
             f"hold, T = {result['truth']:g}, makes {best_fixed['decisions']:.1f} decisions."
-        ]
-    ratio = fewest["decisions"] / best_fixed["decisions"]
-    as_good = fewest["success"] >= best_fixed["success"]
-    return [
-        f"{system}: {fewest['name']} makes {fewest['decisions']:.1f} decisions per episode "
-        f"against {best_fixed['decisions']:.1f} at the best fixed hold, T = "
-        f"{result['truth']:g}: {ratio:.2f}x ({'meets' if ratio <= 0.7 else 'misses'} the "
-        f"0.7x target), at a pooled success of {_percent(fewest['success'])} against "
-        f"{_percent(best_fixed['success'])} ({'no lower' if as_good else 'lower'})."
-    ]
+        )
+    else:
+        ratio = fewest["decisions"] / best_fixed["decisions"]
+        as_good = fewest["success"] >= best_fixed["success"]
+        lines.append(
+            f"{system}: {fewest['name']} makes {fewest['decisions']:.1f} decisions per episode "
+            f"against {best_fixed['decisions']:.1f} at the best fixed hold, T = "
+            f"{result['truth']:g}: {ratio:.2f}x ({'meets' if ratio <= 0.7 else 'misses'} the "
+            f"0.7x target), at a pooled success of {_percent(fewest['success'])} against "
+            f"{_percent(best_fixed['success'])} ({'no lower' if as_good else 'lower'})."
+        )
+    if fewest is not None and temporl is not None:
+        fewer = fewest["decisions"] <= temporl["decisions"]
+        no_lower = fewest["success"] >= temporl["success"]
+        lines.append(
+            f"{system}: against TempoRL's t-DQN ({temporl['decisions']:.1f} decisions, "
+            f"success {_percent(temporl['success'])}, {temporl['seeds_at_target']}/"
+            f"{temporl['seeds']} seeds at the target), adaptive makes "
+            f"{'no more' if fewer else 'more'} decisions at "
+            f"{'equal or better' if no_lower else 'lower'} success "
+            f"({_percent(fewest['success'])})."
+        )
+    return lines
 
 
 def render(results: list[dict[str, Any]]) -> str:
@@ -248,13 +273,15 @@ def render(results: list[dict[str, Any]]) -> str:
         "and the best fixed hold is the largest workable T. The adaptive rows hold per "
         "state over the same candidates, γ per primitive step chosen so that a second "
         'is discounted as at the best fixed hold; "adaptive, fewest" is the cost with the '
-        "fewest decisions whose final success reaches the target on every seed. Success "
-        "is pooled over the seeds with its Wilson 95% interval.",
+        "fewest decisions whose final success reaches the target on every seed; TempoRL's "
+        "t-DQN holds per state over the same candidates. Success is pooled over the seeds "
+        "with its Wilson 95% interval; *equal or better* success means a pooled success at "
+        "least the other's.",
         "",
     ]
     for result in results:
         spec = result["spec"]
-        table, _, _ = rows(result)
+        table = rows(result)["table"]
         lines += [
             f"## {result['system']}",
             "",

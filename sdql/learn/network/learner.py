@@ -37,11 +37,12 @@ workable search, ``learn``, evaluation, persistence) with the table replaced:
   the hold enters the buffer as its own transition
   (:mod:`sdql.learn.network.holding`); targets bootstrap from the best pair, discounted
   by γ per primitive step, minus ``decision_cost`` per decision. With one candidate it
-  is the fixed-T learner bit for bit.
+  is the fixed-T learner bit for bit. ``"temporl"`` is TempoRL's t-DQN: the network
+  then has one head, the action values at the primitive step, and a skip network
+  chooses the hold given the action (:mod:`sdql.learn.network.temporl`).
 
-What the table does that this does not do yet: ``sdql.selection = "temporl"``,
-``sdql.decision_cost = "auto"``, ``sdql.share = "knn"`` and FODL/SODL; each is
-refused in one line.
+What the table does that this does not do yet: ``sdql.decision_cost = "auto"``,
+``sdql.share = "knn"`` and FODL/SODL; each is refused in one line.
 """
 
 from __future__ import annotations
