@@ -11,6 +11,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from _network import SMALL_VALUE
 
 import sdql  # noqa: F401 - registers the environments
 from sdql.experiments import config as cfg
@@ -211,15 +212,7 @@ def test_an_adaptive_controller_holds_the_hold_predict_hold_chooses():
 def test_a_network_controller_runs_under_evaluate_policy():
     pytest.importorskip("torch")
     evaluation = pytest.importorskip("stable_baselines3.common.evaluation")
-    small = [
-        "sdql.selection=value",
-        "network.hidden=[16]",
-        "network.learning_starts=64",
-        "network.batch_size=32",
-        "network.train_every=16",
-        "network.gradient_steps=4",
-        "network.buffer_size=2000",
-    ]
+    small = SMALL_VALUE
     learner = cfg.build_learner(cfg.load("cartpole-v1-network", small)).learn(10)
     controller = learner.controller()
     assert isinstance(controller, HoldController) and controller.hold_steps_.tolist() == [1]

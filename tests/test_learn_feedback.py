@@ -21,6 +21,7 @@ import types
 import gymnasium as gym
 import numpy as np
 import pytest
+from _network import SMALL_VALUE
 
 from sdql import logs
 from sdql.experiments.runner import _Progress
@@ -172,16 +173,7 @@ def test_feedback_and_observers_leave_the_network_learner_unchanged(tmp_path, ca
     pytest.importorskip("torch")
     from sdql.experiments import config as cfg
 
-    small = [
-        "sdql.selection=value",
-        "network.hidden=[16]",
-        "network.learning_starts=64",
-        "network.batch_size=32",
-        "network.train_every=16",
-        "network.gradient_steps=4",
-        "network.buffer_size=2000",
-        "run.seed=3",
-    ]
+    small = [*SMALL_VALUE, "run.seed=3"]
     plain = cfg.build_learner(cfg.load("cartpole-v1-network", small)).learn(20)
     evaluation = EvalCallback(every=10, episodes=5)
     watched = cfg.build_learner(cfg.load("cartpole-v1-network", small)).learn(

@@ -26,33 +26,12 @@ import pytest
 
 pytest.importorskip("torch")
 
+from _network import CONFIG, assert_same_state, small_learner
+from _network import SMALL_VALUE as SMALL
+
 from sdql.cli import main
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
-
-CONFIG = "cartpole-v1-network"
-# Small runs: what is under test is the machinery, not the learning.
-SMALL = [
-    "sdql.selection=value",
-    "network.hidden=[16]",
-    "network.learning_starts=64",
-    "network.batch_size=32",
-    "network.train_every=16",
-    "network.gradient_steps=4",
-    "network.buffer_size=2000",
-]
-
-
-def small_learner(seed: int = 0, *extra: str):
-    return cfg.build_learner(cfg.load(CONFIG, [*SMALL, f"run.seed={seed}", *extra]))
-
-
-def assert_same_state(a, b) -> None:
-    left, right = a.state_arrays(), b.state_arrays()
-    assert set(left) == set(right)
-    for key in left:
-        if key != "wall_time_s":
-            assert np.array_equal(left[key], right[key]), key
 
 
 def test_the_cartpole_twin_reaches_95_percent_success(tmp_path):
@@ -343,7 +322,11 @@ def test_a_box_of_any_shape_and_binned_actions_train_from_a_config(tmp_path):
     "overrides, words",
     [
         (
-            ["sdql.selection=adaptive", "sdql.sample_times=[0.02, 0.04]", "sdql.decision_cost=auto"],
+            [
+                "sdql.selection=adaptive",
+                "sdql.sample_times=[0.02, 0.04]",
+                "sdql.decision_cost=auto",
+            ],
             'sdql.decision_cost = "auto" does not run on [network] yet',
         ),
         (["dynamics.noise=0.0"], "[dynamics] does not run on [network] yet"),

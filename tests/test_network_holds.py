@@ -21,32 +21,16 @@ import pytest
 
 pytest.importorskip("torch")
 
+from _network import CONFIG, SMALL, assert_same_state, small_learner
+
 from sdql.cli import main
-from sdql.experiments import config as cfg
 from sdql.learn.network.holding import HoldTraces
 
-CONFIG = "cartpole-v1-network"
-SMALL = [
-    "network.hidden=[16]",
-    "network.learning_starts=64",
-    "network.batch_size=32",
-    "network.train_every=16",
-    "network.gradient_steps=4",
-    "network.buffer_size=2000",
-]
 HOLDS = ["sdql.selection=adaptive", "sdql.sample_times=[0.02, 0.04, 0.08]"]
 
 
 def learner(seed: int = 0, *extra: str):
-    return cfg.build_learner(cfg.load(CONFIG, [*SMALL, f"run.seed={seed}", *extra]))
-
-
-def assert_same_state(a, b) -> None:
-    left, right = a.state_arrays(), b.state_arrays()
-    assert set(left) == set(right)
-    for key in left:
-        if key != "wall_time_s":
-            assert np.array_equal(left[key], right[key]), key
+    return small_learner(seed, *extra, base=SMALL)
 
 
 def test_one_hold_gives_every_shorter_candidate_and_at_a_goal_every_longer_one():

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _network import SMALL_VALUE
 
 from sdql.experiments import config as cfg
 from sdql.learn import EpsilonSchedule
@@ -21,15 +22,7 @@ LEARNERS = {
     "gym": ("cartpole-v1", ["sdql.sample_times=[0.02, 0.04]"], 30),
     "network": (
         "cartpole-v1-network",
-        [
-            "sdql.selection=value",
-            "network.hidden=[16]",
-            "network.learning_starts=64",
-            "network.batch_size=32",
-            "network.train_every=16",
-            "network.gradient_steps=4",
-            "network.buffer_size=2000",
-        ],
+        SMALL_VALUE,
         10,
     ),
 }
