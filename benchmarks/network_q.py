@@ -69,6 +69,9 @@ SDQL_VARIANTS: dict[str, list[str]] = {
     "sdql": [],
     "sdql-zoo": ["network.hidden=[256, 256]", "network.train_every=4", "network.gradient_steps=-1"],
 }
+#: The seeds whose trial runs chose the shipped config's network and update rate (its
+#: comments list them): the doc also compares on the seeds that did not.
+TUNING_SEEDS = (0, 1)
 #: Greedy rollouts of each trained learner, from seeds EVALUATION_SEED + i.
 ROLLOUTS = 100
 EVALUATION_SEED = 1_000_000
@@ -477,6 +480,16 @@ def render_lunar(lunar: dict[str, Any]) -> list[str]:
         f"{b['wall']:.0f} s, so sdql took {a['wall'] / b['wall']:.0%} of SB3's time; on the "
         f"seed where the ratio was largest, {worst:.0%}.",
     ]
+    unseen = [s for s in seeds if s not in TUNING_SEEDS]
+    if unseen and len(unseen) < len(seeds):
+        u, ub = medians("sdql", unseen), medians("sb3-dqn", unseen)
+        lines.append(
+            f"The config's hidden layers and update rate were chosen from trial runs on "
+            f"{_plural(len(TUNING_SEEDS), 'seed')} ({', '.join(map(str, TUNING_SEEDS))}); on "
+            f"the {_seeds(unseen)} not used to choose them, sdql's median landing success "
+            f"is {_percent(u['success'])} against SB3 DQN's {_percent(ub['success'])} and "
+            f"its median mean return {u['return']:.1f} against {ub['return']:.1f}."
+        )
     zoo_seeds = sorted(set(by_seed["sdql-zoo"]) & set(by_seed["sb3-dqn"]))
     if zoo_seeds:
         zoo = lunar["zoo_settings"]
