@@ -62,9 +62,11 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     },
     "quadrotor-network": {
         "times": [0.01, 0.02, 0.04, 0.08],
-        # The hover pays 100 at the goal and about 0.1 per step of distance before it.
-        "costs": [0.25, 1.0, 4.0],
-        "episodes": 6000,
+        # The hover pays 100 at the goal and a small cost per step of distance before it.
+        "costs": [1.0, 4.0],
+        # The config's screening: 50 greedy rollouts every 250 episodes; at 0.01 s its
+        # workable rule confirmed after about 1,250 (docs/network-q.md).
+        "episodes": 4000,
         "check": 250,
         "check_rollouts": 50,
         "rollouts": 200,

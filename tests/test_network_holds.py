@@ -147,6 +147,16 @@ def test_greedy_rollouts_count_decisions_and_holds(rule):
     assert (evaluation.primitive_steps <= evaluation.steps * holds.max()).all()
     assert (evaluation.primitive_steps >= evaluation.steps).all()
     assert evaluation.holds == pytest.approx((0.02, 0.04, 0.08))
+    # The kept rollouts note their decisions: each hold runs until the next decision.
+    kept = trained.evaluate(10, keep=3)
+    # (the kept episodes among the first 10 to end: the copies step together)
+    assert kept.decisions is not None and len(kept.decisions) == len(kept.trajectories) >= 1
+    for (_, actions), (steps_at, chose) in zip(kept.trajectories, kept.decisions, strict=True):
+        assert steps_at[0] == 0 and len(steps_at) == len(chose)
+        assert np.array_equal(np.diff(steps_at), holds[chose[:-1]])
+        assert steps_at[-1] < len(actions) <= steps_at[-1] + holds[chose[-1]]
+        for start, stop in zip(steps_at, [*steps_at[1:], len(actions)], strict=True):
+            assert (actions[start:stop] == actions[start]).all()  # one action a hold
     hold, action = trained.predict_hold(np.zeros(4))
     assert hold in (0.02, 0.04, 0.08) and action in (0, 1)
 
@@ -193,3 +203,22 @@ def test_what_holds_on_the_network_cannot_do_is_refused(tmp_path, capsys, overri
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and words in err, err
     assert not out.exists()
+
+
+def test_render_draws_an_adaptive_network_run_with_its_own_decisions(tmp_path):
+    pytest.importorskip("pygame")  # CartPole's frames (the render extra)
+    from sdql.experiments import runner
+    from sdql.plots import clips
+
+    out = tmp_path / "run"
+    argv = ["train", CONFIG, *[f"--set={s}" for s in [*SMALL, *HOLDS]], "--episodes", "40"]
+    assert main([*argv, "--no-eval", "--out", str(out)]) == 0
+    gif = tmp_path / "clip.gif"
+    assert main(["render", str(out), "--episodes", "2", "--out", str(gif)]) == 0
+    assert gif.stat().st_size > 0
+    learner, _ = runner.load_run(out)
+    made, timeline = clips.plant_clips(learner, 2, seed=7)
+    evaluation = learner.evaluate(2, keep=2, seed=7)
+    assert timeline.holds == pytest.approx((0.02, 0.04, 0.08))
+    for clip, (steps_at, chose) in zip(made, evaluation.decisions, strict=True):
+        assert np.array_equal(clip.decisions, steps_at) and np.array_equal(clip.hold_index, chose)

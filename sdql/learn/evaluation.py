@@ -62,6 +62,11 @@ class Evaluation:
         all rollouts (``None`` at a fixed T).
     holds : tuple of float or None
         The candidate holds in s, in the order of ``hold_counts``.
+    decisions : list of tuple or None
+        Under a hold chosen per state, for each trajectory: the steps (rows of its
+        actions) at which a decision was taken, and the candidate each chose; None
+        where the rollouts can be replayed to recover them instead (a table learner's,
+        :func:`sdql.learn.controller.evaluation_pair`).
     """
 
     sample_time: float
@@ -75,6 +80,7 @@ class Evaluation:
     primitive_steps: np.ndarray | None = None
     hold_counts: np.ndarray | None = None
     holds: tuple[float, ...] | None = None
+    decisions: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     @classmethod
     def concatenate(cls, parts: list[Evaluation]) -> Evaluation:
@@ -102,6 +108,7 @@ class Evaluation:
             if first.hold_counts is None
             else np.sum([p.hold_counts for p in parts if p.hold_counts is not None], axis=0),
             first.holds,
+            None if first.decisions is None else [d for p in parts for d in p.decisions or []],
         )
 
     @property

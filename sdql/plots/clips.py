@@ -219,6 +219,16 @@ def plant_clips(learner: Any, episodes: int, seed: int) -> tuple[list[Clip], Tim
             for r, o in zip(rollouts, outcomes, strict=True)
         ]
         return clips, timeline
+    primitive = evaluation.sample_time
+    timeline = Timeline(unit, primitive, tuple(evaluation.holds or (primitive,)))
+    if evaluation.decisions is not None:  # the rollouts noted their decisions themselves
+        clips = [
+            Clip(rollout, steps_at, holds, outcome)
+            for rollout, (steps_at, holds), outcome in zip(
+                rollouts, evaluation.decisions, outcomes, strict=True
+            )
+        ]
+        return clips, timeline
     env, controller = evaluation_pair(learner, seed=seed)
     tracks = _replay(env, controller, episodes, lambda obs: np.zeros(0))
     env.close()
@@ -231,8 +241,6 @@ def plant_clips(learner: Any, episodes: int, seed: int) -> tuple[list[Clip], Tim
             )
         hold_index = _hold_indices(track.hold_steps, controller.hold_steps_)
         clips.append(Clip(rollout, np.array(track.decisions), hold_index, outcomes[i]))
-    primitive = evaluation.sample_time
-    timeline = Timeline(unit, primitive, tuple(evaluation.holds or (primitive,)))
     return clips, timeline
 
 

@@ -716,10 +716,11 @@ class NetworkSDQL(SampledDataLearner):
         total, steps = np.zeros(n), np.zeros(n, dtype=np.int64)
         started = np.arange(n)  # the number of each copy's episode, in start order
         next_start = n
-        tracks: dict[int, tuple[list[np.ndarray], list[int]]] = {
-            int(i): ([env.states[i].copy()], []) for i in range(min(keep, n))
+        # Per kept episode: its states, actions, and the steps that decided and their holds.
+        tracks: dict[int, tuple[list[np.ndarray], list[int], list[int], list[int]]] = {
+            int(i): ([env.states[i].copy()], [], [], []) for i in range(min(keep, n))
         }
-        kept: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        kept: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         restarting = np.zeros(n, dtype=bool)
         network = self._acting(i_t)
         # Each copy's held action, the primitive steps left of its hold, and per episode
@@ -746,6 +747,11 @@ class NetworkSDQL(SampledDataLearner):
                 copy_counts[deciding, chosen_hold[deciding]] += 1
             else:
                 chosen_hold, chosen = np.full(n, i_t), values[:, i_t].argmax(axis=1)
+            for i in deciding:
+                track = tracks.get(int(started[i]))
+                if track is not None:
+                    track[2].append(len(track[1]))
+                    track[3].append(int(chosen_hold[i]))
             held[deciding] = chosen[deciding]
             left[deciding] = hold_steps[chosen_hold[deciding]]
             steps[deciding] += 1
@@ -757,7 +763,7 @@ class NetworkSDQL(SampledDataLearner):
             for i in np.flatnonzero(restarting):
                 started[i] = next_start
                 if next_start < keep:
-                    tracks[int(next_start)] = ([env.states[i].copy()], [])
+                    tracks[int(next_start)] = ([env.states[i].copy()], [], [], [])
                 next_start += 1
             for i in np.flatnonzero(live):
                 track = tracks.get(int(started[i]))
@@ -775,22 +781,30 @@ class NetworkSDQL(SampledDataLearner):
                 )
                 copy_counts[i] = 0
                 if episode in tracks:
-                    states, acts = tracks.pop(episode)
-                    kept[episode] = (np.array(states), np.array(acts, dtype=np.int64))
+                    states, acts, steps_at, chose = tracks.pop(episode)
+                    kept[episode] = (
+                        np.array(states),
+                        np.array(acts, dtype=np.int64),
+                        np.array(steps_at, dtype=np.int64),
+                        np.array(chose, dtype=np.int64),
+                    )
                 total[i], steps[i], primitive[i], left[i] = 0.0, 0, 0, 0
         results = results[:episodes]
         outcomes = np.array([r[0] for r in results], dtype=np.int64)
+        ended = {r[3] for r in results}
+        reported = [e for e in sorted(kept) if e < keep and e in ended]
         return Evaluation(
             run_t,
             outcomes,
             np.array([r[4] for r in results], dtype=bool),
             np.array([r[1] for r in results], dtype=np.int64),
             np.array([r[2] for r in results]),
-            [kept[e] for e in sorted(kept) if e < keep and e in {r[3] for r in results}],
+            [kept[e][:2] for e in reported],
             self._state_names,
             primitive_steps=np.array([r[5] for r in results], dtype=np.int64),
             hold_counts=hold_counts if per_state else None,
             holds=self.holds_in_seconds(run_t),
+            decisions=[kept[e][2:] for e in reported] if per_state else None,
         )
 
     # ---------------------------------------------------------- persistence
