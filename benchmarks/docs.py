@@ -114,6 +114,9 @@ PAGES: dict[str, Callable[[Path], str]] = {
     "docs/network-q.md": lambda root: benchmark("network_q").render(
         stored(root, "docs/network-q.json")
     ),
+    "docs/network-holds.md": lambda root: benchmark("network_holds").render(
+        stored(root, "docs/network-holds.json")
+    ),
     "docs/vector-env.md": lambda root: benchmark("vector_env").render(
         stored(root, "docs/vector-env.json")
     ),

@@ -133,19 +133,41 @@ def workable(fixed: list[dict[str, Any]]) -> bool:
     return float(np.median(bounds)) >= TARGET
 
 
-def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str, Any]:
+def measure(
+    system: str, seeds: int, earlier: dict[str, Any] | None, save: Any = None
+) -> dict[str, Any]:
     """Every run of ``system``; an ``earlier`` result's runs of the same candidates and
-    seeds are kept (a longer sweep adds only its new costs)."""
+    seeds are kept (a longer sweep adds only its new costs, a killed one resumes after
+    its last method). ``save(partial)``, when given, keeps the result so far after each
+    method's runs."""
     spec = SYSTEMS[system]
     times = spec["times"]
     if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
         earlier = None
     old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
-    fixed = {
-        f"{t:g}": old["fixed"].get(f"{t:g}")
-        or runs(system, spec, seeds, ["sdql.selection=value", f"sdql.sample_times=[{t:g}]"])
-        for t in times
+    result: dict[str, Any] = {
+        "system": system,
+        "candidates": times,
+        "seeds": seeds,
+        "target": TARGET,
+        "confidence": CONFIDENCE,
+        "spec": spec,
+        "truth": None,
+        "per_state_gamma": None,
+        "fixed": {},
+        "adaptive": {},
+        "temporl": None,
     }
+
+    def kept(section: str, key: str, sets: list[str]) -> None:
+        """``section``'s runs of ``key``: the earlier result's, or measured now."""
+        result[section][key] = (old.get(section) or {}).get(key) or runs(system, spec, seeds, sets)
+        if save is not None:
+            save(result)
+
+    for t in times:
+        kept("fixed", f"{t:g}", ["sdql.selection=value", f"sdql.sample_times=[{t:g}]"])
+    fixed = result["fixed"]
     good = [t for t in times if workable(fixed[f"{t:g}"])]
     truth = max(good) if good else None
     gamma = float(load(system)["learning"]["gamma"])
@@ -157,26 +179,13 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None) -> dict[str
     ]
     if earlier is not None and earlier.get("per_state_gamma") != float(f"{per_state_gamma:.6g}"):
         old = {**old, "adaptive": {}, "temporl": None}  # another truth: another γ
-    adaptive = {
-        f"{c:g}": old["adaptive"].get(f"{c:g}")
-        or runs(system, spec, seeds, [*per_state, f"sdql.decision_cost={c:g}"])
-        for c in [0.0, *spec["costs"]]
-    }
+    result["truth"] = truth
+    result["per_state_gamma"] = float(f"{per_state_gamma:.6g}")
+    for c in [0.0, *spec["costs"]]:
+        kept("adaptive", f"{c:g}", [*per_state, f"sdql.decision_cost={c:g}"])
     temporl_sets = [*per_state[1:], "sdql.selection=temporl"]
-    temporl = old.get("temporl") or runs(system, spec, seeds, temporl_sets)
-    return {
-        "system": system,
-        "candidates": times,
-        "seeds": seeds,
-        "target": TARGET,
-        "confidence": CONFIDENCE,
-        "spec": spec,
-        "truth": truth,
-        "per_state_gamma": float(f"{per_state_gamma:.6g}"),
-        "fixed": fixed,
-        "adaptive": adaptive,
-        "temporl": temporl,
-    }
+    result["temporl"] = old.get("temporl") or runs(system, spec, seeds, temporl_sets)
+    return result
 
 
 # ----------------------------------------------------------------------- the doc
@@ -311,6 +320,10 @@ def render(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _order(result: dict[str, Any]) -> int:
+    return list(SYSTEMS).index(result["system"])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--systems", default=",".join(SYSTEMS))
@@ -333,8 +346,14 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         earlier = next((r for r in results if r["system"] == system), None)
         results = [r for r in results if r["system"] != system]
-        results.append(measure(system, args.seeds, earlier))
-        results.sort(key=lambda r: list(SYSTEMS).index(r["system"]))
+        others = list(results)
+
+        def save(partial: dict[str, Any], others: list[dict[str, Any]] = others) -> None:
+            done = sorted([*others, partial], key=_order)
+            out.write_text(json.dumps(done, indent=1, default=float) + "\n", "utf-8")
+
+        results.append(measure(system, args.seeds, earlier, save))
+        results.sort(key=_order)
         out.write_text(json.dumps(results, indent=1, default=float) + "\n", "utf-8")
         out.with_suffix(".md").write_text(render(results), "utf-8")
     return 0
