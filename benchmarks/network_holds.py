@@ -237,6 +237,10 @@ def verdict(result: dict[str, Any]) -> list[str]:
     system, found = result["system"], rows(result)
     best_fixed, fewest, temporl = found["best_fixed"], found["fewest"], found["temporl"]
     lines = []
+    if not result["adaptive"]:
+        return [
+            f"{system}: only the fixed holds are measured so far; adaptive and TempoRL are not."
+        ]
     if best_fixed is None:
         lines.append(
             f"{system}: no fixed candidate is workable: no best fixed hold to compare with."
