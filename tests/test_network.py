@@ -26,33 +26,12 @@ import pytest
 
 pytest.importorskip("torch")
 
+from _network import CONFIG, assert_same_state, small_learner
+from _network import SMALL_VALUE as SMALL
+
 from sdql.cli import main
 from sdql.experiments import config as cfg
 from sdql.experiments import runner
-
-CONFIG = "cartpole-v1-network"
-# Small runs: what is under test is the machinery, not the learning.
-SMALL = [
-    "sdql.selection=value",
-    "network.hidden=[16]",
-    "network.learning_starts=64",
-    "network.batch_size=32",
-    "network.train_every=16",
-    "network.gradient_steps=4",
-    "network.buffer_size=2000",
-]
-
-
-def small_learner(seed: int = 0, *extra: str):
-    return cfg.build_learner(cfg.load(CONFIG, [*SMALL, f"run.seed={seed}", *extra]))
-
-
-def assert_same_state(a, b) -> None:
-    left, right = a.state_arrays(), b.state_arrays()
-    assert set(left) == set(right)
-    for key in left:
-        if key != "wall_time_s":
-            assert np.array_equal(left[key], right[key]), key
 
 
 def test_the_cartpole_twin_reaches_95_percent_success(tmp_path):
@@ -178,7 +157,6 @@ def test_a_loaded_run_predicts_and_evaluates_as_it_did(tmp_path):
         ("network.learning_rate=0.0", "network.learning_rate"),
         ("network.gradient_steps=0", "network.gradient_steps must be an integer >= 1, or -1"),
         ("sdql.share=knn", "sdql.share = 'knn' is not for [network]"),
-        ("sdql.selection=adaptive", "does not run on [network] yet"),
         ("network.vector=async", "network.vector = 'async' is for a Python Gymnasium environment"),
         ("network.double_q=1", "network.double_q"),
     ],
@@ -343,8 +321,14 @@ def test_a_box_of_any_shape_and_binned_actions_train_from_a_config(tmp_path):
 @pytest.mark.parametrize(
     "overrides, words",
     [
-        (["sdql.selection=adaptive"], "does not run on [network] yet"),
-        (["sdql.selection=temporl"], "does not run on [network] yet"),
+        (
+            [
+                "sdql.selection=adaptive",
+                "sdql.sample_times=[0.02, 0.04]",
+                "sdql.decision_cost=auto",
+            ],
+            'sdql.decision_cost = "auto" does not run on [network] yet',
+        ),
         (["dynamics.noise=0.0"], "[dynamics] does not run on [network] yet"),
         (["sdql.sample_times=[0.03]"], "a whole multiple (>= 1) of the environment step"),
         (["system.action_bins=3"], "system.action_bins bins a Box action space"),
