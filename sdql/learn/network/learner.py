@@ -704,6 +704,21 @@ class NetworkSDQL(SampledDataLearner):
         """Whether copy ``i``'s episode, ended with ``outcome`` at this step, succeeded."""
         return bool(is_success(self.task, outcome))
 
+    def _greedy_choices(
+        self, obs: np.ndarray, network: Any, i_t: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(holds, actions)``: the greedy choice at each observation of a batch, as
+        :meth:`predict_hold` makes it: head ``i_t``'s best action at a fixed T, the best
+        (hold, action) pair under ``adaptive``, TempoRL's best action then its best hold."""
+        values = self._values(obs, network)
+        if self._skip is not None:
+            actions = values[:, 0].argmax(axis=1)
+            return self._skip.values(self._scaled(obs), actions).argmax(axis=1), actions
+        if self.hold_rule == FIXED:
+            return np.full(obs.shape[0], i_t), values[:, i_t].argmax(axis=1)
+        pairs = values.reshape(obs.shape[0], -1).argmax(axis=1)
+        return pairs // self.n_actions, pairs % self.n_actions
+
     def _greedy_copies(
         self, i_t: int, run_t: float, episodes: int, stream: Any, keep: int
     ) -> Evaluation:
@@ -736,17 +751,8 @@ class NetworkSDQL(SampledDataLearner):
         while len(results) < episodes:
             live = ~restarting
             deciding = np.flatnonzero(live & (left == 0))
-            values = self._values(obs, network)
-            if self._skip is not None:  # TempoRL: the best action, then its best hold
-                chosen = values[:, 0].argmax(axis=1)
-                chosen_hold = self._skip.values(self._scaled(obs), chosen).argmax(axis=1)
-                copy_counts[deciding, chosen_hold[deciding]] += 1
-            elif per_state:  # the best (hold, action) pair, as predict_hold
-                pairs = values.reshape(n, -1).argmax(axis=1)
-                chosen_hold, chosen = pairs // self.n_actions, pairs % self.n_actions
-                copy_counts[deciding, chosen_hold[deciding]] += 1
-            else:
-                chosen_hold, chosen = np.full(n, i_t), values[:, i_t].argmax(axis=1)
+            chosen_hold, chosen = self._greedy_choices(obs, network, i_t)
+            copy_counts[deciding, chosen_hold[deciding]] += 1
             for i in deciding:
                 track = tracks.get(int(started[i]))
                 if track is not None:
