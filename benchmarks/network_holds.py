@@ -260,7 +260,16 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"0.7x target), at a pooled success of {_percent(fewest['success'])} against "
             f"{_percent(best_fixed['success'])} ({'no lower' if as_good else 'lower'})."
         )
-    if fewest is not None and temporl is not None:
+    if fewest is not None and temporl is not None and temporl["seeds_at_target"] < temporl["seeds"]:
+        lines.append(
+            f"{system}: TempoRL's t-DQN reaches the target on {temporl['seeds_at_target']}/"
+            f"{temporl['seeds']} seeds (pooled success {_percent(temporl['success'])}, "
+            f"{temporl['decisions']:.1f} decisions per episode over {temporl['primitive']:.1f} "
+            f"primitive steps), {fewest['name']} on {fewest['seeds_at_target']}/"
+            f"{fewest['seeds']} ({_percent(fewest['success'])}): fewer decisions of episodes "
+            "that fail are no saving, so the two are not compared on decisions here."
+        )
+    elif fewest is not None and temporl is not None:
         fewer = fewest["decisions"] <= temporl["decisions"]
         no_lower = fewest["success"] >= temporl["success"]
         lines.append(
