@@ -358,6 +358,17 @@ def _add_mission_command(sub: Any) -> None:
     )
     alloc.add_argument("--profiles", type=Path, help="profiles.json from an earlier --train")
     alloc.add_argument("--episodes", type=int, help="training episodes per agent and goal")
+    alloc.add_argument(
+        "--chunk-episodes",
+        type=int,
+        help="episodes more for a pair whose policy does not reach its goal from its start "
+        "(default 10000, the dissertation's 'additional 10,000 learning episodes')",
+    )
+    alloc.add_argument(
+        "--max-chunks",
+        type=int,
+        help="at most this many such chunks per pair (default 10; 0: the fixed budget)",
+    )
     alloc.add_argument("--seed", type=int, default=0, help="root seed of the training")
     alloc.add_argument("--objective", choices=["makespan", "sum"], default="makespan")
     alloc.add_argument(
@@ -558,6 +569,8 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
             args.seed,
             args.address,
             args.workers,
+            args.chunk_episodes,
+            args.max_chunks,
         )
     allocation = mission.fly(scenario, profiles, out, args.objective, args.policy, args.stop)
     result = allocation.to_dict()

@@ -252,11 +252,11 @@ def test_allocate_without_profiles_exits_2_and_writes_nothing(tmp_path, capsys):
 
 @pytest.mark.expensive
 def test_trained_profiles_recover_the_dynamics_and_decide_sim3(tmp_path):
-    from sdql.multiagent.profiles import train_profiles
     from sdql.multiagent.supervisor import allocate
+    from sdql.multiagent.training import train_profiles
 
     scenario = sc.load("heterogeneous-sim3")
-    profiles = train_profiles(scenario, tmp_path, episodes=3000, seed=0)
+    profiles = train_profiles(scenario, tmp_path, episodes=3000, seed=0, max_chunks=0)
     assert profiles["A1"].heading == {"tau": 0.2}
     assert profiles["A2"].heading == {"omega_n": 6.0, "zeta": 0.8}
     assert profiles["A3"].heading == {"omega_n": 10.0, "zeta": 1.2}

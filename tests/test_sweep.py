@@ -408,7 +408,7 @@ def test_evaluate_command_fans_out_to_the_same_result(local_sweep, capsys):
 # ------------------------------------------------------------------ callers
 def test_per_goal_agent_training_runs_as_a_sweep(tmp_path):
     from sdql.multiagent import scenario as scen
-    from sdql.multiagent.profiles import train_profiles
+    from sdql.multiagent.training import train_profiles
 
     path = tmp_path / "two-by-two.toml"
     plant = "{ max_speed = 1.0, tau_speed = 1.0, heading_order = 1, tau_heading = 0.2 }"
@@ -419,7 +419,10 @@ def test_per_goal_agent_training_runs_as_a_sweep(tmp_path):
     )
     scenario = scen.load(str(path))
     with PoolBackend(2) as pool:
-        profiles = train_profiles(scenario, tmp_path, episodes=30, seed=3, backend=pool)
+        # max_chunks=0: the sweep of one round, not the training until flown.
+        profiles = train_profiles(
+            scenario, tmp_path, episodes=30, seed=3, backend=pool, max_chunks=0
+        )
     rows = json.loads((tmp_path / "training" / sw.TABLE_JSON).read_text())["runs"]
     pairs = [(a.name, g) for a in scenario.agents for g in scenario.goals]
     assert [(r["agent"], r["goal"]) for r in rows] == pairs

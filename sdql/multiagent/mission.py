@@ -11,6 +11,7 @@ from typing import Any
 from sdql import _io, _validate
 from sdql.errors import ConfigError
 from sdql.multiagent import profiles as prof
+from sdql.multiagent import training
 from sdql.multiagent.scenario import Scenario
 from sdql.multiagent.supervisor import Allocation, allocate
 
@@ -27,11 +28,21 @@ def find_profiles(
     seed: int,
     address: str | None = None,
     workers: int | None = None,
+    chunk_episodes: int | None = None,
+    max_chunks: int | None = None,
 ) -> dict[str, prof.AgentProfile]:
     """Every agent's profile: from the scenario, from ``stored`` (or ``out/profiles.json``
-    of an earlier training), or trained now when ``train``; ConfigError if one lacks."""
+    of an earlier training), or trained now when ``train`` (each pair until its policy
+    flies its start here, in chunks of ``chunk_episodes`` up to ``max_chunks``, by default
+    those of :mod:`sdql.multiagent.training`); ConfigError if one lacks."""
     if episodes is not None and episodes < 1:
         raise ConfigError(f"--episodes must be an integer >= 1, got {episodes}")
+    chunk_episodes = training.CHUNK_EPISODES if chunk_episodes is None else chunk_episodes
+    max_chunks = training.MAX_CHUNKS if max_chunks is None else max_chunks
+    if chunk_episodes < 1:
+        raise ConfigError(f"--chunk-episodes must be an integer >= 1, got {chunk_episodes}")
+    if max_chunks < 0:
+        raise ConfigError(f"--max-chunks must be an integer >= 0, got {max_chunks}")
     goals = list(scenario.goals)
     profiles = {
         a.name: p for a in scenario.agents if (p := prof.profile_from_spec(a, goals)) is not None
@@ -62,8 +73,14 @@ def find_profiles(
 
         out.mkdir(parents=True, exist_ok=True)
         with make_backend(address, workers) as backend:
-            trained = prof.train_profiles(
-                scenario, out, episodes=episodes, seed=seed, backend=backend
+            trained = training.train_profiles(
+                scenario,
+                out,
+                episodes=episodes,
+                seed=seed,
+                backend=backend,
+                chunk_episodes=chunk_episodes,
+                max_chunks=max_chunks,
             )
         profiles.update({m: trained[m] for m in missing})
     return profiles

@@ -2,13 +2,13 @@
 
 A profile holds the agent's known top speed and heading order, its *learned* dynamics
 (τ_V, and τ_ψ or (ω_n, ζ)), its learned sample time and policy for each goal, and its
-start. ``train_profiles`` learns them: one SDQL run with FODL/SODL per agent and goal
-(the dissertation trains per goal), in parallel on the local cores.
+start. :func:`sdql.multiagent.training.train_profiles` learns them: one SDQL run with
+FODL/SODL per agent and goal (the dissertation trains per goal), each trained until its
+policy flies its legs; :func:`training_specs` and :func:`profile_from_runs` are its parts.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -16,11 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from sdql import _io
-from sdql.distribute import Backend, PoolBackend, spawn_seeds
-from sdql.errors import ConfigError, RunsFailed
+from sdql.distribute import spawn_seeds
+from sdql.errors import ConfigError
 from sdql.experiments import config as cfg
-from sdql.experiments import sweep
 from sdql.experiments.sweep import RunSpec
 from sdql.multiagent.scenario import AgentSpec, Scenario
 from sdql.systems import SpeedHeadingRobotParams
@@ -39,7 +37,10 @@ class AgentProfile:
     folder holding its greedy policy (a goal without a policy uses the pursuit law).
     ``policy_mode = "goal_relative"`` serves every goal with the first goal's policy,
     fed the position relative to the goal (the dissertation trains one policy per goal,
-    ``"per_goal"``; the comparison is in the closing notes).
+    ``"per_goal"``; the comparison is in the closing notes). ``training`` maps a goal to
+    how its policy was trained (episodes, extra chunks, whether it flies every leg it was
+    checked on, the legs it fails; :mod:`sdql.multiagent.training`), empty for a
+    hand-written profile.
     """
 
     name: str
@@ -51,6 +52,7 @@ class AgentProfile:
     sample_times: dict[str, float]
     policies: dict[str, str] = field(default_factory=dict)
     policy_mode: str = "per_goal"
+    training: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def learned_plant(self) -> SpeedHeadingRobotParams:
         """The plant as the agent's learned dynamics describe it (never the true one)."""
@@ -128,16 +130,19 @@ def training_specs(
     episodes: int | None = None,
     seed: int = 0,
     figures: bool = True,
+    episodes_by_run: dict[str, int] | None = None,
 ) -> list[RunSpec]:
     """One run per agent and goal, under ``out/training``; agent ``i`` trains with the
     ``i``-th seed of ``SeedSequence(seed)`` for all its goals. ``figures`` draws each
-    run's figures into its folder (about 2 s a run)."""
+    run's figures into its folder (about 2 s a run). ``episodes_by_run`` gives a run
+    (``"A1-G2"``) its own episodes in place of ``episodes``."""
     specs = []
     root = out / "training"
     agent_seeds = spawn_seeds(seed, len(scenario.agents))
     for agent, agent_seed in zip(scenario.agents, agent_seeds, strict=True):
         for goal_name, goal in scenario.goals.items():
-            overrides = _training_overrides(agent, goal, agent_seed, episodes)
+            run_episodes = (episodes_by_run or {}).get(f"{agent.name}-{goal_name}", episodes)
+            overrides = _training_overrides(agent, goal, agent_seed, run_episodes)
             specs.append(
                 RunSpec(
                     f"{agent.name}-{goal_name}",
@@ -150,39 +155,7 @@ def training_specs(
     return specs
 
 
-def train_profiles(
-    scenario: Scenario,
-    out: Path,
-    episodes: int | None = None,
-    seed: int = 0,
-    backend: Backend | None = None,
-    figures: bool = True,
-) -> dict[str, AgentProfile]:
-    """Train every agent for every goal and build the profiles; write ``profiles.json``.
-
-    Each agent-goal run learns that goal's sample time and policy. The agent's dynamics
-    come from all its runs together: the sum of their value tables, whose argmax is the
-    profile's estimate (each table is already a sum over episodes, Alg. 4.1/4.3).
-    The runs are a sweep (:mod:`sdql.experiments.sweep`) on ``backend`` (a local pool by
-    default), with its table in ``out/training/sweep.csv``; finished runs are reused, so
-    an interrupted training resumes. ``figures`` draws each run's figures into its
-    folder.
-    """
-    specs = training_specs(scenario, out, episodes, seed, figures)
-    meta = {"scenario": scenario.name, "seed": seed}
-    # A caller's backend stays open for the caller; a pool made here is closed here.
-    with PoolBackend() if backend is None else contextlib.nullcontext(backend) as runner:
-        rows = sweep.run(specs, out / "training", runner, meta=meta)
-    failed = [row for row in rows if row["status"] != "ok"]
-    if failed:
-        first = f"{failed[0]['run']}: {failed[0]['error']}"
-        raise RunsFailed(len(failed), len(rows), first, str(out / "training" / "sweep.csv"))
-    profiles = {a.name: _profile_from_runs(a, scenario, out) for a in scenario.agents}
-    _io.atomic_write_json(out / "profiles.json", {k: p.to_dict() for k, p in profiles.items()})
-    return profiles
-
-
-def _profile_from_runs(agent: AgentSpec, scenario: Scenario, out: Path) -> AgentProfile:
+def profile_from_runs(agent: AgentSpec, scenario: Scenario, out: Path) -> AgentProfile:
     times: dict[str, float] = {}
     policies: dict[str, str] = {}
     speed_v = heading_v = None

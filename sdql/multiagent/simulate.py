@@ -52,8 +52,11 @@ AT_REST = 0.01
 def pursuit(goal: tuple[float, float]) -> Controller:
     """The fallback heading law: the action whose commanded heading points nearest the goal.
 
-    Used wherever an agent has no learned policy for a goal. It is the discrete pursuit
-    the action set allows: ψ_c = ψ + Δ with Δ ∈ {−45°, 0°, +45°} closest to the bearing.
+    The supervisor (:func:`sdql.multiagent.supervisor.plan`) flies it for a pair where the
+    agent has no learned policy for the goal (a hand-written profile), or where the policy,
+    simulated on the agent's learned dynamics from its start, does not reach the goal
+    within the mission's time limit. It is the discrete pursuit the action set allows:
+    ψ_c = ψ + Δ with Δ ∈ {−45°, 0°, +45°} closest to the bearing.
     """
 
     def control(x: float, y: float, psi: float) -> int:
@@ -86,6 +89,15 @@ class Trajectory:
     @property
     def time_to_goal(self) -> float:
         return math.inf if self.arrival is None else self.arrival
+
+    def outcome(self, time_limit: float) -> str:
+        """How the flight ended, in words: "reached the goal at 12.30 s", "left the arena
+        at 4.10 s" or "did not reach the goal within 30 s"."""
+        if self.arrival is not None:
+            return f"reached the goal at {self.arrival:.2f} s"
+        if self.left_arena:
+            return f"left the arena at {self.times[-1]:.2f} s"
+        return f"did not reach the goal within {time_limit:g} s"
 
 
 def _goal_task(

@@ -2,7 +2,8 @@
 
 1. For every agent and goal, simulate the agent with its *learned* dynamics, at its
    learned sample time for that goal, steered by its policy for that goal (or the
-   pursuit law when it has none): a matrix of predicted times to goal.
+   pursuit law where it has none, or where that policy does not reach the goal in the
+   simulation; the pair's reason is kept): a matrix of predicted times to goal.
 2. Assign goals to agents for the least makespan (or sum) of predicted times.
 3. Fly the mission: each assigned agent with its *true* dynamics and the same
    controller; idle agents stay at rest. Report arrivals and the mission time.
@@ -14,8 +15,9 @@ computed beside it, to show where the learned dynamics change the decision.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import cache
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,12 +26,21 @@ from sdql.multiagent.assign import Assignment, assign
 from sdql.multiagent.profiles import AgentProfile
 from sdql.multiagent.scenario import Scenario
 from sdql.multiagent.simulate import Controller, Trajectory, pursuit, simulate
+from sdql.systems import SpeedHeadingRobotParams
 
 
-@cache
 def _policy(run_dir: str) -> Any:
-    from pathlib import Path
+    from sdql.experiments.runner import CHECKPOINT_FILE
 
+    # Keyed by the checkpoint's time as well: a run trained on for more episodes
+    # (sdql.multiagent.training) must not be flown on the policy it had before.
+    checkpoint = Path(run_dir) / CHECKPOINT_FILE
+    stamp = checkpoint.stat().st_mtime_ns if checkpoint.is_file() else 0
+    return _load_policy(run_dir, stamp)
+
+
+@lru_cache(maxsize=128)  # the reproduction flies 90 runs' policies over and over
+def _load_policy(run_dir: str, _stamp: int) -> Any:
     from sdql.experiments import runner
 
     learner, _ = runner.load_run(Path(run_dir))
@@ -61,48 +72,104 @@ def _policy_controller(
     return control
 
 
+def policy_trial(
+    profile: AgentProfile,
+    goal_name: str,
+    goal: tuple[float, float],
+    time_limit: float,
+    goal_tolerance: float,
+    arena: float,
+    stop: str = "inside",
+    plant: SpeedHeadingRobotParams | None = None,
+) -> Trajectory | None:
+    """The supervisor's check of one pair: the agent's policy for ``goal_name`` flown from
+    ``profile.initial`` until it arrives, on ``plant`` (the agent's learned dynamics by
+    default), at the profile's learned T for that goal; None where it has no policy.
+
+    :func:`plan` sends an agent on its policy only where this trajectory arrives within
+    ``time_limit`` s; :func:`sdql.multiagent.training.train_profiles` trains a pair until
+    it does from every start the pair will be flown from.
+    """
+    policy = _policy_controller(profile, goal_name, goal)
+    if policy is None:
+        return None
+    return _trial(profile, goal_name, goal, policy, time_limit, goal_tolerance, arena, stop, plant)
+
+
+def _trial(
+    profile: AgentProfile,
+    goal_name: str,
+    goal: tuple[float, float],
+    controller: Controller,
+    time_limit: float,
+    goal_tolerance: float,
+    arena: float,
+    stop: str,
+    plant: SpeedHeadingRobotParams | None = None,
+) -> Trajectory:
+    return simulate(
+        plant or profile.learned_plant(),
+        profile.initial,
+        goal,
+        profile.sample_times[goal_name],
+        controller,
+        time_limit,
+        goal_tolerance,
+        arena,
+        stop_at_arrival=True,
+        stop=stop,
+    )
+
+
+#: The label of a pair that neither the agent's policy nor the pursuit law reaches in the
+#: supervisor's simulation (predicted ``inf``); if assigned it flies its policy.
+UNREACHABLE = "unreachable"
+
+
 def plan(
     scenario: Scenario, profiles: dict[str, AgentProfile], stop: str = "inside"
-) -> tuple[np.ndarray, dict[tuple[str, str], tuple[str, Controller]]]:
-    """Predicted time to goal in s, shape (agents, goals), and the controller of each pair.
+) -> tuple[np.ndarray, dict[tuple[str, str], tuple[str, Controller]], dict[tuple[str, str], str]]:
+    """Predicted time to goal in s, shape (agents, goals), the controller of each pair and
+    why each pair not on its policy is not.
 
     Each pair is simulated with the agent's learned dynamics and its greedy policy for
-    that goal. Where the agent has no policy, or the simulation shows that the policy does
-    not reach the goal from this start within the time limit, the supervisor falls back to
-    the pursuit law (:func:`~sdql.multiagent.simulate.pursuit`) and predicts with it: a
-    supervisor that can simulate its agents does not send one on a policy it has just
-    seen fail. Unreachable pairs are ``inf``. ``stop`` is the stop rule the agents will
-    fly with (see :mod:`sdql.multiagent.simulate`).
+    that goal (:func:`policy_trial`). Where the agent has no policy, or the simulation
+    shows that the policy does not reach the goal from this start within the time limit,
+    the supervisor falls back to the pursuit law (:func:`~sdql.multiagent.simulate.pursuit`)
+    and predicts with it: a supervisor that can simulate its agents does not send one on a
+    policy it has just seen fail. A pair that neither reaches is ``inf`` and labelled
+    :data:`UNREACHABLE` (flown on its policy, or on pursuit where it has none, if the
+    assignment cannot avoid it). ``stop`` is the stop rule the agents will fly with (see
+    :mod:`sdql.multiagent.simulate`).
     """
     out = np.full((len(scenario.agents), len(scenario.goals)), math.inf)
     chosen: dict[tuple[str, str], tuple[str, Controller]] = {}
+    reasons: dict[tuple[str, str], str] = {}
+    limits = (scenario.time_limit, scenario.goal_tolerance, scenario.arena, stop)
     for i, agent in enumerate(scenario.agents):
         profile = profiles[agent.name]
         for j, (goal_name, goal) in enumerate(scenario.goals.items()):
-            options: list[tuple[str, Controller]] = []
+            pair = (agent.name, goal_name)
             policy = _policy_controller(profile, goal_name, goal)
             if policy is not None:
-                options.append(("policy", policy))
-            options.append(("pursuit", pursuit(goal)))
-            learned = profile.learned_plant()
-            for label, controller in options:
-                trajectory = simulate(
-                    learned,
-                    profile.initial,
-                    goal,
-                    profile.sample_times[goal_name],
-                    controller,
-                    scenario.time_limit,
-                    scenario.goal_tolerance,
-                    scenario.arena,
-                    stop_at_arrival=True,
-                    stop=stop,
-                )
-                chosen[agent.name, goal_name] = (label, controller)
-                out[i, j] = trajectory.time_to_goal
-                if math.isfinite(out[i, j]):
-                    break
-    return out, chosen
+                tried = _trial(profile, goal_name, goal, policy, *limits)
+                if tried.arrival is not None:
+                    chosen[pair] = ("policy", policy)
+                    out[i, j] = tried.time_to_goal
+                    continue
+                why = "its policy, on its learned dynamics, " + tried.outcome(scenario.time_limit)
+            else:
+                why = "it has no learned policy for this goal"
+            fallback = pursuit(goal)
+            chased = _trial(profile, goal_name, goal, fallback, *limits)
+            out[i, j] = chased.time_to_goal
+            if chased.arrival is not None:
+                chosen[pair] = ("pursuit", fallback)
+                reasons[pair] = why
+            else:
+                chosen[pair] = (UNREACHABLE, policy or fallback)
+                reasons[pair] = f"{why}; the pursuit law {chased.outcome(scenario.time_limit)}"
+    return out, chosen, reasons
 
 
 def predict_times(
@@ -132,6 +199,11 @@ class Allocation:
     controllers: dict[str, str]
     controller_table: dict[str, str]
     stop: str = "inside"
+    #: Per pair not on its policy (``"A1-G2"``): why, as the supervisor's simulation found.
+    reasons: dict[str, str] = field(default_factory=dict)
+    #: Per pair (``"A1-G2"``): how its policy was trained (``AgentProfile.training``),
+    #: where the profile says.
+    training: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def goal_to_agent(self, assignment: Assignment | None = None) -> dict[str, str]:
         a = self.assignment if assignment is None else assignment
@@ -178,6 +250,11 @@ class Allocation:
             "came_to_rest_inside": self.rest_inside,
             "controllers": self.controllers,
             "controllers_by_pair": self.controller_table,
+            "fallbacks": {
+                pair: {"controller": self.controller_table[pair], "reason": reason}
+                for pair, reason in self.reasons.items()
+            },
+            "training": self.training,
             "distance_baseline": {
                 "assignment": self.goal_to_agent(self.distance_assignment),
                 "makespan_m": _finite(self.distance_assignment.makespan),
@@ -207,7 +284,7 @@ def allocate(
     V_c = 0 once an agent's learned dynamics predict it comes to rest inside its goal box;
     ``"entry"`` stops it on entering the box, as the dissertation does (it may coast out).
     """
-    predicted, chosen = plan(scenario, profiles, stop)
+    predicted, chosen, reasons = plan(scenario, profiles, stop)
     decision = assign(predicted, objective=objective)
     baseline = assign(distances(scenario), objective=objective)
     trajectories: dict[str, Trajectory] = {}
@@ -238,6 +315,7 @@ def allocate(
             model=profiles[agent.name].learned_plant(),
         )
     controller_table = {f"{a}-{g}": label for (a, g), (label, _) in chosen.items()}
+    training = {f"{a}-{g}": profiles[a].training[g] for a, g in chosen if g in profiles[a].training}
     return Allocation(
         scenario,
         objective,
@@ -248,4 +326,6 @@ def allocate(
         controllers,
         controller_table,
         stop,
+        {f"{a}-{g}": why for (a, g), why in reasons.items()},
+        training,
     )

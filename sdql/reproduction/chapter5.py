@@ -46,7 +46,8 @@ def legs_by_controller(
     (:func:`sdql.multiagent.simulate.pursuit`), which the supervisor flies where the
     agent has no policy for the goal or where the policy, simulated on the agent's learned
     dynamics from its start, does not reach the goal within the time limit
-    (:func:`sdql.multiagent.supervisor.plan`).
+    (:func:`sdql.multiagent.supervisor.plan`), or ``"unreachable"`` where neither reaches
+    it in that simulation.
 
     ``mission`` is a key of :data:`MISSIONS` (the makespan missions that stop at entry by
     default, those of the report's mission table and arrival checks); ``scope``, a
@@ -63,15 +64,133 @@ def legs_by_controller(
     return dict(counts)
 
 
-_CONTROLLER_NAMES = {"policy": "the learned policy", "pursuit": "the pursuit fallback"}
+_CONTROLLER_NAMES = {
+    "policy": "the learned policy",
+    "pursuit": "the pursuit fallback",
+    "unreachable": "a pair predicted unreachable (flown on its policy)",
+}
 
 
 def _legs(counts: dict[str, int]) -> str:
     """The counts of :func:`legs_by_controller` in words: "63 on the learned policy and 37
-    on the pursuit fallback"."""
-    return (
+    on the pursuit fallback", and any other label that flew a leg."""
+    text = (
         f"{counts['policy']} on the learned policy and {counts['pursuit']} on the pursuit fallback"
     )
+    others = [f"{n} {label}" for label, n in counts.items() if label not in CONTROLLERS and n]
+    return text + "".join(f", and {o}" for o in others)
+
+
+def training_records(results: dict[str, Any]) -> dict[tuple[str, int, str], dict[str, Any]]:
+    """How each agent–goal pair was trained, by (family, seed, ``"A1-G2"``): the
+    ``training`` records the makespan missions carry (one profile serves a family's four
+    scenarios, so each pair is counted once)."""
+    out: dict[tuple[str, int, str], dict[str, Any]] = {}
+    for name, row in results.get("chapter_5", {}).items():
+        for seed, run in enumerate(row.get("makespan", [])):
+            for pair, record in run.get("training", {}).items():
+                out.setdefault((name.split("-")[0], seed, pair), record)
+    return out
+
+
+def _thousands(n: int) -> str:
+    return f"{n:,}"
+
+
+def training_sentence(results: dict[str, Any]) -> str:
+    """How far the pairs were trained past their first round, and how many still fail a
+    leg at the cap; empty when the results do not say (an older results.json)."""
+    records = training_records(results)
+    if not records:
+        return ""
+    settings = {
+        (
+            r["episodes"] - r["extra_chunks"] * r["chunk_episodes"],
+            r["chunk_episodes"],
+            r["max_chunks"],
+        )
+        for r in records.values()
+    }
+    chunks = Counter(r["extra_chunks"] for r in records.values())
+    capped = [k for k, r in records.items() if not r["flown"]]
+    if len(settings) == 1:
+        first, chunk, cap = next(iter(settings))
+        how = (
+            f"each pair first trains {_thousands(first)} episodes, then, while its greedy "
+            f"policy fails a leg, {_thousands(chunk)} more at a time (the dissertation's "
+            f"remedy for a looping agent), at most {cap} times"
+        )
+    else:
+        how = "the pairs were trained with several budgets (see each record's settings)"
+    spread_of = ", ".join(
+        f"{n} with {k} extra chunk{'s' if k != 1 else ''}" for k, n in sorted(chunks.items())
+    )
+    served = Counter(len(r.get("scenarios_checked", [])) for r in records.values())
+    stops = sorted({stop for r in records.values() for stop in r.get("stops", [])})
+    text = (
+        f"Training until flown (sdql.multiagent.training.train_profiles): {how}. A pair's "
+        "legs are the starts it is flown from in the scenarios its profile serves "
+        f"({' or '.join(str(n) for n in sorted(served))} scenarios), each flown as the "
+        "supervisor checks it, on the learned dynamics and on the true plant, under the "
+        f"stop rules {' and '.join(stops)}, within the scenario's time limit. Of the "
+        f"{len(records)} pairs trained (families × seeds × agents × goals): {spread_of}; "
+    )
+    if capped:
+        text += f"{len(capped)} still failed a leg at the cap."
+    else:
+        text += "every one flew all its legs by the end."
+    return text
+
+
+#: The legs off their policy that the report names one by one (results.json has all).
+NAMED_LEGS = 12
+
+
+def fallback_sentence(results: dict[str, Any]) -> str:
+    """Each makespan leg flown off its policy, with the supervisor's reason and how the
+    pair was trained; empty when every leg flew its policy."""
+    records = training_records(results)
+    named = []
+    for name, row in results.get("chapter_5", {}).items():
+        for seed, run in enumerate(row.get("makespan", [])):
+            for goal, agent in run["assignment"].items():
+                label = run["controllers"][agent]
+                if label == "policy":
+                    continue
+                pair = f"{agent}-{goal}"
+                if pair not in run.get("fallbacks", {}):
+                    continue  # an older results.json: no reason recorded
+                why = run["fallbacks"][pair]["reason"]
+                text = f"{name} seed {seed}, {agent} to {goal} ({label}): {why}"
+                record = records.get((name.split("-")[0], seed, pair))
+                if record is not None:
+                    text += _training_clause(record)
+                named.append(text)
+    if not named:
+        off = sum(
+            run["controllers"][agent] != "policy"
+            for row in results.get("chapter_5", {}).values()
+            for run in row.get("makespan", [])
+            for agent in run["assignment"].values()
+        )
+        return "" if off else "Every leg of these missions flew on its learned policy."
+    text = f"The legs off their policy ({len(named)}): " + "; ".join(named[:NAMED_LEGS])
+    if len(named) > NAMED_LEGS:
+        text += f"; and {len(named) - NAMED_LEGS} more (results.json, each run's fallbacks)"
+    return text + "."
+
+
+def _training_clause(record: dict[str, Any]) -> str:
+    """How a pair was trained, as a clause: "; trained 110,000 episodes, 10 extra chunks
+    (the cap), greedy success 0.62 from the training's uniform starts"."""
+    text = f"; trained {_thousands(record['episodes'])} episodes, {record['extra_chunks']} extra"
+    text += " chunk" if record["extra_chunks"] == 1 else " chunks"
+    if record["extra_chunks"] >= record["max_chunks"]:
+        text += " (the cap)"
+    success = record.get("success_rate")
+    if success is not None:
+        text += f", greedy success {success:.3g} from the training's uniform starts"
+    return text
 
 
 def controller_paragraph(results: dict[str, Any]) -> str:
@@ -102,14 +221,17 @@ def controller_paragraph(results: dict[str, Any]) -> str:
         )
     text += (
         ". The reproduction trains every agent a policy for every goal (one SDQL run per "
-        "agent and goal, sdql.multiagent.profiles.train_profiles), so no leg falls back for "
-        "want of a policy: the supervisor first simulates each agent–goal pair on the "
-        "agent's learned dynamics under its policy for that goal, and where that simulation "
-        f"does not reach the goal within the {LIMIT_S:g} s limit (it times out or leaves "
-        "the arena) it predicts and flies the pair with the pursuit law instead "
-        f"(sdql.multiagent.supervisor.plan). Of the {sum(pairs.values())} agent–goal pairs "
-        f"it predicted for these missions, assigned or not, {pairs['pursuit']} fell back."
+        "agent and goal), so no leg falls back for want of a policy: the supervisor first "
+        "simulates each agent–goal pair on the agent's learned dynamics under its policy for "
+        f"that goal, and where that simulation does not reach the goal within the {LIMIT_S:g} s "
+        "limit (it times out or leaves the arena) it predicts and flies the pair with the "
+        f"pursuit law instead (sdql.multiagent.supervisor.plan). Of the {sum(pairs.values())} "
+        "agent–goal pairs it predicted for these missions, assigned or not, "
+        f"{sum(n for label, n in pairs.items() if label != 'policy')} fell back."
     )
+    for extra in (training_sentence(results), fallback_sentence(results)):
+        if extra:
+            text += " " + extra
     others = [
         f"{label}, {_legs(legs_by_controller(results, key))}"
         for key, label in MISSIONS.items()
@@ -160,32 +282,50 @@ def diagnosis(name: str, row: dict[str, Any], reference: dict[str, str]) -> str:
     return text[0].upper() + text[1:]
 
 
+#: Under ``--quick``: each pair's first round and each extra chunk, in episodes, and the
+#: chunks a pair may get (a tenth of the full budget's episodes, and a smoke test of the
+#: loop rather than its full cap: CI runs ``sdql reproduce --quick``).
+QUICK_EPISODES = 1000
+QUICK_CHUNK_EPISODES = 1000
+QUICK_MAX_CHUNKS = 3
+
+
 def collect(collecting: Collecting) -> dict[str, Any]:
     """Train each agent type's profiles once (per seed) and allocate every scenario.
 
     The per-goal training runs go through the sweep machinery on the run's backend
-    (:func:`sdql.multiagent.profiles.train_profiles`), into ``profiles/KIND-seedN``.
+    (:func:`sdql.multiagent.training.train_profiles`), into ``profiles/KIND-seedN``; each
+    pair is trained until its policy flies its legs in all four scenarios of its kind
+    (whichever of them were asked for, so a scenario's result does not depend on which
+    others ran), in chunks of :data:`sdql.multiagent.training.CHUNK_EPISODES` up to
+    :data:`sdql.multiagent.training.MAX_CHUNKS`.
     """
     from sdql.multiagent import scenario as scen
-    from sdql.multiagent.profiles import train_profiles
+    from sdql.multiagent import training
     from sdql.multiagent.supervisor import allocate
 
     scenarios = [e for e in collecting.experiments if e in SCENARIOS]
     if not scenarios:
         return {}
-    episodes = 1000 if collecting.quick else None
+    if collecting.quick:
+        episodes, chunk, cap = QUICK_EPISODES, QUICK_CHUNK_EPISODES, QUICK_MAX_CHUNKS
+    else:
+        episodes, chunk, cap = None, training.CHUNK_EPISODES, training.MAX_CHUNKS
     result: dict[str, Any] = {}
     for seed in range(collecting.seeds):
         trained: dict[str, Any] = {}
         for kind in ("homogeneous", "heterogeneous"):
             if any(s.startswith(kind) for s in scenarios):
-                trained[kind] = train_profiles(
+                trained[kind] = training.train_profiles(
                     scen.load(f"{kind}-sim1"),
                     collecting.out / "profiles" / f"{kind}-seed{seed}",
-                    episodes=episodes,
                     seed=seed,
                     backend=collecting.backend,
                     figures=False,  # the report draws the missions, not each run
+                    episodes=episodes,
+                    chunk_episodes=chunk,
+                    max_chunks=cap,
+                    fly_in=[scen.load(n) for n in SCENARIOS if n.startswith(kind)],
                 )
         for name in scenarios:
             scenario = scen.load(name)
@@ -228,7 +368,7 @@ def render(report: Report, results: dict[str, Any]) -> None:
                 spread([r["makespan_predicted"] for r in ms]),
                 spread([r["mission_time_simulated"] for r in ms]),
                 their[kind][sim].get("mission_time_s", "—"),
-                "{policy} / {pursuit}".format(**legs_by_controller(results, scope=name)),
+                _legs_cell(legs_by_controller(results, scope=name)),
             ]
         )
         match = sum(r["assignment"] == reference for r in ms) + sum(
@@ -305,6 +445,14 @@ def render(report: Report, results: dict[str, Any]) -> None:
             "mission time, stop inside (s)",
         ],
         rested,
+    )
+
+
+def _legs_cell(counts: dict[str, int]) -> str:
+    """The table's legs column: "policy / pursuit", and any other label with its name."""
+    cell = f"{counts['policy']} / {counts['pursuit']}"
+    return cell + "".join(
+        f" / {n} {label}" for label, n in counts.items() if label not in CONTROLLERS and n
     )
 
 
