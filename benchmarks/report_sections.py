@@ -75,16 +75,27 @@ def mission_legs(root: Path) -> str:
     """The README's clause on Chapter 5: how many mission legs flew on what was learned."""
     import json
 
-    from sdql.reproduction.chapter5 import legs_by_controller
+    from sdql.reproduction.chapter5 import legs_by_controller, training_records
 
     results = json.loads((root / "docs" / "reproduction" / "results.json").read_text("utf-8"))
     legs = legs_by_controller(results)
-    return (
+    off = sum(legs.values()) - legs["policy"]
+    text = (
         f"in the reproduction, {legs['policy']} of its {sum(legs.values())} mission legs fly "
-        f"on a learned policy and {legs['pursuit']} on a hand-written pursuit law, where the "
-        "learned policy, simulated on the agent's learned dynamics, does not reach its goal "
-        "(the report's Chapter 5 section)"
+        "on a learned policy"
     )
+    if off:
+        text += (
+            f" and {off} off it ({legs['pursuit']} on a hand-written pursuit law), where the "
+            "learned policy, simulated on the agent's learned dynamics, does not reach its goal"
+        )
+    # Said only when the results record it (the training until flown writes the records).
+    if training_records(results):
+        text += (
+            ", each agent–goal pair trained on in chunks of episodes until its policy reaches "
+            "its goal from its missions' starts, or up to a cap"
+        )
+    return text + " (the report's Chapter 5 section)"
 
 
 BLOCKS: dict[str, Callable[[Path], str]] = {

@@ -214,32 +214,76 @@ def test_homogeneous_picks_are_explained_by_predicted_times_not_a_tie_break(resu
     ref = {"G1": "A2", "G2": "A3", "G3": "A1"}
     said = chapter5.diagnosis("homogeneous-sim2", row, ref)
     assert "lowest agent index" not in said
-    assert "slower in the makespan on 2 of them" in said and "tied on 2" in said
+    # The committed runs (trained until flown): 5/5 pick another, 4 slower, 1 tied.
+    assert "slower in the makespan on 4 of them" in said and "tied on 1" in said
     # Make every run's predicted times tie the dissertation's assignment with its pick.
     for run in row["makespan"]:
         for agent in run["predicted_times"]:
             for goal in run["predicted_times"][agent]:
                 run["predicted_times"][agent][goal] = 5.0
     said = chapter5.diagnosis("homogeneous-sim2", row, ref)
-    assert "slower in the makespan on 0 of them and tied on 4" in said
+    assert "slower in the makespan on 0 of them and tied on 5" in said
 
 
 def test_legs_are_counted_by_the_controller_that_flew_them(results):
-    # The committed missions: 100 legs of the makespan missions, 37 on the pursuit law.
-    assert chapter5.legs_by_controller(results) == {"policy": 63, "pursuit": 37}
+    # The committed missions: 100 legs of the makespan missions, every one on its policy
+    # (each pair trained until its policy flies its legs).
+    assert chapter5.legs_by_controller(results) == {"policy": 100, "pursuit": 0}
     assert chapter5.legs_by_controller(results, scope="heterogeneous") == {
-        "policy": 35,
-        "pursuit": 15,
+        "policy": 50,
+        "pursuit": 0,
     }
     said = chapter5.controller_paragraph(results)
-    assert "fly 100 legs, one per assigned goal: 63 on the learned policy and 37 on" in said
+    assert "fly 100 legs, one per assigned goal: 100 on the learned policy and 0 on" in said
+    assert "Every leg of these missions flew on its learned policy." in said
+    row = results["chapter_5"]["homogeneous-sim2"]["makespan"][0]
+    agent = row["assignment"]["G1"]
+    row["controllers"][agent] = "pursuit"
+    assert chapter5.legs_by_controller(results) == {"policy": 99, "pursuit": 1}
+    assert "99 on the learned policy and 1 on the pursuit" in chapter5.controller_paragraph(results)
+
+
+def test_a_leg_off_its_policy_is_named_with_its_measured_reason(results):
+    said = chapter5.controller_paragraph(results)
+    assert "The legs off their policy" not in said
+    run = results["chapter_5"]["homogeneous-sim2"]["makespan"][3]
+    agent = run["assignment"]["G2"]
+    pair = f"{agent}-G2"
+    reason = "its policy, on its learned dynamics, did not reach the goal within 30 s"
+    run["controllers"][agent] = "pursuit"
+    run["fallbacks"][pair] = {"controller": "pursuit", "reason": reason}
+    record = results["chapter_5"]["homogeneous-sim1"]["makespan"][3]["training"][pair]
+    record.update(extra_chunks=record["max_chunks"], flown=False, success_rate=0.5)
+    record.update(episodes=10_000 + record["max_chunks"] * record["chunk_episodes"])
+    said = chapter5.controller_paragraph(results)
+    assert (
+        f"The legs off their policy (1): homogeneous-sim2 seed 3, {agent} to G2 (pursuit): {reason}; trained 110,000 episodes, 10 extra chunks (the cap), greedy success 0.5 from the training's uniform starts."
+        in said
+    )
+    assert "Every leg of these missions" not in said
+
+
+def test_the_training_sentence_counts_the_chunks_and_names_the_capped_pairs(results):
+    records = chapter5.training_records(results)
+    assert len(records) == 90  # 2 families × 5 seeds × 3 agents × 3 goals
+    said = chapter5.training_sentence(results)
+    assert (
+        "each pair first trains 10,000 episodes, then, while its greedy policy fails a leg, 10,000 more at a time"
+        in said
+    )
+    capped = [k for k, r in records.items() if not r["flown"]]
+    assert f"{len(capped)} still failed a leg at the cap: " in said
+    for family, seed, pair in capped:
+        assert f"{family} seed {seed}, {pair.replace('-', ' to ')}: from (" in said
     for row in results["chapter_5"].values():
         for run in row["makespan"]:
-            run["controllers"] = dict.fromkeys(run["controllers"], "policy")
-    assert chapter5.legs_by_controller(results) == {"policy": 100, "pursuit": 0}
-    assert "100 on the learned policy and 0 on the pursuit" in chapter5.controller_paragraph(
-        results
-    )
+            for record in run["training"].values():
+                record["flown"] = True
+    assert "every one flew all its legs by the end." in chapter5.training_sentence(results)
+    for row in results["chapter_5"].values():
+        for run in row["makespan"]:
+            del run["training"]
+    assert chapter5.training_sentence(results) == ""  # an older results.json says nothing
 
 
 def test_sim1_note_needs_the_sum_runs_to_agree_more(results):

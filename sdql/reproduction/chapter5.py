@@ -126,20 +126,38 @@ def training_sentence(results: dict[str, Any]) -> str:
         f"{n} with {k} extra chunk{'s' if k != 1 else ''}" for k, n in sorted(chunks.items())
     )
     served = Counter(len(r.get("scenarios_checked", [])) for r in records.values())
-    stops = sorted({stop for r in records.values() for stop in r.get("stops", [])})
+    stops = [
+        _STOP_WORDS.get(stop, stop)
+        for stop in sorted({st for r in records.values() for st in r.get("stops", [])})
+    ]
     text = (
         f"Training until flown (sdql.multiagent.training.train_profiles): {how}. A pair's "
-        "legs are the starts it is flown from in the scenarios its profile serves "
-        f"({' or '.join(str(n) for n in sorted(served))} scenarios), each flown as the "
-        "supervisor checks it, on the learned dynamics and on the true plant, under the "
-        f"stop rules {' and '.join(stops)}, within the scenario's time limit. Of the "
+        "legs are the starts it is flown from in the scenarios of its family that hold its "
+        f"goal ({' or '.join(str(n) for n in sorted(served))}), each flown as the "
+        "supervisor checks it, on the learned dynamics and on the true plant, "
+        f"{' and '.join(stops)}, within the scenario's time limit. Of the "
         f"{len(records)} pairs trained (families × seeds × agents × goals): {spread_of}; "
     )
-    if capped:
-        text += f"{len(capped)} still failed a leg at the cap."
-    else:
-        text += "every one flew all its legs by the end."
-    return text
+    if not capped:
+        return text + "every one flew all its legs by the end."
+    named = []
+    for family, seed, pair in capped:
+        record = records[family, seed, pair]
+        legs = record["failing_legs"]
+        more = f" (and {len(legs) - 1} more)" if len(legs) > 1 else ""
+        success = record.get("success_rate")
+        named.append(
+            f"{family} seed {seed}, {pair.replace('-', ' to ')}: {legs[0] if legs else '?'}{more}"
+            + (
+                f", greedy success {success:.3g} from the training's uniform starts"
+                if success is not None
+                else ""
+            )
+        )
+    return text + f"{len(capped)} still failed a leg at the cap: " + "; ".join(named) + "."
+
+
+_STOP_WORDS = {"entry": "stopping at entry", "inside": "stopping inside"}
 
 
 #: The legs off their policy that the report names one by one (results.json has all).
@@ -166,18 +184,32 @@ def fallback_sentence(results: dict[str, Any]) -> str:
                 if record is not None:
                     text += _training_clause(record)
                 named.append(text)
-    if not named:
-        off = sum(
-            run["controllers"][agent] != "policy"
-            for row in results.get("chapter_5", {}).values()
-            for run in row.get("makespan", [])
-            for agent in run["assignment"].values()
-        )
-        return "" if off else "Every leg of these missions flew on its learned policy."
-    text = f"The legs off their policy ({len(named)}): " + "; ".join(named[:NAMED_LEGS])
-    if len(named) > NAMED_LEGS:
-        text += f"; and {len(named) - NAMED_LEGS} more (results.json, each run's fallbacks)"
-    return text + "."
+    unassigned = sorted(
+        f"{name} seed {seed}, {pair.replace('-', ' to ')} ({fallback['controller']})"
+        for name, row in results.get("chapter_5", {}).items()
+        for seed, run in enumerate(row.get("makespan", []))
+        for pair, fallback in run.get("fallbacks", {}).items()
+        if run["assignment"].get(pair.split("-", 1)[1]) != pair.split("-", 1)[0]
+    )
+    text = ""
+    if named:
+        text = f"The legs off their policy ({len(named)}): " + "; ".join(named[:NAMED_LEGS])
+        if len(named) > NAMED_LEGS:
+            text += f"; and {len(named) - NAMED_LEGS} more (results.json, each run's fallbacks)"
+        text += ". "
+    elif not any(
+        run["controllers"][agent] != "policy"
+        for row in results.get("chapter_5", {}).values()
+        for run in row.get("makespan", [])
+        for agent in run["assignment"].values()
+    ):
+        text = "Every leg of these missions flew on its learned policy. "
+    if unassigned:
+        shown = "; ".join(unassigned[:NAMED_LEGS])
+        if len(unassigned) > NAMED_LEGS:
+            shown += f"; and {len(unassigned) - NAMED_LEGS} more"
+        text += f"The pairs off their policy that were not assigned a leg: {shown}."
+    return text.strip()
 
 
 def _training_clause(record: dict[str, Any]) -> str:
