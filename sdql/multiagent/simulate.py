@@ -138,6 +138,24 @@ def rests_inside(
     return bool(status == GOAL)
 
 
+def _within_coast(
+    state: np.ndarray,
+    goal: tuple[float, float],
+    goal_tolerance: float,
+    model: SpeedHeadingRobotParams,
+) -> bool:
+    """Whether the goal box lies within the agent's coasting distance, |V|·τ_V.
+
+    With V_c = 0 the speed decays as e^{−t/τ_V}, so the path, whatever the heading does,
+    is shorter than |V|·τ_V: farther from the box than that, :func:`rests_inside` is
+    False and need not simulate the coast (it is most of the cost of ``stop="inside"``).
+    The 1% and 1 µm of slack keep the bound safe against the integrator's rounding.
+    """
+    dx = max(abs(float(state[0]) - goal[0]) - goal_tolerance, 0.0)
+    dy = max(abs(float(state[1]) - goal[1]) - goal_tolerance, 0.0)
+    return math.hypot(dx, dy) <= abs(float(state[2])) * model.tau_speed * 1.01 + 1e-6
+
+
 def simulate(
     plant: SpeedHeadingRobotParams,
     initial: tuple[float, float, float],
@@ -186,6 +204,7 @@ def simulate(
             stopped is None
             and goal is not None
             and stop == "inside"
+            and _within_coast(state, goal, goal_tolerance, model or plant)
             and rests_inside(model or plant, state, u, tp, h)
         ):
             stopped = t_now

@@ -140,26 +140,33 @@ def failing_legs(
     stops: Sequence[str] = STOPS,
     first_only: bool = False,
 ) -> list[str]:
-    """Where the pair's greedy policy does not reach its goal, one sentence a leg; empty
-    when it flies every leg. ``first_only`` stops at the first failure (enough to decide
-    on another chunk)."""
+    """Where the pair's greedy policy does not reach its goal: for each leg it fails, one
+    sentence naming the first check it fails (the learned dynamics before the true plant,
+    each stop rule in turn, as the supervisor predicts before the mission flies); empty
+    when it flies every leg. ``first_only`` stops at the first failing leg (enough to
+    decide on another chunk)."""
     failures: list[str] = []
     for leg in pair_legs:
         at = dataclasses.replace(profile, initial=leg.start)
         start = ", ".join(f"{v:g}" for v in leg.start)
-        for plant_name, plant in (("learned dynamics", None), ("true plant", leg.plant)):
-            for stop in stops:
-                limits = (leg.time_limit, leg.goal_tolerance, leg.arena, stop)
-                trial = policy_trial(at, goal_name, goal, *limits, plant=plant)
-                if trial is None:
-                    return ["it has no learned policy for this goal"]
-                if trial.arrival is None:
-                    failures.append(
-                        f"from ({start}) of {'/'.join(leg.scenarios)} on its {plant_name}, "
-                        f"{_STOP_WORDS.get(stop, stop)}: {trial.outcome(leg.time_limit)}"
-                    )
-                    if first_only:
-                        return failures
+        checks = [
+            (p, stop)
+            for p in (("learned dynamics", None), ("true plant", leg.plant))
+            for stop in stops
+        ]
+        for (plant_name, plant), stop in checks:
+            limits = (leg.time_limit, leg.goal_tolerance, leg.arena, stop)
+            trial = policy_trial(at, goal_name, goal, *limits, plant=plant)
+            if trial is None:
+                return ["it has no learned policy for this goal"]
+            if trial.arrival is None:
+                failures.append(
+                    f"from ({start}) of {'/'.join(leg.scenarios)} on its {plant_name}, "
+                    f"{_STOP_WORDS.get(stop, stop)}: {trial.outcome(leg.time_limit)}"
+                )
+                break  # one failure names the leg; its other checks would cost as much
+        if failures and first_only:
+            return failures
     return failures
 
 

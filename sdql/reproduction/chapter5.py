@@ -315,11 +315,13 @@ def diagnosis(name: str, row: dict[str, Any], reference: dict[str, str]) -> str:
 
 
 #: Under ``--quick``: each pair's first round and each extra chunk, in episodes, and the
-#: chunks a pair may get (a tenth of the full budget's episodes, and a smoke test of the
-#: loop rather than its full cap: CI runs ``sdql reproduce --quick``).
+#: chunks a pair may get: a tenth of the full budget's episodes, and one chunk, a smoke
+#: test of the loop rather than its full cap (CI runs ``sdql reproduce --quick``; at
+#: 1,000 episodes a chunk no pair flies its legs within a few chunks, and each round
+#: re-checks every pair).
 QUICK_EPISODES = 1000
 QUICK_CHUNK_EPISODES = 1000
-QUICK_MAX_CHUNKS = 3
+QUICK_MAX_CHUNKS = 1
 
 
 def collect(collecting: Collecting) -> dict[str, Any]:
