@@ -259,9 +259,16 @@ def train_profiles(
             targets = {run: base + chunks[run] * chunk_episodes for run in runs}
             _write_state(out, settings, max_chunks, chunks, targets, failures)
             profiles = _run_round(scenario, out, targets, seed, figures, runner, meta)
+            # A pair that may get another chunk needs only its first failing leg; one at
+            # the cap is checked on every leg, for its record and the report.
             failures = {
                 f"{a}-{g}": failing_legs(
-                    profiles[a], g, scenario.goals[g], pair_legs[a, g], stops, first_only=True
+                    profiles[a],
+                    g,
+                    scenario.goals[g],
+                    pair_legs[a, g],
+                    stops,
+                    first_only=chunks[f"{a}-{g}"] < max_chunks,
                 )
                 for a, g in pair_legs
             }
@@ -270,13 +277,6 @@ def train_profiles(
                 break
             for run in more:
                 chunks[run] += 1
-    # Every failing leg of the pairs left at the cap, for the record and the report.
-    failures = {
-        f"{a}-{g}": failing_legs(profiles[a], g, scenario.goals[g], pair_legs[a, g], stops)
-        if failures[f"{a}-{g}"]
-        else []
-        for a, g in pair_legs
-    }
     _write_state(out, settings, max_chunks, chunks, targets, failures)
     budget = {"chunk_episodes": chunk_episodes, "max_chunks": max_chunks, "stops": list(stops)}
     profiles = {
