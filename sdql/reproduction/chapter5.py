@@ -118,7 +118,7 @@ def training_sentence(results: dict[str, Any]) -> str:
         how = (
             f"each pair first trains {_thousands(first)} episodes, then, while its greedy "
             f"policy fails a leg, {_thousands(chunk)} more at a time (the dissertation's "
-            f"remedy for a looping agent), at most {cap} times"
+            f"remedy for a looping agent), at most {cap} time{'' if cap == 1 else 's'}"
         )
     else:
         how = "the pairs were trained with several budgets (see each record's settings)"
@@ -154,7 +154,10 @@ def training_sentence(results: dict[str, Any]) -> str:
                 else ""
             )
         )
-    return text + f"{len(capped)} still failed a leg at the cap: " + "; ".join(named) + "."
+    shown = "; ".join(named[:NAMED_LEGS])
+    if len(named) > NAMED_LEGS:
+        shown += f"; and {len(named) - NAMED_LEGS} more (results.json, each pair's training)"
+    return text + f"{len(capped)} still failed a leg at the cap: {shown}."
 
 
 _STOP_WORDS = {"entry": "stopping at entry", "inside": "stopping inside"}
