@@ -52,8 +52,11 @@ AT_REST = 0.01
 def pursuit(goal: tuple[float, float]) -> Controller:
     """The fallback heading law: the action whose commanded heading points nearest the goal.
 
-    Used wherever an agent has no learned policy for a goal. It is the discrete pursuit
-    the action set allows: ψ_c = ψ + Δ with Δ ∈ {−45°, 0°, +45°} closest to the bearing.
+    The supervisor (:func:`sdql.multiagent.supervisor.plan`) flies it for a pair where the
+    agent has no learned policy for the goal (a hand-written profile), or where the policy,
+    simulated on the agent's learned dynamics from its start, does not reach the goal
+    within the mission's time limit. It is the discrete pursuit the action set allows:
+    ψ_c = ψ + Δ with Δ ∈ {−45°, 0°, +45°} closest to the bearing.
     """
 
     def control(x: float, y: float, psi: float) -> int:
@@ -86,6 +89,15 @@ class Trajectory:
     @property
     def time_to_goal(self) -> float:
         return math.inf if self.arrival is None else self.arrival
+
+    def outcome(self, time_limit: float) -> str:
+        """How the flight ended, in words: "reached the goal at 12.30 s", "left the arena
+        at 4.10 s" or "did not reach the goal within 30 s"."""
+        if self.arrival is not None:
+            return f"reached the goal at {self.arrival:.2f} s"
+        if self.left_arena:
+            return f"left the arena at {self.times[-1]:.2f} s"
+        return f"did not reach the goal within {time_limit:g} s"
 
 
 def _goal_task(
@@ -124,6 +136,24 @@ def rests_inside(
     )
     _, status = goal_evaluate(coast, tp)
     return bool(status == GOAL)
+
+
+def _within_coast(
+    state: np.ndarray,
+    goal: tuple[float, float],
+    goal_tolerance: float,
+    model: SpeedHeadingRobotParams,
+) -> bool:
+    """Whether the goal box lies within the agent's coasting distance, |V|·τ_V.
+
+    With V_c = 0 the speed decays as e^{−t/τ_V}, so the path, whatever the heading does,
+    is shorter than |V|·τ_V: farther from the box than that, :func:`rests_inside` is
+    False and need not simulate the coast (it is most of the cost of ``stop="inside"``).
+    The 1% and 1 µm of slack keep the bound safe against the integrator's rounding.
+    """
+    dx = max(abs(float(state[0]) - goal[0]) - goal_tolerance, 0.0)
+    dy = max(abs(float(state[1]) - goal[1]) - goal_tolerance, 0.0)
+    return math.hypot(dx, dy) <= abs(float(state[2])) * model.tau_speed * 1.01 + 1e-6
 
 
 def simulate(
@@ -174,6 +204,7 @@ def simulate(
             stopped is None
             and goal is not None
             and stop == "inside"
+            and _within_coast(state, goal, goal_tolerance, model or plant)
             and rests_inside(model or plant, state, u, tp, h)
         ):
             stopped = t_now
