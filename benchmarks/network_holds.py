@@ -299,8 +299,9 @@ def render(results: list[dict[str, Any]]) -> str:
         'is discounted as at the best fixed hold; "adaptive, fewest" is the cost with the '
         "fewest decisions whose final success reaches the target on every seed; TempoRL's "
         "t-DQN holds per state over the same candidates. Success is pooled over the seeds "
-        "with its Wilson 95% interval; *equal or better* success means a pooled success at "
-        "least the other's.",
+        "with its Wilson 95% interval; a comparison at equal or better success (a pooled "
+        "success at least the other's) is made only where both reach the target on every "
+        "seed.",
         "",
     ]
     for result in results:

@@ -389,4 +389,4 @@ def test_the_network_learner_refuses_auto_in_one_line(tmp_path):
     argv = ["train", "cartpole-v1-network", "--set", "sdql.selection=adaptive",
             "--set", "sdql.decision_cost=auto", "--out", str(tmp_path / "run")]  # fmt: skip
     with nothing_written(tmp_path):
-        assert_refused(*run_cli(argv), "sdql.selection = 'adaptive'", "[network]")
+        assert_refused(*run_cli(argv), 'sdql.decision_cost = "auto"', "[network]")
