@@ -536,8 +536,7 @@ def render_lunar(lunar: dict[str, Any]) -> list[str]:
                 for x in run["budgets"]
             )
             lines.append(
-                f"{LEARNER_NAMES[name][0].upper()}{LEARNER_NAMES[name][1:]} on seed "
-                f"{run['seed']}, evaluated along one run at {parts}."
+                f"On seed {run['seed']}, {LEARNER_NAMES[name]}, evaluated along one run at {parts}."
             )
         top = max(x["budget"] for r in longer for x in r["budgets"])
         lines.append(
