@@ -524,12 +524,7 @@ class NetworkSDQL(SampledDataLearner):
             values = values[i_t]
         # Under a hold per state, one choice over every (hold, action) pair, flattened
         # hold-major as the training copies choose.
-        flat = values.reshape(-1)
-        choice = (
-            int(np.argmax(flat))
-            if draws is None
-            else int(epsilon_greedy(flat, flat.shape[0], epsilon, draws))
-        )
+        choice = self._choose_one(values.reshape(-1), draws, epsilon)
         if self.hold_rule == FIXED:
             return i_t, choice
         return choice // self.n_actions, choice % self.n_actions
