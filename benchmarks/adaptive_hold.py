@@ -360,10 +360,13 @@ def budget_lines(result: dict[str, Any]) -> list[str]:
     return ["", *lines] if lines else []
 
 
-def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> dict[str, Any]:
+def measure(
+    system: str, seeds: int, earlier: dict[str, Any] | None = None, again: bool = False
+) -> dict[str, Any]:
     """Every method on ``system``; the runs of an ``earlier`` result of the same
     candidates, seeds and settings are kept (so a longer cost sweep adds only its new costs), the
-    per-state rules' only if they trained the same budget."""
+    per-state rules' only if they trained the same budget, and decision cost auto's
+    unless ``again`` (its search changed)."""
     spec = SYSTEMS[system]
     times = spec["times"]
     level = 1.0 - CONFIDENCE
@@ -427,7 +430,7 @@ def measure(system: str, seeds: int, earlier: dict[str, Any] | None = None) -> d
     auto_sets = [*per_state, "sdql.selection=adaptive", "sdql.decision_cost=auto",
                  f"learning.episodes={per_run}"]  # fmt: skip
     same_budget = earlier is not None and earlier["spec"]["budget"] == spec["budget"]
-    kept_auto = earlier.get("auto") if earlier is not None and same_budget else None
+    kept_auto = earlier.get("auto") if earlier is not None and same_budget and not again else None
     auto = kept_auto or _method(system, spec, seeds, auto_sets, True)
     for budget in spec.get("longer", {}).get("budgets", []):  # does more training help?
         kept = next((b for b in other_budgets if b["budget"] == budget), None)
@@ -670,6 +673,7 @@ def auto_seeds(result: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({
             "seed": run["seed"],
             "cost": search["cost"],
+            "fixed_hold": search.get("fixed_hold"),
             "decisions": decisions,
             "success": run["success"],
             "confirmed": bound is not None and bound >= result["target"],
@@ -678,6 +682,20 @@ def auto_seeds(result: dict[str, Any]) -> list[dict[str, Any]]:
             "ended": search["ended"],
         })  # fmt: skip
     return out
+
+
+def answer_text(p: dict[str, Any]) -> str:
+    """A seed's answer: its cost, or the hold it holds at every decision (step 5 of the
+    search: no cost paid for itself)."""
+    if p["cost"] is None:
+        return "none"
+    return f"{p['cost']:.3g}" if p["fixed_hold"] is None else f"hold {p['fixed_hold']:g} s"
+
+
+def _pooled(runs: list[dict[str, Any]]) -> tuple[float, float]:
+    """Mean decisions over every rollout of ``runs`` and its standard error."""
+    d = np.concatenate([np.asarray(r["decisions"], dtype=float) for r in runs])
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size))
 
 
 def auto_lines(result: dict[str, Any]) -> list[str]:
@@ -690,12 +708,23 @@ def auto_lines(result: dict[str, Any]) -> list[str]:
     best, truth = key["best"], key["truth_row"]
     per_seed = auto_seeds(result)
     auto = row(AUTO_NAME, result["auto"])
-    costs = ", ".join("none" if p["cost"] is None else f"{p['cost']:.3g}" for p in per_seed)
+    answers = ", ".join(answer_text(p) for p in per_seed)
     lines = [
-        f'{system}: decision_cost = "auto" chose the costs {costs} (seeds 0 … {seeds - 1}) and '
+        f'{system}: decision_cost = "auto" chose {answers} (seeds 0 … {seeds - 1}) and '
         f"makes {auto['decisions_mean']:.1f} decisions per episode (success {auto['success']:.1%}, "
         f"{auto['seeds_at_target']}/{seeds} seeds at the target)."
     ]
+    held = [
+        p["fixed_hold"] for p in per_seed if p["cost"] is not None and p["fixed_hold"] is not None
+    ]
+    if held:
+        holds = sorted(set(held))
+        lines.append(
+            f"{system}: on {len(held)}/{seeds} seeds no decision cost paid for itself, and the "
+            f"answer is one candidate held at every decision ({', '.join(f'{h:g} s' for h in holds)}"
+            + ("" if result["truth"] is None else f"; the fixed T* is {result['truth']:g} s")
+            + ")."
+        )
     if best is not None:
         both = sum(p["within"] and p["confirmed"] for p in per_seed)
         ratio = auto["decisions_mean"] / best["decisions_mean"]
@@ -709,11 +738,17 @@ def auto_lines(result: dict[str, Any]) -> list[str]:
         ratio = auto["decisions_mean"] / truth["decisions_mean"]
         more = "no more" if ratio <= 1.0 else "more"
         helped = best is not None and best["decisions_mean"] < truth["decisions_mean"]
+        (a_mean, a_se), (t_mean, t_se) = (
+            _pooled(result["auto"]),
+            _pooled(result["fixed"][f"{result['truth']:g}"]),
+        )
+        gap = (a_mean - t_mean) / float(np.hypot(a_se, t_se))
         lines.append(
             f"{system}: against the fixed T* = {result['truth']:g}, {truth['decisions_mean']:.1f} "
             f"decisions, auto makes {ratio:.2f}x: {more} than the fixed T*"
             + ("" if helped else " (no swept cost made fewer decisions than the fixed T*)")
-            + "."
+            + f"; the difference, {a_mean - t_mean:+.2f} decisions per episode, is {abs(gap):.1f} "
+            "standard errors of the two means over every rollout of every seed."
         )
     sweep = sweep_episodes(result)
     spent = [p["episodes"] for p in per_seed]
@@ -744,14 +779,16 @@ def auto_summary(results: list[dict[str, Any]]) -> list[str]:
         "",
         'One run per seed of `sdql.decision_cost = "auto"` (the search of',
         "`sdql.learn.selection.cost`: cost 0, then the cost-0 policy's mean |return| per",
-        "decision, doubled while confirmed, then bisected to its tolerance; each cost's",
+        "decision, doubled while confirmed, then bisected to its tolerance; then each",
+        "candidate held at every decision that would make fewer decisions than the best",
+        "cost, tuned from the cost-0 policy, until one is not confirmed; each cost's",
         "probe the per-state rules' training episodes, everything else its defaults)",
         "against the hand sweep's fewest decisions at the target. A seed counts when its",
         f"final evaluation makes at most {WITHIN:.2f}x the sweep's fewest decisions and its",
         "answer was confirmed at the target.",
         "",
         "| system | hand sweep, fewest at the target: decisions (cost) | auto: decisions, "
-        "costs (median) | auto / sweep | seeds within and confirmed | fixed T*: decisions "
+        "answer (median cost; a hold held throughout) | auto / sweep | seeds within and confirmed | fixed T*: decisions "
         "| auto's episodes per seed | the sweep's | auto / sweep |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
@@ -760,8 +797,16 @@ def auto_summary(results: list[dict[str, Any]]) -> list[str]:
         best, truth = key["best"], key["truth_row"]
         per_seed = auto_seeds(result)
         auto = row(AUTO_NAME, result["auto"])
-        chosen = [p["cost"] for p in per_seed if p["cost"] is not None]
-        median = f"{float(np.median(chosen)):.3g}" if chosen else "none"
+        chosen = [p["cost"] for p in per_seed if p["cost"] is not None and p["fixed_hold"] is None]
+        held = [
+            p["fixed_hold"]
+            for p in per_seed
+            if p["cost"] is not None and p["fixed_hold"] is not None
+        ]
+        parts = [f"{float(np.median(chosen)):.3g}"] if chosen else []
+        if held:
+            parts.append(f"hold {float(np.median(held)):g} s on {len(held)}/{result['seeds']}")
+        median = "; ".join(parts) or "none"
         swept = (
             "—" if best is None else f"{best['decisions_mean']:.1f} ({best['name'].split(', ')[1]})"
         )
@@ -830,6 +875,11 @@ def render(results: list[dict[str, Any]]) -> str:
         f"  last confirmed and the first failed down to a factor {1 + AutoCost().tolerance:g}; growth also ends after",
         f"  {cost_search.PLATEAU} confirmed raises without {cost_search.SAVING:.0%} fewer decisions. The answer is the confirmed",
         "  cost with the fewest decisions, acting with the Q table it was confirmed with.",
+        "  Then each candidate held at every decision whose decisions, over an episode as long",
+        "  as the answer's, would be fewer (its primitive steps / the hold's) is trained with",
+        f"  only that hold offered, from the cost-0 policy's Q table, for at most 1/{SETTLE_SHARE} of a run,",
+        "  in ascending order until one is not confirmed; a confirmed one with fewer decisions",
+        "  becomes the answer (no cost paid for itself).",
         "",
     ]
     out += summary(results)
@@ -983,6 +1033,11 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="with --render: also draw the hold maps (trains each system's seed 0 again)",
     )
+    parser.add_argument(
+        "--auto-again",
+        action="store_true",
+        help="run decision cost auto again on --systems, keeping every other stored run",
+    )
     args = parser.parse_args(argv)
     if args.render:
         results = json.loads(Path(args.render).read_text())
@@ -1003,7 +1058,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         earlier = next((r for r in results if r["system"] == system), None)
         results = [r for r in results if r["system"] != system]
-        results.append(measure(system, args.seeds, earlier))
+        results.append(measure(system, args.seeds, earlier, args.auto_again))
         order = list(SYSTEMS)
         results.sort(key=lambda r: order.index(r["system"]) if r["system"] in order else len(order))
         out.write_text(json.dumps(results, indent=1, default=float))  # after each system

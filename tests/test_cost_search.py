@@ -15,7 +15,7 @@ import json
 import math
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import pytest
@@ -27,10 +27,13 @@ from sdql.experiments import config as cfg
 from sdql.learn.selection import AutoCost, CostSearch, report
 from sdql.learn.selection import cost as cost_search
 
-
 # ---------------------------------------------------------------------------------------
 # A simulated learner: success and decisions are known functions of the cost
 # ---------------------------------------------------------------------------------------
+#: Candidate holds in primitive steps, listed out of order (the search sorts them).
+HOLDS = [1, 8, 2, 4, 16, 32]
+
+
 class Simulated:
     """What the search sees of a learner. At cost c, after n episodes trained at it, a
     rollout succeeds with probability ``p(c, n)`` and makes ``decisions(c)`` decisions,
@@ -50,19 +53,35 @@ class Simulated:
         self.policy = np.zeros(1)
         self.restored = 0
 
+    #: Primitive steps of every episode, whatever the policy (for the fixed holds).
+    LENGTH = 1000
+    #: The candidates' T: a primitive step of 1 s.
+    sample_times: ClassVar[list[float]] = [float(h) for h in HOLDS]
+
     def greedy_rollouts(self, i: int, episodes: int, stream: Any) -> Any:
         rng = np.random.default_rng(stream)
         search = self.search
         assert search is not None and i == search.acting
         k = search.current
         trained = self.episodes_ - int(search.begun[k])
-        c = search.cost
-        steps = np.full(episodes, round(self.decisions(c)))
+        c, m = search.cost, search.fixed_hold
+        if m >= 0:  # one candidate held throughout: LENGTH / its hold decisions
+            assert c == 0.0
+            p = self.fixed_success(int(search.holds[m]), trained)
+            steps = np.full(episodes, self.LENGTH // int(search.holds[m]))
+        else:
+            p = self.p(c, trained)
+            steps = np.full(episodes, round(self.decisions(c)))
         return SimpleNamespace(
-            successes=rng.random(episodes) < self.p(c, trained),
+            successes=rng.random(episodes) < p,
             steps=steps,
             returns=steps * self.per_decision,
+            primitive_steps=np.full(episodes, self.LENGTH),
         )
+
+    def fixed_success(self, hold: int, trained: int) -> float:
+        """Success holding ``hold`` primitive steps at every decision (none by default)."""
+        return 0.0
 
     def policy_snapshot(self) -> np.ndarray:
         return np.array([self.search.cost if self.search is not None else 0.0])
@@ -72,9 +91,12 @@ class Simulated:
         self.restored += 1
 
 
-def run(settings: AutoCost, learner: Simulated, chunk: int = 10**12) -> CostSearch:
-    """A whole search on a simulated learner, as ``learn`` drives it."""
-    state = CostSearch(settings, acting=2)
+def run(
+    settings: AutoCost, learner: Simulated, chunk: int = 10**12, holds: Any = None
+) -> CostSearch:
+    """A whole search on a simulated learner, as ``learn`` drives it (with ``holds``,
+    the candidates' holds in primitive steps, the fixed holds are tried too)."""
+    state = CostSearch(settings, acting=2, holds=holds)
     learner.search = state
     while not state.finished:
         n = state.next_segment(learner, learner.episodes_, 10**12, chunk)
@@ -199,6 +221,76 @@ def test_the_search_does_not_depend_on_its_chunks_and_resumes_from_its_arrays():
     assert restored.summary(learner) == whole.summary(whole_learner)
 
 
+class HoldsUpTo(Simulated):
+    """A simulated learner whose fixed holds reach the target up to ``longest`` primitive
+    steps, once trained ``ready`` episodes at the hold."""
+
+    def __init__(self, longest: int, ready: int = 150, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.longest, self.ready = longest, ready
+
+    def fixed_success(self, hold: int, trained: int) -> float:
+        return 0.99 if hold <= self.longest and trained >= self.ready else 0.5
+
+
+def test_where_no_cost_pays_a_fixed_hold_is_the_answer_in_one_line():
+    # Costs confirm up to 5 with 1000 / (1 + c) decisions: the bracket ends within 10%
+    # below 5, at 167 to 180 decisions. Holding 8 of the 1000 primitive steps makes 125
+    # and holds, 16 does not; 4 would make 250, not fewer, and is not tried.
+    learner = HoldsUpTo(8, p=threshold(5.0), decisions=falling)
+    state = run(SETTINGS, learner, holds=HOLDS)
+    summary = state.summary(learner)
+    assert summary["ended"] == cost_search.ENDED_NAMES[cost_search.BRACKETED]
+    fixed = [r for r in summary["tried"] if r["fixed_hold"] is not None]
+    assert [(r["fixed_hold"], r["status"], r["cost"]) for r in fixed] == [
+        (8.0, "confirmed", 0.0),
+        (16.0, "not confirmed", 0.0),
+    ]
+    assert summary["fixed_hold"] == 8.0 and summary["cost"] == 0.0
+    assert summary["decisions"] == 125.0 and state.fixed_hold == HOLDS.index(8)
+    # Tuned, not trained: checked from check_every on, at most the settling episodes.
+    assert [r["episodes"] for r in fixed] == [200, SETTINGS.settle]
+    assert learner.policy[0] == 0.0  # the table kept when the fixed hold was confirmed
+    line = report.cost_answer(summary)
+    assert line.startswith("decision cost auto: no decision cost pays for itself: holding 8 s")
+    assert "makes 125.0 decisions per episode, fewer than any cost's" in line
+    assert "2 fixed holds tried" in line
+
+
+def test_fixed_holds_that_would_not_make_fewer_decisions_are_not_tried():
+    # The best cost makes 1000 / (1 + 37) ≈ 26 to 29 decisions: only holds of 35 or more
+    # would make fewer, and there are none.
+    learner = HoldsUpTo(32, p=threshold(37.0), decisions=falling)
+    summary = run(SETTINGS, learner, holds=HOLDS).summary(learner)
+    assert all(r["fixed_hold"] is None for r in summary["tried"])
+    assert summary["fixed_hold"] is None and summary["cost"] > 0
+
+
+def test_the_fixed_holds_resume_from_the_arrays_and_old_checkpoints_restore():
+    whole_learner = HoldsUpTo(8, p=threshold(3.0), decisions=falling)
+    whole = run(SETTINGS, whole_learner, holds=HOLDS)
+    learner = HoldsUpTo(8, p=threshold(3.0), decisions=falling)
+    state = CostSearch(SETTINGS, acting=2, holds=HOLDS)
+    learner.search = state
+    while state.fixed[max(state.count - 1, 0)] < 0:  # into the fixed holds
+        learner.episodes_ += state.next_segment(learner, learner.episodes_, 10**12, 100)
+        state.after_segment(learner)
+    restored = CostSearch(SETTINGS, acting=2, holds=HOLDS)
+    restored.restore({k: np.array(v) for k, v in state.arrays().items()})
+    learner.search = restored
+    while not restored.finished:
+        learner.episodes_ += restored.next_segment(learner, learner.episodes_, 10**12, 10**12)
+        restored.after_segment(learner)
+    assert restored.summary(learner) == whole.summary(whole_learner)
+    # A checkpoint written before the fixed holds lacks their arrays: it restores, with
+    # no fixed hold tried.
+    old = {k: v for k, v in CostSearch(SETTINGS).arrays().items()
+           if not k.endswith(("fixed", "primitive", "zero_policy"))}  # fmt: skip
+    fresh = CostSearch(SETTINGS, holds=HOLDS)
+    fresh.restore(old)
+    assert np.all(fresh.fixed == -1) and fresh.fixed_hold == -1 and fresh.zero_policy.size == 0
+
+
 # ---------------------------------------------------------------------------------------
 # A real plant whose fewest decisions and breaking cost are known: the corridor
 # ---------------------------------------------------------------------------------------
@@ -305,6 +397,27 @@ def test_a_compiled_search_is_deterministic_chunk_free_and_resumes(tmp_path, pen
     assert np.array_equal(resumed.rng_state_, pendulum_searched.rng_state_)
     assert resumed.selection_summary() == pendulum_searched.selection_summary()
     assert resumed.evaluate(50).to_dict() == pendulum_searched.evaluate(50).to_dict()
+
+
+def test_a_hold_offered_alone_is_the_only_hold_the_loops_learn_choose_and_show():
+    from sdql.plots.holds import greedy_holds
+
+    learner = pendulum().learn(300)
+    search = learner.cost_search_
+    search.fixed[search.current] = 2  # as step 5 trains candidate 2 (0.16 s) alone
+    assert learner.offered_holds().tolist() == [0, 0, 4, 0]
+    before = learner.q_table_.copy()
+    learner.learn(200)
+    others = [0, 1, 3]
+    assert np.array_equal(learner.q_table_[others], before[others])  # nothing else learns
+    assert not np.array_equal(learner.q_table_[2], before[2])
+    evaluation = learner.evaluate(50)
+    assert evaluation.hold_counts.tolist()[:2] == [0, 0] and evaluation.hold_counts[3] == 0
+    assert evaluation.hold_counts[2] == evaluation.steps.sum() > 0
+    holds, _ = learner.predict_hold(np.zeros((5, 3)))
+    assert np.allclose(holds, 0.16)
+    shown = greedy_holds(learner)
+    assert np.all(np.isclose(shown[~np.isnan(shown)], 0.16))
 
 
 def test_a_run_prints_the_cost_and_writes_every_cost_tried(tmp_path, capsys):

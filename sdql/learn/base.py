@@ -311,6 +311,16 @@ class SampledDataLearner:
             return np.ones(len(self.sample_times), dtype=np.int64)
         return hold_multiples(self.sample_times)
 
+    def offered_holds(self) -> np.ndarray:
+        """``Hyper.holds`` as the loops run them: :meth:`holds`, with 0 for a candidate
+        not offered. Every candidate is offered, except while the decision-cost search
+        holds one at every decision, or chose to (``CostSearch.fixed_hold``)."""
+        holds = self.holds()
+        only = -1 if self.cost_search_ is None else self.cost_search_.fixed_hold
+        if only >= 0:
+            holds = np.where(np.arange(holds.shape[0]) == only, holds, 0)
+        return holds
+
     def reset_learning(self) -> None:
         """Forget everything learned: Q = 0, V_T = 0, fresh generator, no episodes."""
         n_t = len(self.sample_times)
@@ -329,7 +339,7 @@ class SampledDataLearner:
         )
         auto_cost = parse_cost(self.decision_cost)
         self.cost_search_ = (
-            None if auto_cost is None else CostSearch(auto_cost, self.primitive_index)
+            None if auto_cost is None else CostSearch(auto_cost, self.primitive_index, self.holds())
         )
 
     def _stream(self, stream: streams.Stream) -> np.random.SeedSequence:
@@ -352,7 +362,7 @@ class SampledDataLearner:
             VALUE_RETURNS.index(self.value_return),
             self.hold_rule,
             self.decision_cost_,
-            self.holds(),
+            self.offered_holds(),
         )
 
     def _learns_policy(self) -> bool:

@@ -118,7 +118,7 @@ def decision_episode(learner: Any, epsilon: float) -> Episode:
         learn_dyn=False,
         rule=learner.hold_rule,
         cost=learner.decision_cost_,
-        holds=learner.holds(),
+        holds=learner.offered_holds(),
     )
 
 

@@ -521,7 +521,7 @@ class GymSDQL(SampledDataLearner):
             learn_dyn=False,
             rule=self.hold_rule,
             cost=self.decision_cost_,
-            holds=self.holds(),
+            holds=self.offered_holds(),
         )
 
     def _as_obs(self, obs: Any) -> np.ndarray:

@@ -208,18 +208,31 @@ def slice_estimate(q_rows, idx, offset, out):
 
 
 @compiled.kernel(inline=True)
-def decide_hold(rule, q_rows, idx, n_cells, n_holds, epsilon, rng, q_joint, q_now):
+def decide_hold(rule, q_rows, idx, n_cells, holds, epsilon, rng, q_joint, q_now):
     """The (hold, action) of one decision at the slice-0 rows ``idx``: ε-greedy over
-    every pair of Q (ADAPTIVE), or TempoRL's action from its action Q, then its hold
-    from the skip Q of that action, each ε-greedy (TEMPORL)."""  # pragma: no cover
+    every pair of Q whose hold is offered (ADAPTIVE), or TempoRL's action from its action
+    Q, then its hold from the skip Q of that action, each ε-greedy (TEMPORL)."""  # pragma: no cover
     n_actions = q_rows.shape[1]
+    n_holds = holds.shape[0]
     if rule == ADAPTIVE:
+        # The offered holds' pairs side by side: every hold, in order, unless the
+        # decision-cost search holds one candidate at every decision (a hold of 0 steps
+        # is not offered, see SampledDataLearner.offered_holds).
+        n = 0
         for j in range(n_holds):
-            slice_estimate(q_rows, idx, j * n_cells, q_now)
-            for a in range(n_actions):
-                q_joint[j * n_actions + a] = q_now[a]
-        choice = epsilon_greedy(q_joint, n_holds * n_actions, epsilon, rng)
-        return choice // n_actions, choice % n_actions
+            if holds[j] > 0:
+                slice_estimate(q_rows, idx, j * n_cells, q_now)
+                for a in range(n_actions):
+                    q_joint[n * n_actions + a] = q_now[a]
+                n += 1
+        choice = epsilon_greedy(q_joint, n * n_actions, epsilon, rng)
+        pick = choice // n_actions
+        for j in range(n_holds):
+            if holds[j] > 0:
+                if pick == 0:
+                    return j, choice % n_actions
+                pick -= 1
+        return 0, choice % n_actions  # not reached: pick < n
     slice_estimate(q_rows, idx, 0, q_now)
     action = epsilon_greedy(q_now, n_actions, epsilon, rng)
     for j in range(n_holds):
@@ -229,13 +242,16 @@ def decide_hold(rule, q_rows, idx, n_cells, n_holds, epsilon, rng, q_joint, q_no
 
 
 @compiled.kernel(inline=True)
-def state_value(rule, q_rows, idx, n_cells, n_holds, q_now):
-    """What a hold ending at rows ``idx`` bootstraps from: the best (hold, action) of Q
-    (ADAPTIVE), or the best action of TempoRL's action Q (TEMPORL, as its skip Q does)."""  # pragma: no cover
-    slice_estimate(q_rows, idx, 0, q_now)
-    best = largest(q_now)
-    if rule == ADAPTIVE:
-        for j in range(1, n_holds):
+def state_value(rule, q_rows, idx, n_cells, holds, q_now):
+    """What a hold ending at rows ``idx`` bootstraps from: the best offered (hold,
+    action) of Q (ADAPTIVE), or the best action of TempoRL's action Q (TEMPORL, as its
+    skip Q does)."""  # pragma: no cover
+    if rule != ADAPTIVE:
+        slice_estimate(q_rows, idx, 0, q_now)
+        return largest(q_now)
+    best = -np.inf
+    for j in range(holds.shape[0]):
+        if holds[j] > 0:
             slice_estimate(q_rows, idx, j * n_cells, q_now)
             best = max(best, largest(q_now))
     return best
@@ -272,7 +288,7 @@ def learn_sub_step(rule, q_rows, starts, n, action, reward, bootstrap, ep, n_cel
             slice_estimate(q_rows, starts[n], 0, q_now)
             target += gamma * largest(q_now)
         move_towards(q_rows, starts[n - 1], 0, action, target, ep.alpha, q_now)
-    value = state_value(rule, q_rows, starts[n], n_cells, n_holds, q_now) if bootstrap else 0.0
+    value = state_value(rule, q_rows, starts[n], n_cells, ep.holds, q_now) if bootstrap else 0.0
     gains[n - 1, 0] = 0.0
     gains[n - 1, 1] = 1.0
     first = 1 if rule == TEMPORL else 0
@@ -297,8 +313,9 @@ def choose_hold(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, starts
     notes its first state in ``starts[0]``."""  # pragma: no cover - compiled
     if rule == FIXED:
         return choose_fixed(rule, q_rows, idx, i_t, ep, n_cells, rng, q_joint, q_now, starts)
-    n_holds = ep.holds.shape[0]
-    hold, action = decide_hold(rule, q_rows, idx, n_cells, n_holds, ep.epsilon, rng, q_joint, q_now)
+    hold, action = decide_hold(
+        rule, q_rows, idx, n_cells, ep.holds, ep.epsilon, rng, q_joint, q_now
+    )
     for j in range(idx.shape[0]):
         starts[0, j] = idx[j]
     return hold, action, ep.holds[hold]

@@ -364,7 +364,7 @@ class SDQL(SampledDataLearner):
         )
         factor = shaping_factor(shaping_code(self.shaping), run_t)
         ep = greedy_episode(
-            run_t, factor, form_code(self.shaping_form), self.hold_rule, self.holds()
+            run_t, factor, form_code(self.shaping_form), self.hold_rule, self.offered_holds()
         )
         # Ray hands arrays over read-only (zero-copy from its object store), and the loop
         # is compiled for writable tables: a read-only slice acts from a private copy.

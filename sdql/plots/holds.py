@@ -27,9 +27,11 @@ def greedy_holds(learner: Any) -> np.ndarray:
         hold = np.argmax(skips, axis=0)
         visited = np.any(skips != 0.0, axis=0)
     else:
-        flat = q.transpose(1, 0, 2).reshape(q.shape[1], -1)  # (cells, holds x actions)
+        offered = learner.offered_holds() > 0  # all, unless one candidate is held throughout
+        values = np.where(offered[:, None, None], q, -np.inf)
+        flat = values.transpose(1, 0, 2).reshape(q.shape[1], -1)  # (cells, holds x actions)
         hold = np.argmax(flat, axis=1) // q.shape[2]
-        visited = np.any(flat != 0.0, axis=1)
+        visited = np.any(q != 0.0, axis=(0, 2))
     out = np.where(visited, times[hold], np.nan)
     return out.reshape(learner.grid.bins)
 

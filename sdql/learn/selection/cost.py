@@ -32,12 +32,27 @@ cost tested at (1 − confidence)·6/(π² j²). One cost trains at a time:
 4. Growth also ends on a **plateau**: ``PLATEAU`` raises in a row confirmed without a
    saving (a saving is decisions below 1 − ``SAVING`` times the fewest so far): a higher
    price buys nothing more.
-5. The whole search spends at most ``search_episodes`` training episodes: a cost
+5. **The fixed holds.** Once the costs have ended, a hold chosen per state is held
+   against the other way of making few decisions: one candidate held at every
+   decision. A fixed hold of n primitive steps, over an episode as long as the
+   answer's, makes the answer's primitive steps / n decisions; the holds that would so
+   make fewer than the answer are tried in ascending order, each with only that hold
+   offered (the learner's ``offered_holds``) at cost 0 (a price on each decision of
+   one hold changes only what ending an episode early is worth), checked from
+   ``check_every`` episodes on, for at most ``settle`` episodes. The first starts from
+   the cost-0 policy's table, kept for this (a raised cost's values lie far below a
+   fixed hold's, and tuning from them failed where training from scratch held), each
+   next from the last fixed hold confirmed; each slice has learned from every
+   transition already (the intra-hold updates), so it is tuned, not trained from
+   scratch. The first hold not confirmed ends them (a longer one would not hold
+   either, the workable search's assumption). Where no decision cost pays for itself,
+   as on a plant whose best policy holds one T everywhere, a fixed hold is the answer.
+6. The whole search spends at most ``search_episodes`` training episodes: a cost
    stopped by the budget, or a next cost that cannot train to its first check in what
    is left, ends it.
 
-The answer is the confirmed cost with the fewest decisions (measured on the rollouts
-that confirmed it; the lower cost among equal ones), not the largest confirmed: a higher
+The answer is the confirmed cost (or fixed hold) with the fewest decisions (measured on
+the rollouts that confirmed it; the lower cost among equal ones), not the largest confirmed: a higher
 cost that confirms with more decisions does not replace it. At the end the learner acts
 with the Q table kept when the answer was confirmed. The search assumes that success
 falls with the cost above the answer (it does not look above a failed cost), and each
@@ -45,17 +60,18 @@ cost's guarantee is the workable search's per candidate: a cost whose greedy suc
 below the target is confirmed with probability at most 1 − confidence.
 
 The state is arrays (the costs, the absolute returns measured and the first cost as float64,
-the rest as int64, and the two kept Q tables, so a search holds three tables in memory),
+the rest as int64, and the three kept Q tables, so a search holds four tables in memory),
 saved in checkpoints, so a resumed search continues exactly. The search reaches the
 learner only through ``episodes_``, ``seed``, ``greedy_rollouts``, ``policy_snapshot``
-and ``restore_policy``; the learner reads the cost in effect from :attr:`CostSearch.cost`.
+and ``restore_policy``; the learner reads the cost in effect from :attr:`CostSearch.cost`
+and the hold it offers alone, if any, from :attr:`CostSearch.fixed_hold`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -96,6 +112,8 @@ ENDED_NAMES = {
     BUDGET: "the search budget is spent",
     FULL: f"{MAX_COSTS} costs were tried",
 }
+#: The reasons a search of costs ends on its own, after which the fixed holds are tried.
+_COSTS_DONE = (BRACKETED, FLOOR, PLATEAUED)
 
 #: Rows of ``decisions`` and ``returns``: what a screening and a confirmation measured.
 _SCREEN, _CONFIRM = 0, 1
@@ -111,6 +129,9 @@ class CostSearch:
     acting : int
         The candidate whose greedy rollouts are checked (the primitive step's: under a
         hold chosen per state every hold acts, whichever is named).
+    holds : array of int
+        Each candidate's hold in primitive steps (the learner's ``holds()``); none
+        means the fixed holds are not tried.
 
     Notes
     -----
@@ -119,15 +140,17 @@ class CostSearch:
     ``allowed[k]`` (the episodes it may train: ``probe_episodes``, less where the budget
     ends first), ``episodes[k]`` (trained so far), ``checks[k]``, ``checked_at[k]``
     (episodes trained at its last check, −1 for none), ``screen[k]`` and ``confirm[k]``
-    (successes and rollouts of its last screening and confirmation),
+    (successes and rollouts of its last screening and confirmation), ``fixed[k]`` (the
+    candidate held at every decision, −1 for a cost with holds chosen per state),
     ``confirmations[k]`` (drawn, for the error spending), ``decisions[k, r]`` (decisions
     summed over, and the number of, the rollouts of its last screening, r = 0, and
-    confirmation, r = 1) and ``returns[k, r]`` (their absolute return summed). Scalars:
+    confirmation, r = 1), ``primitive[k, r]`` (their primitive steps summed) and
+    ``returns[k, r]`` (their absolute return summed). Scalars:
     ``current`` (the cost training, −1 once ended), ``count`` (costs tried),
     ``check_draws``, ``check_rollouts``, ``ended`` (:data:`ENDED_NAMES`), ``best`` (the
     answer so far, −1 for none), ``warm`` (the last cost confirmed) and ``first`` (the
-    first raised cost, 0 until cost 0 is confirmed). ``warm_policy`` and
-    ``best_policy`` are the Q tables kept when ``warm`` and ``best`` were confirmed.
+    first raised cost, 0 until cost 0 is confirmed). ``warm_policy``, ``best_policy`` and
+    ``zero_policy`` are the Q tables kept when ``warm``, ``best`` and cost 0 were confirmed.
     """
 
     PREFIX = "cost_search_"
@@ -144,13 +167,18 @@ class CostSearch:
         "confirmations",
         "decisions",
         "returns",
+        "fixed",
+        "primitive",
     )
+    #: Arrays a checkpoint written before the fixed holds lacks, and what they then hold.
+    ADDED: ClassVar[dict[str, int]] = {"fixed": -1, "primitive": 0}
     SCALARS = ("current", "count", "check_draws", "check_rollouts", "ended", "best", "warm")
-    POLICIES = ("warm_policy", "best_policy")
+    POLICIES = ("warm_policy", "best_policy", "zero_policy")
 
-    def __init__(self, settings: AutoCost, acting: int = 0):
+    def __init__(self, settings: AutoCost, acting: int = 0, holds: Any = None):
         self.settings = settings
         self.acting = int(acting)
+        self.holds = np.zeros(0, np.int64) if holds is None else np.asarray(holds, np.int64)
         n = MAX_COSTS
         self.costs = np.zeros(n, dtype=np.float64)
         self.status = np.zeros(n, dtype=np.int64)
@@ -164,6 +192,8 @@ class CostSearch:
         self.confirmations = np.zeros(n, dtype=np.int64)
         self.decisions = np.zeros((n, 2, 2), dtype=np.int64)
         self.returns = np.zeros((n, 2), dtype=np.float64)
+        self.fixed = np.full(n, -1, dtype=np.int64)
+        self.primitive = np.zeros((n, 2), dtype=np.int64)
         self.current = -1
         self.count = 0
         self.check_draws = 0
@@ -174,6 +204,7 @@ class CostSearch:
         self.first = 0.0
         self.warm_policy = np.zeros(0)
         self.best_policy = np.zeros(0)
+        self.zero_policy = np.zeros(0)
         self._start(0.0, None, 0)
 
     # ---------------------------------------------------------------- state
@@ -182,11 +213,21 @@ class CostSearch:
         return self.current < 0
 
     @property
+    def _acting_entry(self) -> int:
+        """The entry in effect: the one training, or once ended the answer (−1: none)."""
+        return self.current if self.current >= 0 else self.best
+
+    @property
     def cost(self) -> float:
         """The cost in effect: the one training, or once ended the answer (0 for none)."""
-        if self.current >= 0:
-            return float(self.costs[self.current])
-        return float(self.costs[self.best]) if self.best >= 0 else 0.0
+        k = self._acting_entry
+        return float(self.costs[k]) if k >= 0 else 0.0
+
+    @property
+    def fixed_hold(self) -> int:
+        """The candidate offered alone in effect (−1: every candidate, chosen per state)."""
+        k = self._acting_entry
+        return int(self.fixed[k]) if k >= 0 else -1
 
     def arrays(self) -> dict[str, np.ndarray]:
         p = self.PREFIX
@@ -205,6 +246,9 @@ class CostSearch:
             )
         for name in self.ARRAYS:
             current = getattr(self, name)
+            if f"{p}{name}" not in arrays and name in self.ADDED:
+                setattr(self, name, np.full_like(current, self.ADDED[name]))
+                continue
             saved = arrays[f"{p}{name}"]
             if saved.shape != current.shape:
                 raise ValueError(
@@ -212,15 +256,19 @@ class CostSearch:
                 )
             setattr(self, name, np.array(saved, dtype=current.dtype))
         for name in self.POLICIES:
-            setattr(self, name, np.array(arrays[f"{p}{name}"], dtype=np.float64))
+            saved = arrays.get(f"{p}{name}", np.zeros(0))  # zero_policy: since the fixed holds
+            setattr(self, name, np.array(saved, dtype=np.float64))
         for name in self.SCALARS:
             setattr(self, name, int(arrays[f"{p}{name}"][0]))
         self.first = float(arrays[f"{p}first"][0])
 
     # --------------------------------------------------------------- search
     def _settle(self, k: int) -> int:
-        # Cost 0 starts from nothing, so its first check is a check like any other.
-        return self.settings.check_every if k == 0 else self.settings.settle_episodes
+        # Cost 0 starts from nothing, so its first check is a check like any other; so
+        # does a fixed hold, whose policy is tuned from the answer's (step 5).
+        if k == 0 or self.fixed[k] >= 0:
+            return self.settings.check_every
+        return self.settings.settle_episodes
 
     def _next_check(self, k: int, trained: int) -> int:
         """The training episodes of cost ``k`` at its next check point after ``trained``:
@@ -260,8 +308,9 @@ class CostSearch:
                 self.best, self.best_policy = k, kept
             if k == 0:
                 self.first = self._first_cost()
+                self.zero_policy = kept
         elif trained >= self.allowed[k]:
-            full = self.allowed[k] >= self.settings.probe_episodes
+            full = self.allowed[k] >= self._allowance(k)
             self.status[k] = FAILED if full else STOPPED
         else:
             return
@@ -291,6 +340,8 @@ class CostSearch:
         successes = int(np.sum(evaluation.successes))
         record[k] = (successes, n)
         self.decisions[k, row] = (int(np.sum(evaluation.steps)), n)
+        primitive = evaluation.primitive_steps
+        self.primitive[k, row] = int(np.sum(evaluation.steps if primitive is None else primitive))
         self.returns[k, row] = float(np.sum(np.abs(evaluation.returns)))
         return successes
 
@@ -300,6 +351,10 @@ class CostSearch:
 
     def mean_decisions(self, k: int) -> float:
         total, n = self.decisions[k, self._row(k)]
+        return float(total) / float(n) if n else math.nan
+
+    def mean_primitive(self, k: int) -> float:
+        total, n = self.primitive[k, self._row(k)], self.decisions[k, self._row(k), 1]
         return float(total) / float(n) if n else math.nan
 
     def _fewer(self, k: int, j: int) -> bool:
@@ -315,30 +370,72 @@ class CostSearch:
         return scale if math.isfinite(scale) and scale > 0 else 1.0
 
     def _advance(self, learner: Any, decided: int) -> None:
-        """Start the next cost after ``decided``, or end the search."""
+        """Start the next cost (or fixed hold) after ``decided``, or end the search."""
         if self.status[decided] == STOPPED:
             self._end(learner, BUDGET)
             return
-        nxt, reason = self._next()
-        if nxt is None:
+        if self.fixed[decided] >= 0:  # step 5: the next fixed hold, if this one held
+            nxt = self._next_fixed(decided) if self.status[decided] == CONFIRMED else None
+            self._start_next(learner, nxt, fixed=True)
+            return
+        cost, reason = self._next()
+        if cost is not None:
+            self._start_next(learner, cost, fixed=False)
+            return
+        if reason not in _COSTS_DONE:
             self._end(learner, reason)
+            return
+        # The costs are done: the fixed holds, from the cost-0 policy's table (its values
+        # are in a fixed hold's price, none; a raised cost's are far below them).
+        self.ended = reason
+        if self.zero_policy.size:
+            self.warm, self.warm_policy = 0, self.zero_policy
+        self._start_next(learner, self._next_fixed(None), fixed=True)
+
+    def _start_next(self, learner: Any, nxt: float | None, fixed: bool) -> None:
+        """Start ``nxt`` (a cost, or with ``fixed`` a candidate's index) where the
+        search's room allows; None ends the search, for the reason the costs ended."""
+        first_check = self.settings.check_every if fixed else self.settings.settle_episodes
+        if nxt is None:
+            self._end(learner, self.ended)
         elif self.count >= MAX_COSTS:
             self._end(learner, FULL)
-        elif self.settings.total_episodes - learner.episodes_ < self.settings.settle_episodes:
-            self._end(learner, BUDGET)  # the next cost could not reach its first check
+        elif self.settings.total_episodes - learner.episodes_ < first_check:
+            self._end(learner, BUDGET)  # the next could not reach its first check
+        elif fixed:
+            self._start(0.0, learner, int(learner.episodes_), int(nxt))
         else:
             self._start(nxt, learner, int(learner.episodes_))
 
-    def _start(self, cost: float, learner: Any, spent: int) -> None:
+    def _next_fixed(self, after: int | None) -> int | None:
+        """The next candidate to hold at every decision (step 5): the shortest longer
+        than the last one tried whose decisions, over an episode as long as the
+        answer's, would be fewer than the answer's; None when there is none."""
+        if self.best < 0 or self.holds.size == 0:
+            return None
+        shortest = 0 if after is None else int(self.holds[self.fixed[after]]) + 1
+        steps, fewest = self.mean_primitive(self.best), self.mean_decisions(self.best)
+        for m in np.argsort(self.holds, kind="stable"):
+            n = int(self.holds[m])
+            if n >= shortest and n > 1 and steps / n < fewest:
+                return int(m)
+        return None
+
+    def _allowance(self, k: int) -> int:
+        """The most episodes entry ``k`` may train (before the search budget)."""
+        return self.settings.settle_episodes if self.fixed[k] >= 0 else self.settings.probe_episodes
+
+    def _start(self, cost: float, learner: Any, spent: int, fixed: int = -1) -> None:
         # From the last confirmed policy: after a failure the table has trained on at
         # the failed cost, and after a confirmation it is that policy already.
         if learner is not None and self.warm >= 0:
             learner.restore_policy(self.warm_policy)
         k = self.count
         self.costs[k] = cost
+        self.fixed[k] = fixed
         self.status[k] = TRAINING
         self.begun[k] = spent
-        self.allowed[k] = min(self.settings.probe_episodes, self.settings.total_episodes - spent)
+        self.allowed[k] = min(self._allowance(k), self.settings.total_episodes - spent)
         self.current = k
         self.count += 1
 
@@ -350,7 +447,7 @@ class CostSearch:
 
     def bracket(self) -> tuple[float | None, float | None]:
         """The largest confirmed cost and the smallest failed above it (None: none)."""
-        tried = range(self.count)
+        tried = [k for k in range(self.count) if self.fixed[k] < 0]
         confirmed = [float(self.costs[k]) for k in tried if self.status[k] == CONFIRMED]
         if not confirmed:
             return None, None
@@ -382,7 +479,9 @@ class CostSearch:
     def _plateaued(self) -> bool:
         """Whether the last ``PLATEAU`` costs confirmed each made no saving on the fewest
         decisions confirmed before them."""
-        confirmed = [k for k in range(self.count) if self.status[k] == CONFIRMED]
+        confirmed = [
+            k for k in range(self.count) if self.status[k] == CONFIRMED and self.fixed[k] < 0
+        ]
         if len(confirmed) <= PLATEAU:
             return False
         for i, k in enumerate(confirmed[-PLATEAU:], start=len(confirmed) - PLATEAU):
@@ -399,7 +498,7 @@ class CostSearch:
         return max(self.settings.total_episodes - int(learner.episodes_), 1)
 
     def record(self, k: int) -> dict[str, Any]:
-        """One cost's line of the summary."""
+        """One cost's (or fixed hold's, by its candidate's index) line of the summary."""
         row = self._row(k)
         measured = self.confirm[k] if row == _CONFIRM else self.screen[k]
         successes, n = int(measured[0]), int(measured[1])
@@ -409,6 +508,7 @@ class CostSearch:
         total = float(self.decisions[k, row, 0])
         return {
             "cost": float(self.costs[k]),
+            "fixed_hold": None if self.fixed[k] < 0 else int(self.fixed[k]),
             "order": k,
             "status": STATUS_NAMES[int(self.status[k])],
             "episodes": int(self.episodes[k]),
@@ -428,6 +528,9 @@ class CostSearch:
         """``summary.json["selection"]["decision_cost_search"]``: the settings, the
         answer beside the cost-0 policy, why the search ended, and every cost tried."""
         tried = [self.record(k) for k in range(self.count)]
+        for r in tried:  # the candidate held at every decision, in s
+            if r["fixed_hold"] is not None:
+                r["fixed_hold"] = float(learner.sample_times[r["fixed_hold"]])
         chosen = tried[self.best] if self.best >= 0 else None
         baseline = tried[0] if self.status[0] == CONFIRMED else None
         lo, hi = self.bracket()
@@ -448,6 +551,7 @@ class CostSearch:
             "ended": None if not self.finished else ENDED_NAMES[self.ended],
             "training": None if self.finished else float(self.costs[self.current]),
             "cost": None if chosen is None else chosen["cost"],
+            "fixed_hold": None if chosen is None else chosen["fixed_hold"],
             "decisions": None if chosen is None else chosen["decisions"],
             "success": None if chosen is None else chosen["success"],
             "lower_bound": None if chosen is None else chosen["lower_bound"],

@@ -13,7 +13,7 @@ from typing import Any
 from sdql._figure import subplots
 from sdql.learn.selection import cost
 from sdql.learn.selection.search import ENDED_NAMES, TOP_WORKABLE
-from sdql.progress import percent
+from sdql.progress import percent, plural
 
 
 def _pct(x: float) -> str:
@@ -152,6 +152,7 @@ def cost_answer(search: dict[str, Any]) -> str:
     confirmation, or why there is none (``search``: the summary's
     ``selection["decision_cost_search"]``)."""
     tried = search["tried"]
+    chosen = None  # the answer's record, when it has a confirmation to show
     if search["cost"] is None:
         zero = tried[0]
         measured = "" if zero["success"] is None else f", measured {_pct(zero['success'])}"
@@ -160,18 +161,29 @@ def cost_answer(search: dict[str, Any]) -> str:
             f"{search['target']:g} within {zero['episodes']:,} episodes{measured}, so no "
             "cost was searched; train longer (learning.episodes, each cost's probe)"
         )
+    elif search.get("fixed_hold") is not None:
+        costs = [r for r in tried if r["fixed_hold"] is None and r["status"] == "confirmed"]
+        fewest = min(costs, key=lambda r: (r["decisions"], r["cost"]))
+        chosen = next(r for r in tried if r["fixed_hold"] == search["fixed_hold"])
+        text = (
+            f"decision cost auto: no decision cost pays for itself: holding "
+            f"{search['fixed_hold']:g} s at every decision makes {search['decisions']:.1f} "
+            f"decisions per episode, fewer than any cost's (the fewest {fewest['decisions']:.1f}, "
+            f"at cost {fewest['cost']:.3g}; cost 0: {search['cost_0_decisions']:.1f}), "
+        )
     elif search["cost"] == 0.0:
         text = (
             f"decision cost auto = 0: no raised cost was confirmed with fewer decisions "
             f"than cost 0's {search['decisions']:.1f} per episode"
         )
     else:
-        chosen = next(r for r in tried if r["cost"] == search["cost"])
+        chosen = next(r for r in tried if r["cost"] == search["cost"] and r["fixed_hold"] is None)
         text = (
             f"decision cost auto = {search['cost']:.3g}: {search['decisions']:.1f} decisions "
             f"per episode against {search['cost_0_decisions']:.1f} at cost 0 "
             f"({search['decisions_ratio']:.2f}x), "
         )
+    if chosen is not None:
         if chosen["measured_by"] == "confirmation":
             text += (
                 f"confirmed {_pct(chosen['success'])} on {chosen['rollouts']} rollouts (lower "
@@ -180,7 +192,11 @@ def cost_answer(search: dict[str, Any]) -> str:
             )
         else:
             text += f"screened {_pct(chosen['success'])} on {chosen['rollouts']} rollouts"
-    text += f"; {len(tried)} costs tried in {search['training_episodes']:,} episodes"
+    n_fixed = sum(r.get("fixed_hold") is not None for r in tried)
+    text += f"; {plural(len(tried) - n_fixed, 'cost')}"
+    if n_fixed:
+        text += f" and {plural(n_fixed, 'fixed hold')}"
+    text += f" tried in {search['training_episodes']:,} episodes"
     if search["finished"]:
         text += f", ended: {search['ended']}"
     else:
@@ -194,14 +210,22 @@ def cost_notes(search: dict[str, Any], best: dict[str, Any] | None = None) -> li
     notes = []
     if search["ended"] == cost.ENDED_NAMES[cost.BUDGET]:
         last = search["tried"][-1]
+        where = (
+            f"cost {last['cost']:.3g}"
+            if last.get("fixed_hold") is None
+            else f"the fixed hold {last['fixed_hold']:g} s"
+        )
         kept = (
             "no cost was confirmed"
             if search["cost"] is None
             else f"the confirmed cost with the fewest decisions, {search['cost']:.3g}, is kept"
+            if search.get("fixed_hold") is None
+            else f"the confirmed answer with the fewest decisions, holding "
+            f"{search['fixed_hold']:g} s at every decision, is kept"
         )
         notes.append(
             f"the search budget of {search['budget_episodes']:,} episodes "
-            f"(sdql.decision_cost_episodes) ran out at cost {last['cost']:.3g} "
+            f"(sdql.decision_cost_episodes) ran out at {where} "
             f"({last['status']}); {kept}"
         )
     target = search["target"]
