@@ -223,6 +223,8 @@ class _Progress:
             }
         costs = learner.cost_search_
         if costs is not None and not costs.finished:
+            if costs.fixed_hold >= 0:  # after the costs: one candidate at every decision
+                return {"trying the fixed hold": f"{learner.sample_times[costs.fixed_hold]:g} s"}
             return {"trying cost": f"{costs.cost:.3g}"}
         if learner.hold_rule != FIXED:  # no one T: the holds are chosen per state
             return {"primitive step": f"{learner.best_sample_time_:g} s"}
