@@ -347,6 +347,28 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 
 def _add_mission_command(sub: Any) -> None:
     """allocate."""
+    adapt = sub.add_parser(
+        "adapt", help="a new goal or new starts from a run's learned dynamics (planning)"
+    )
+    adapt.add_argument("run", metavar="RUN", help="a run folder that learned its dynamics")
+    adapt.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="the new query, e.g. task.goal=[5,5] (a TOML value, as for train)",
+    )  # fmt: skip
+    adapt.add_argument(
+        "--method", choices=["plan", "warm", "scratch"], default="plan",
+        help="the new Q table: value iteration on the model (default), the run's Q, or zeros",
+    )  # fmt: skip
+    adapt.add_argument(
+        "--model", choices=["learned", "true"], default="learned",
+        help="plan on the learned dynamics (default) or the true plant (the ceiling)",
+    )  # fmt: skip
+    adapt.add_argument(
+        "--episodes", type=int, default=0, help="real episodes of Q-learning after (default 0)"
+    )
+    adapt.add_argument("--seed", type=int, default=0, help="seed of the real episodes")
+    adapt.add_argument("--out", help="output folder (default RUN-adapted)")
+
     alloc = sub.add_parser("allocate", help="assign a scenario's goals to its agents and fly it")
     alloc.add_argument(
         "scenario", metavar="NAME|FILE.toml", help="a shipped scenario or a TOML file"
@@ -550,6 +572,17 @@ def _cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_adapt(args: argparse.Namespace) -> int:
+    from sdql.experiments import adapt
+
+    print(
+        adapt.run_cli(
+            args.run, args.overrides, args.method, args.model, args.episodes, args.seed, args.out
+        )
+    )
+    return 0
+
+
 def _cmd_allocate(args: argparse.Namespace) -> int:
     from sdql.errors import ConfigError
     from sdql.multiagent import mission
@@ -747,6 +780,7 @@ _COMMANDS: dict[str, Any] = {
     "list": _cmd_list,
     "config": _cmd_config,
     "bench": _cmd_bench,
+    "adapt": _cmd_adapt,
     "allocate": _cmd_allocate,
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,

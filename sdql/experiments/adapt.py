@@ -1,0 +1,193 @@
+"""A new query served from what a run learned: ``sdql adapt RUN --set task.goal=…``.
+
+A run that learned its dynamics (FODL's τ, SODL's (ω_n, ζ)) knows more than its one
+query: its model answers a new goal or new starts with no real episode, by planning on
+the Q grid (:mod:`sdql.learn.planning`). A new query is the run's config with the
+overrides given, learned at the run's chosen T by fixed-T Q-learning (the dynamics
+learning and the choice of T are done). Its Q table starts from one of:
+
+* ``"plan"``: value iteration on the model, the plant with the run's learned dynamics
+  (``model = "learned"``) or with its true ones (``"true"``, the ceiling);
+* ``"warm"``: the run's own Q table at its T (transfer as a warm start);
+* ``"scratch"``: zeros, as a new run would start.
+
+``episodes`` real episodes of Q-learning then follow (0: zero-shot), and the greedy
+policy is evaluated on the true plant. The same run, overrides and seed give the same
+result.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sdql import _io
+from sdql.errors import ConfigError
+from sdql.experiments import config as cfg
+from sdql.experiments import toml_out
+from sdql.experiments.runner import CHECKPOINT_FILE, CONFIG_FILE, check_out_dir, load_run
+from sdql.learn import planning
+from sdql.learn.sdql import SDQL
+from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
+
+#: How a new query's Q table starts.
+METHODS = ("plan", "warm", "scratch")
+#: Which plant ``"plan"`` plans on.
+MODELS = ("learned", "true")
+SUMMARY_FILE = "adapt.json"
+
+
+def learned_plant(plant: Any, dynamics: dict[str, Any]) -> Any:
+    """``plant`` with every parameter its run learned in place of the true one: the
+    heading's τ_ψ (order 1) or (ω_n, ζ) (order 2), the speed's τ_V; refined estimates."""
+    changes: dict[str, float] = {}
+    for name, entry in dynamics.items():
+        if name == "modes" or not isinstance(entry, dict) or "refined" not in entry:
+            continue
+        refined = entry["refined"]
+        if name == "heading" and entry["order"] == 1:
+            changes["tau_heading"] = refined["tau"]
+        elif name == "heading":
+            changes["omega_heading"], changes["zeta_heading"] = (
+                refined["omega_n"],
+                refined["zeta"],
+            )
+        elif name == "speed" and entry["order"] == 1:
+            changes["tau_speed"] = refined["tau"]
+        else:
+            raise ConfigError(f"adapt cannot plan on the learned dynamics of {name!r} yet")
+    unknown = [k for k in changes if not hasattr(plant, k)]
+    if unknown:
+        raise ConfigError(f"the run's plant {type(plant).__name__} has no {', '.join(unknown)}")
+    return dataclasses.replace(plant, **changes)
+
+
+def query_config(run_config: dict[str, Any], run_dir: Path, overrides: list[str],
+                 sample_time: float, episodes: int, seed: int) -> dict[str, Any]:  # fmt: skip
+    """The new query's config: the run's with ``overrides``, fixed-T Q-learning at the
+    run's T, no dynamics learning."""
+    sets = [
+        *overrides,
+        f"sdql.sample_times=[{sample_time!r}]",
+        "sdql.selection=value",
+        f"run.seed={seed}",
+        # learning.episodes must be >= 1; a zero-shot query keeps the run's (adapt.json
+        # says how many real episodes ran)
+        *([f"learning.episodes={episodes}"] if episodes else []),
+    ]
+    config = cfg.load(str(run_dir / CONFIG_FILE), sets)
+    config = copy.deepcopy(config)
+    config.pop("dynamics", None)
+    config["name"] = f"{run_config['name']}-adapted"
+    return config
+
+
+def adapt(
+    run_dir: str | Path,
+    overrides: list[str] | None = None,
+    method: str = "plan",
+    model: str = "learned",
+    episodes: int = 0,
+    seed: int = 0,
+    evaluation_episodes: int | None = None,
+) -> tuple[SDQL, dict[str, Any], dict[str, Any]]:
+    """Serve a new query from run ``run_dir`` (see the module docstring): the learner of
+    the new query, its config and what it measured (``adapt.json``)."""
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if model not in MODELS:
+        raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
+        raise ConfigError(f"episodes must be a whole number >= 0, got {episodes!r}")
+    run_dir = Path(run_dir)
+    run, run_config = load_run(run_dir)
+    if not isinstance(run, SDQL):
+        raise ConfigError(f"{run_dir} is not a run of a built-in plant; adapt plans on one")
+    if method == "plan" and model == "learned" and run.dynamics is None:
+        raise ConfigError(
+            f"{run_dir} learned no dynamics (its config has no [dynamics] section); "
+            "plan on them needs a run with FODL or SODL, or use --model true"
+        )
+    sample_time = run.best_sample_time_
+    config = query_config(run_config, run_dir, overrides or [], sample_time, episodes, seed)
+    learner = cfg.build_learner(config)
+    began = time.perf_counter()
+    start: dict[str, Any] = {"method": method, "run": str(run_dir), "sample_time": sample_time}
+    if method == "plan":
+        plant = (
+            learned_plant(learner.plant, run.dynamics_results())
+            if model == "learned"
+            else learner.plant
+        )
+        factor = shaping_factor(shaping_code(learner.shaping), sample_time)
+        transitions = planning.cell_transitions(
+            plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
+            form_code(learner.shaping_form), float(learner.h),
+        )  # fmt: skip
+        q, sweeps = planning.value_iteration(transitions)
+        learner.q_table_[0] = q
+        start.update({
+            "model": model,
+            "plant": {k: float(v) for k, v in dataclasses.asdict(plant).items()
+                      if isinstance(v, int | float) and not isinstance(v, bool)},
+            "sweeps": sweeps,
+            "mean_samples_per_transition": float(np.mean(transitions.samples)),
+        })  # fmt: skip
+    elif method == "warm":
+        learner.q_table_[0] = run.q_table_[run.sample_time_index(sample_time)]
+    start["seconds"] = time.perf_counter() - began
+    n = evaluation_episodes or int(config["evaluation"]["episodes"])
+    zero = learner.evaluate(n)
+    if episodes:
+        learner.learn(episodes)
+    final = learner.evaluate(n) if episodes else zero
+    report = {
+        "start": start,
+        "overrides": list(overrides or []),
+        "seed": seed,
+        "real_episodes": learner.episodes_,
+        "zero_shot": zero.to_dict(),
+        "final": final.to_dict(),
+    }
+    return learner, config, report
+
+
+def write(out: Path, learner: SDQL, config: dict[str, Any], report: dict[str, Any]) -> None:
+    """The new query's folder: its config, checkpoint and ``adapt.json``."""
+    _io.make_folder(out)
+    _io.atomic_write_text(out / CONFIG_FILE, toml_out.dumps(config))
+    learner.save(out / CHECKPOINT_FILE)
+    _io.atomic_write_json(out / SUMMARY_FILE, report)
+
+
+def answer_line(report: dict[str, Any]) -> str:
+    """What ``sdql adapt`` prints."""
+    start, zero, final = report["start"], report["zero_shot"], report["final"]
+    how = {
+        "plan": f"value iteration on the {start.get('model')} model "
+        f"({start.get('sweeps')} sweeps, {start['seconds']:.1f} s)",
+        "warm": "the run's Q table at its T",
+        "scratch": "zeros",
+    }[start["method"]]
+    text = (
+        f"new query at T = {start['sample_time']:g} s from {how}: greedy success "
+        f"{zero['success_rate']:.1%} with 0 real episodes"
+    )
+    if report["real_episodes"]:
+        text += f", {final['success_rate']:.1%} after {report['real_episodes']:,} real episodes"
+    return text
+
+
+def run_cli(run_dir: str, overrides: list[str], method: str, model: str, episodes: int,
+            seed: int, out: str | None) -> str:  # fmt: skip
+    """``sdql adapt``: adapt, write the folder, return the line to print."""
+    target = Path(out) if out else Path(run_dir).with_name(Path(run_dir).name + "-adapted")
+    check_out_dir(target, resume=False)
+    learner, config, report = adapt(run_dir, overrides, method, model, episodes, seed)
+    write(target, learner, config, report)
+    return f"{answer_line(report)}\nfolder: {target} ({CONFIG_FILE}, {CHECKPOINT_FILE}, {SUMMARY_FILE})"
