@@ -89,13 +89,48 @@ def test_planning_on_the_true_plant_equals_an_independent_solution_on_a_small_gr
     transitions = planning.cell_transitions(
         learner.plant, learner.task, learner.grid, t, float(learner.gamma),
         shaping_factor(shaping_code(learner.shaping), t), form_code(learner.shaping_form),
-        float(learner.h),
+        float(learner.h), samples_per_cell=1,
     )  # fmt: skip
     q, sweeps = planning.value_iteration(transitions, tolerance=1e-12)
     assert sweeps > 1
     assert np.allclose(q, _independent_q(learner), rtol=0, atol=1e-8)
     # Some transitions end at the goal (no bootstrap), the rest reach another cell.
     assert (transitions.next_cell < 0).any() and (transitions.next_cell >= 0).any()
+
+
+def test_the_planned_path_goes_around_an_obstacle_between_start_and_goal():
+    # One start, heading straight at the goal 12 m away, a disc of 2 m radius halfway:
+    # the straight line hits it, so a policy that reaches the goal has gone around it.
+    query = ["task.goal=[6.0, 0.0]", "task.obstacles=[[0.0, 0.0, 2.0]]",
+             "task.initial_x=[-6.1, -5.9]", "task.initial_y=[-0.1, 0.1]",
+             "task.initial_heading_deg=[0.0, 0.0]", "sdql.sample_times=[0.1]"]  # fmt: skip
+    learner = cfg.build_learner(cfg.load("robot-sdql", query))
+    t = learner.sample_times[0]
+    transitions = planning.cell_transitions(
+        learner.plant, learner.task, learner.grid, t, float(learner.gamma),
+        shaping_factor(shaping_code(learner.shaping), t), form_code(learner.shaping_form),
+        float(learner.h),
+    )  # fmt: skip
+    learner.q_table_[0] = planning.value_iteration(transitions)[0]
+    evaluation = learner.evaluate(1, keep=1)
+    assert evaluation.success_rate == 1.0
+    path = evaluation.trajectories[0][0][:, :2]
+    assert np.abs(path[0] - [-6.0, 0.0]).max() <= 0.1
+    assert np.abs(path[-1] - [6.0, 0.0]).max() <= 1.0
+    clearance = np.hypot(path[:, 0], path[:, 1]).min()
+    assert clearance > 2.0  # never touched the disc
+    assert np.abs(path[:, 1]).max() > 2.0  # went around it, off the straight line
+    # Without the disc the same start flies (nearly) straight.
+    open_arena = cfg.build_learner(cfg.load("robot-sdql", query[:1] + query[2:]))
+    open_arena.q_table_[0] = planning.value_iteration(
+        planning.cell_transitions(
+            open_arena.plant, open_arena.task, open_arena.grid, t, float(open_arena.gamma),
+            shaping_factor(shaping_code(open_arena.shaping), t),
+            form_code(open_arena.shaping_form), float(open_arena.h),
+        )
+    )[0]  # fmt: skip
+    straight = open_arena.evaluate(1, keep=1).trajectories[0][0][:, :2]
+    assert np.abs(straight[:, 1]).max() < 1.0
 
 
 def test_a_task_without_a_state_per_grid_point_is_refused():
@@ -155,6 +190,18 @@ def test_adapt_is_deterministic_and_writes_its_folder(fodl_run, tmp_path, capsys
     [
         (["--set", "task.goal=[50.0, 0.0]"], "task.goal must lie inside the arena"),
         (["--episodes", "-1"], "episodes must be a whole number >= 0"),
+        (["--set", "task.obstacles=[[0.5, 0.0, 1.0]]"], "task.obstacles[0] covers the goal"),
+        (
+            [
+                "--set",
+                "task.initial_x=[3.0, 4.0]",
+                "--set",
+                "task.initial_y=[3.0, 4.0]",
+                "--set",
+                "task.obstacles=[[3.5, 3.5, 1.0]]",
+            ],
+            "task.obstacles[0] covers every start",
+        ),
     ],
 )
 def test_bad_adapt_input_is_refused(fodl_run, tmp_path, argv, needle):

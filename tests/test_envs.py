@@ -785,3 +785,53 @@ def test_wrapper_on_an_sdql_env():
         np.testing.assert_allclose(wrapped.unwrapped.state, direct.state, rtol=0, atol=1e-12)
         assert info["inner_steps"] == 5
         assert info["time"] == pytest.approx(direct_info["time"], rel=1e-12)
+
+
+# ---------------------------------------------------------------- obstacles in the arena
+def test_touching_an_obstacle_ends_the_episode_as_a_boundary():
+    task = HeadingGoalTask(goal=(6.0, 0.0), obstacles=((0.0, 0.0, 2.0), (-5.0, 5.0, 1.0)))
+    tp = task.as_array()
+    for point, status in [((0.0, 1.99, 0.0), BOUNDARY), ((-5.5, 5.5, 0.0), BOUNDARY),
+                          ((0.0, 2.01, 0.0), RUNNING), ((6.0, 0.5, 0.0), GOAL)]:  # fmt: skip
+        reward, got = goal_evaluate(np.array(point), tp)
+        assert got == status, point
+        assert reward == {BOUNDARY: -10.0, RUNNING: 0.0, GOAL: 100.0}[status]
+    # No obstacle, the dissertation's task: the array ends with a count of 0.
+    assert HeadingGoalTask().as_array()[-1] == 0.0
+
+
+def test_a_start_inside_an_obstacle_moves_to_its_edge():
+    env = gym.make(
+        "sdql/HeadingRobot-v0",
+        task=HeadingGoalTask(goal=(8.0, 8.0), obstacles=((0.0, 0.0, 6.0),)),
+    ).unwrapped
+    radii = []
+    for seed in range(200):
+        obs, _ = env.reset(seed=seed)
+        radii.append(math.hypot(obs[0], obs[1]))
+    assert min(radii) > 6.0  # never inside
+    at_edge = sum(r < 6.0 + 1e-6 for r in radii)
+    assert 0 < at_edge < 200  # the starts drawn inside moved out; the rest stayed put
+
+
+@pytest.mark.parametrize(
+    ("obstacles", "needle"),
+    [
+        (((6.0, 0.0, 1.0),), "task.obstacles[0] covers the goal"),
+        (((0.0, 0.0, 50.0),), "task.obstacles[0] covers"),
+        (((12.0, 0.0, 1.0),), "task.obstacles[0] must have its centre inside the arena"),
+        (((0.0, 0.0, -1.0),), "task.obstacles[0] radius"),
+        (((0.0, 0.0),), "task.obstacles[0] must be [x, y, radius]"),
+    ],
+)
+def test_bad_obstacles_are_refused(obstacles, needle):
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        HeadingGoalTask(goal=(6.0, 0.0), obstacles=obstacles)
+
+
+def test_an_obstacle_covering_every_start_is_refused():
+    with pytest.raises(ValueError, match=re.escape("task.obstacles[0] covers every start")):
+        HeadingGoalTask(
+            goal=(6.0, 0.0), initial_x=(-6.0, -5.0), initial_y=(0.0, 1.0),
+            obstacles=((-5.5, 0.5, 2.0),),
+        )  # fmt: skip

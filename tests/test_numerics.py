@@ -285,7 +285,9 @@ def test_second_order_heading_follows_the_closed_form_at_extremes(case, n_steps)
     assert np.all(np.isfinite(end))
     s, rate = second_order(state[psi], state[psi + 1], command, sample_time, omega, zeta)
     envelope0 = _envelope(state[psi] - command, state[psi + 1], omega)
-    rounding = 8 * EPS * (abs(state[psi]) + abs(command)) + SUBNORMAL
+    # Each RK4 step rounds ψ by up to half an ulp of its size: with a tiny envelope
+    # (ψ = command = 64, ψ̇ = 1e-12) those n_steps roundings are the whole error.
+    rounding = (8 + n_steps) * EPS * (abs(state[psi]) + abs(command)) + SUBNORMAL
     assert abs(end[psi] - s) <= 1e-7 * envelope0 + rounding
     assert abs(end[psi + 1] - rate) <= 1e-7 * _fast_rate(omega, zeta) * envelope0 + omega * rounding
     # And the integrated envelope never grows beyond the initial one.

@@ -5,22 +5,28 @@ nearest grid point: from anywhere in a cell it repeats that cell's action, sampl
 sample, until the state reaches another cell, a goal or a boundary. So a model of the
 plant gives the table's own transitions, one per (cell, action), with no real episode:
 
-* **A transition** starts at the cell's grid point, repeats the action every sample
+* **A transition** starts at a state of the cell, repeats the action every sample
   time T on the model (the compiled step of :class:`~sdql.envs.base.SampledDataEnv`,
   RK4 as in training) until the nearest grid point changes, the task ends the episode
   or ``max_samples`` pass, and records the discounted shaped reward of those samples,
   γ^n and the cell reached (none at a goal or boundary: no bootstrap, as in training).
-* **Value iteration** then solves Q(c, a) = R(c, a) + γ^n(c, a) max_a' Q(c', a') by
-  repeated sweeps until no value moves by more than ``tolerance``: the semi-Markov
-  Bellman equation of the table's policy class on the model. Its greedy policy is what
-  the model alone can give; on the true plant it is the ceiling the learned model is
+  Each (cell, action) runs from ``samples_per_cell`` states: the grid point, and
+  points drawn uniformly over the cell, the same offsets in every cell (from ``seed``).
+* **Value iteration** then solves Q(c, a) = mean over those starts of R + γ^n max_a'
+  Q(c', a') by repeated sweeps until no value moves by more than ``tolerance``: the
+  semi-Markov Bellman equation of the table's policy class on the model, a cell's
+  starts standing for the states the policy meets in it. Its greedy policy is what the
+  model alone can give; on the true plant it is the ceiling the learned model is
   measured against.
 
-A cell's transition starts at its grid point, so it stands for every state of the cell
-(the discretisation error, the same on the learned and the true model); the episode's
-time limit is left out (a timeout bootstraps in training too). The start state of a
-grid point comes from the task: the heading robots' tasks observe (x, y, ψ), their
-state is (x, y, ψ[, ψ̇]) with ψ̇ = 0 at a grid point, and the command starts at ψ.
+Why several starts per cell: a trajectory enters a cell at its edge, not at its grid
+point, and one start at the point hides what lies half a cell away. On the rotating
+robot with a disc of 2 m radius between the starts and the goal (1 m cells, 22.5° of
+heading), planning from the grid points alone flew 75% of the starts to the goal and
+8 starts per cell 95%; without the disc, 94% and 97%. The episode's time limit is left
+out (a timeout bootstraps in training too). The start state of a grid point comes from
+the task: the heading robots' tasks observe (x, y, ψ), their state is (x, y, ψ[, ψ̇])
+with ψ̇ = 0 (and the speed at its command), and the command starts at ψ.
 """
 
 from __future__ import annotations
@@ -38,15 +44,17 @@ from sdql.tasks.shaping import shaped_reward
 
 #: Most samples one transition may repeat its action before it counts as staying put.
 MAX_SAMPLES = 1000
+#: States per cell each (cell, action) starts from (the grid point and random points).
+SAMPLES_PER_CELL = 8
 
 
 @dataclass(frozen=True)
 class Transitions:
-    """The table's transitions on a model, each ``(n_cells, n_actions)``.
+    """The table's transitions on a model, each ``(n_cells, n_actions, starts)``.
 
     ``reward`` is the discounted shaped reward until the hold leaves its cell,
     ``discount`` γ^n after its n samples, ``next_cell`` the flat index of the cell
-    reached (−1 at a goal or boundary: no bootstrap) and ``samples`` n.
+    reached (−1 at a goal or boundary: no bootstrap) and ``samples`` n, per start.
     """
 
     reward: np.ndarray
@@ -80,38 +88,46 @@ def cell_transitions(
     factor: float,
     form: int,
     h: float,
+    samples_per_cell: int = SAMPLES_PER_CELL,
+    seed: int = 0,
     max_samples: int = MAX_SAMPLES,
 ) -> Transitions:
-    """Every (cell, action)'s transition on the model ``plant`` under ``task`` (see the
+    """Every (cell, action)'s transitions on the model ``plant`` under ``task`` (see the
     module docstring); ``factor`` and ``form`` shape the reward as training does."""
+    if samples_per_cell < 1:
+        raise ValueError(f"samples_per_cell must be >= 1, got {samples_per_cell}")
     env = SampledDataEnv(plant, task, sample_time, h)
     low, spacing, _, bins, strides = grid.arrays()
-    n_cells, n_actions = grid.n_cells, task.n_actions
-    reward = np.zeros((n_cells, n_actions))
-    discount = np.ones((n_cells, n_actions))
-    next_cell = np.full((n_cells, n_actions), -1, dtype=np.int64)
-    samples = np.zeros((n_cells, n_actions), dtype=np.int64)
+    n_cells, n_actions, k = grid.n_cells, task.n_actions, samples_per_cell
+    offsets = (np.random.default_rng(seed).random((k, grid.ndim)) - 0.5) * spacing
+    offsets[0] = 0.0  # the grid point itself
+    reward = np.zeros((n_cells, n_actions, k))
+    discount = np.ones((n_cells, n_actions, k))
+    next_cell = np.full((n_cells, n_actions, k), -1, dtype=np.int64)
+    samples = np.zeros((n_cells, n_actions, k), dtype=np.int64)
     step = env._step_fn
     for c, point in enumerate(grid.points()):
         for a in range(n_actions):
-            start_state(task, point, env.state, env._ctrl)
-            total, disc, reached = 0.0, 1.0, c
-            n = 0
-            while n < max_samples:
-                r, status, _, diverged = step(
-                    a, env.state, env._prev_state, env._ctrl, env._u, env._params,
-                    env._tp, sample_time, h, env._work, env._obs,
-                )  # fmt: skip
-                total += disc * shaped_reward(r, factor, form)
-                disc *= gamma
-                n += 1
-                if status != RUNNING or diverged:
-                    reached = -1
-                    break
-                reached = nearest_point(env._obs, low, spacing, bins, strides)
-                if reached != c:
-                    break
-            reward[c, a], discount[c, a], next_cell[c, a], samples[c, a] = total, disc, reached, n
+            for j in range(k):
+                start_state(task, point + offsets[j], env.state, env._ctrl)
+                total, disc, reached = 0.0, 1.0, c
+                n = 0
+                while n < max_samples:
+                    r, status, _, diverged = step(
+                        a, env.state, env._prev_state, env._ctrl, env._u, env._params,
+                        env._tp, sample_time, h, env._work, env._obs,
+                    )  # fmt: skip
+                    total += disc * shaped_reward(r, factor, form)
+                    disc *= gamma
+                    n += 1
+                    if status != RUNNING or diverged:
+                        reached = -1
+                        break
+                    reached = nearest_point(env._obs, low, spacing, bins, strides)
+                    if reached != c:
+                        break
+                reward[c, a, j], discount[c, a, j] = total, disc
+                next_cell[c, a, j], samples[c, a, j] = reached, n
     return Transitions(reward, discount, next_cell, samples)
 
 
@@ -124,9 +140,9 @@ def value_iteration(
     terminal = t.next_cell < 0
     rows = np.where(terminal, 0, t.next_cell)
     bootstrap = np.where(terminal, 0.0, t.discount)
-    q = np.zeros_like(t.reward)
+    q = np.zeros(t.reward.shape[:2])
     for sweep in range(1, max_sweeps + 1):
-        updated = t.reward + bootstrap * q.max(axis=1)[rows]
+        updated = (t.reward + bootstrap * q.max(axis=1)[rows]).mean(axis=2)
         moved = float(np.max(np.abs(updated - q))) if q.size else 0.0
         q = updated
         if moved <= tolerance:

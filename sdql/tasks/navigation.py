@@ -1,7 +1,8 @@
 """Driving a robot into a goal box inside a square arena (§2.4, §3.4.2, §4.3.3).
 
 Rewards are constant (r_c): +100 on reaching the goal box ``goal ± goal_tolerance``
-(in x and in y), −10 on leaving the arena ``±arena``, 0 otherwise; either event ends
+(in x and in y), −10 on leaving the arena ``±arena`` or on touching an obstacle (a
+disc, ``task.obstacles``; none in the dissertation), 0 otherwise; either event ends
 the episode. The planar robot moves its commanded position (Eq. 2.16–2.19); the
 heading robots change their commanded heading (Eq. 3.55), and the speed-and-heading
 robot is always commanded to its top speed while it drives to the goal (§4.3.3).
@@ -37,6 +38,22 @@ def wrap_angle(angle):  # pragma: no cover - compiled
 @compiled.kernel(cache=True, inline=True)
 def _in_goal(x, y, tp):  # pragma: no cover - compiled
     return abs(x - tp[_GX]) <= tp[_TOL] and abs(y - tp[_GY]) <= tp[_TOL]
+
+
+@compiled.kernel(cache=True, inline=True)
+def _obstacle_hit(x, y, tp):  # pragma: no cover - compiled
+    """The index of the first obstacle disc holding (x, y), or −1. The discs sit at the
+    end of the task array: (x, y, radius) each, then their count."""
+    last = tp.shape[0] - 1
+    n = int(tp[last])
+    first = last - 3 * n
+    for i in range(n):
+        dx = x - tp[first + 3 * i]
+        dy = y - tp[first + 3 * i + 1]
+        r = tp[first + 3 * i + 2]
+        if dx * dx + dy * dy <= r * r:
+            return i
+    return -1
 
 
 @compiled.kernel(cache=True, allocates=True)  # the strips array; once per episode
@@ -75,6 +92,18 @@ def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
     s = strips[chosen]
     x = s[0] + (s[1] - s[0]) * uniforms[1]
     y = s[2] + (s[3] - s[2]) * uniforms[2]
+    # A start inside an obstacle moves out along the ray from the disc's centre to just
+    # past its edge: the draws stay four per episode (a redraw would need more).
+    hit = _obstacle_hit(x, y, tp)
+    if hit >= 0:
+        last = tp.shape[0] - 1
+        base = last - 3 * int(tp[last]) + 3 * hit
+        dx, dy, r = x - tp[base], y - tp[base + 1], tp[base + 2]
+        d = math.sqrt(dx * dx + dy * dy)
+        if d == 0.0:
+            dx, dy, d = 1.0, 0.0, 1.0
+        x = tp[base] + dx / d * r * (1.0 + 1e-9)
+        y = tp[base + 1] + dy / d * r * (1.0 + 1e-9)
     state[0] = x
     state[1] = y
     psi_index = int(tp[_PSI_INDEX])
@@ -140,7 +169,7 @@ def goal_evaluate(state, tp):  # pragma: no cover - compiled
     y = state[1]
     if _in_goal(x, y, tp):
         return tp[_R_GOAL], GOAL
-    if abs(x) > tp[_ARENA] or abs(y) > tp[_ARENA]:
+    if abs(x) > tp[_ARENA] or abs(y) > tp[_ARENA] or _obstacle_hit(x, y, tp) >= 0:
         return tp[_R_BOUNDARY], BOUNDARY
     return tp[_R_NEUTRAL], RUNNING
 
@@ -166,6 +195,10 @@ class GoalTask:
     max_time : float
         Episode time limit in s. The dissertation gives none for training; 30 s is its
         Chapter 5 mission limit, enough to cross the arena at 1 m/s.
+    obstacles : tuple of (x, y, radius)
+        Discs in the arena, in m; touching one ends the episode as leaving the arena
+        does (the dissertation's Recommendation 5 names obstacles; it has none). A
+        random start inside one moves out to its edge along the ray from its centre.
     """
 
     goal: tuple[float, float] = (0.0, 0.0)  # m
@@ -177,6 +210,7 @@ class GoalTask:
     initial_x: tuple[float, float] = (-9.0, 9.0)  # m
     initial_y: tuple[float, float] = (-9.0, 9.0)  # m
     max_time: float = 30.0  # s
+    obstacles: tuple[tuple[float, float, float], ...] = ()  # (x, y, radius) in m
     success_on_timeout: bool = field(default=False, init=False)
 
     def __post_init__(self) -> None:
@@ -207,10 +241,44 @@ class GoalTask:
             raise ValueError(
                 f"task.goal must lie inside the arena ±{self.arena:g} m, got {list(self.goal)}"
             )
+        object.__setattr__(self, "obstacles", self._checked_obstacles())
+
+    def _checked_obstacles(self) -> tuple[tuple[float, float, float], ...]:
+        """``obstacles`` as (x, y, radius) discs inside the arena, none covering the goal
+        or the whole start rectangle."""
+        value = self.obstacles
+        if isinstance(value, str) or not hasattr(value, "__len__"):
+            raise ValueError(f"task.obstacles must be a list of [x, y, radius], got {value!r}")
+        discs = []
+        for i, disc in enumerate(value):
+            name = f"task.obstacles[{i}]"
+            if isinstance(disc, str) or not hasattr(disc, "__len__") or len(disc) != 3:
+                raise ValueError(f"{name} must be [x, y, radius] in m, got {disc!r}")
+            x, y = _validate.point(name, disc[:2])
+            r = _validate.positive(f"{name} radius", disc[2])
+            if max(abs(x), abs(y)) > self.arena:
+                raise ValueError(
+                    f"{name} must have its centre inside the arena ±{self.arena:g} m, got {[x, y]}"
+                )
+            if math.hypot(self.goal[0] - x, self.goal[1] - y) <= r:
+                raise ValueError(f"{name} covers the goal {list(self.goal)}")
+            (x0, x1), (y0, y1) = self.initial_x, self.initial_y
+            corners = [(cx, cy) for cx in (x0, x1) for cy in (y0, y1)]
+            if all(math.hypot(cx - x, cy - y) <= r for cx, cy in corners):
+                raise ValueError(
+                    f"{name} covers every start (task.initial_x {[x0, x1]}, "
+                    f"task.initial_y {[y0, y1]})"
+                )
+            discs.append((x, y, r))
+        return tuple(discs)
 
     @property
     def n_uniforms(self) -> int:
         return 4
+
+    def _obstacle_tail(self) -> list[float]:
+        """The end of the task array: each obstacle's (x, y, radius), then their count."""
+        return [*(v for disc in self.obstacles for v in disc), float(len(self.obstacles))]
 
     def _head(
         self,
@@ -288,7 +356,7 @@ class PlanarGoalTask(GoalTask):
 
     def as_array(self) -> np.ndarray:
         head = self._head(-1, -1, 0, 0.0, (0.0, 0.0))
-        return np.array([*head, 5.0, self.step], dtype=np.float64)
+        return np.array([*head, 5.0, self.step, *self._obstacle_tail()], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -382,7 +450,9 @@ class HeadingGoalTask(GoalTask):
             psi0,
         )
         changes = [math.radians(c) for c in self.heading_changes_deg]
-        return np.array([*head, float(len(changes)), *changes], dtype=np.float64)
+        return np.array(
+            [*head, float(len(changes)), *changes, *self._obstacle_tail()], dtype=np.float64
+        )
 
 
 def heading_task_for(task: HeadingGoalTask, plant: object) -> HeadingGoalTask:
