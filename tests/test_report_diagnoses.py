@@ -228,19 +228,23 @@ def test_homogeneous_picks_are_explained_by_predicted_times_not_a_tie_break(resu
 def test_legs_are_counted_by_the_controller_that_flew_them(results):
     # The committed missions: 100 legs of the makespan missions, every one on its policy
     # (each pair trained until its policy flies its legs).
-    assert chapter5.legs_by_controller(results) == {"policy": 100, "pursuit": 0}
+    assert chapter5.legs_by_controller(results) == {"policy": 100, "planned": 0, "pursuit": 0}
     assert chapter5.legs_by_controller(results, scope="heterogeneous") == {
         "policy": 50,
+        "planned": 0,
         "pursuit": 0,
     }
     said = chapter5.controller_paragraph(results)
-    assert "fly 100 legs, one per assigned goal: 100 on the learned policy and 0 on" in said
+    assert "fly 100 legs, one per assigned goal: 100 on the learned policy, 0 on a policy" in said
     assert "Every leg of these missions flew on its learned policy." in said
     row = results["chapter_5"]["homogeneous-sim2"]["makespan"][0]
     agent = row["assignment"]["G1"]
     row["controllers"][agent] = "pursuit"
-    assert chapter5.legs_by_controller(results) == {"policy": 99, "pursuit": 1}
-    assert "99 on the learned policy and 1 on the pursuit" in chapter5.controller_paragraph(results)
+    assert chapter5.legs_by_controller(results) == {"policy": 99, "planned": 0, "pursuit": 1}
+    assert (
+        "99 on the learned policy, 0 on a policy planned on the learned dynamics and 1 on "
+        "the pursuit" in chapter5.controller_paragraph(results)
+    )
 
 
 def test_a_leg_off_its_policy_is_named_with_its_measured_reason(results):

@@ -7,6 +7,7 @@ on the pursuit law; trained on in chunks, it reaches it on its own policy.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from sdql.distribute import SerialBackend
 from sdql.errors import ConfigError
 from sdql.experiments import runner
 from sdql.multiagent import scenario as sc
-from sdql.multiagent.supervisor import UNREACHABLE, allocate
+from sdql.multiagent.supervisor import PLANNED, UNREACHABLE, allocate
 from sdql.multiagent.training import STATE_FILE, train_profiles
 
 PLANT = "{ max_speed = 1.0, tau_speed = 1.0, heading_order = 1, tau_heading = 0.2 }"
@@ -61,17 +62,23 @@ def without_folders(profiles):
     return {k: {**p.to_dict(), "policies": None} for k, p in profiles.items()}
 
 
-def test_an_undertrained_pair_falls_back_to_pursuit_and_is_named(one_leg, tmp_path):
+def test_an_undertrained_pair_flies_a_planned_policy_and_is_named(one_leg, tmp_path):
     profiles = train(one_leg, tmp_path, max_chunks=0)  # the fixed budget of before
     record = profiles["A1"].training["G1"]
     assert record["episodes"] == FIRST and record["extra_chunks"] == 0
     assert not record["flown"]
     assert any("did not reach the goal within 30 s" in leg for leg in record["failing_legs"])
+    # Its own policy fails; one planned on its learned dynamics (value iteration on the
+    # Q grid, no real episode) flies the leg, before the pursuit law is tried.
     result = allocate(one_leg, profiles, stop="entry").to_dict()
-    assert result["controllers"] == {"A1": "pursuit"}
+    assert result["controllers"] == {"A1": PLANNED}
+    assert result["arrivals"]["A1"] is not None and result["arrivals"]["A1"] <= 30.0
     reason = result["fallbacks"]["A1-G1"]["reason"]
     assert reason.startswith("its policy, on its learned dynamics, did not reach the goal")
     assert result["training"]["A1-G1"] == record
+    # Without a run to plan from (a hand-written profile), the pursuit law flies it.
+    bare = {"A1": dataclasses.replace(profiles["A1"], policies={})}
+    assert allocate(one_leg, bare, stop="entry").to_dict()["controllers"] == {"A1": "pursuit"}
 
 
 def test_trained_on_in_chunks_the_pair_flies_its_leg_on_its_policy(one_leg, flown):

@@ -95,9 +95,15 @@ def adapt(
     episodes: int = 0,
     seed: int = 0,
     evaluation_episodes: int | None = None,
+    model_plant: Any = None,
+    evaluate: bool = True,
 ) -> tuple[SDQL, dict[str, Any], dict[str, Any]]:
     """Serve a new query from run ``run_dir`` (see the module docstring): the learner of
-    the new query, its config and what it measured (``adapt.json``)."""
+    the new query, its config and what it measured (``adapt.json``).
+
+    ``model_plant`` plans on that plant instead (``model = "given"``: the supervisor's
+    model of an agent, its learned dynamics over all its runs); without ``evaluate``
+    nothing is evaluated (``zero_shot`` and ``final`` are None)."""
     if method not in METHODS:
         raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if model not in MODELS:
@@ -108,7 +114,9 @@ def adapt(
     run, run_config = load_run(run_dir)
     if not isinstance(run, SDQL):
         raise ConfigError(f"{run_dir} is not a run of a built-in plant; adapt plans on one")
-    if method == "plan" and model == "learned" and run.dynamics is None:
+    if model_plant is not None:
+        model = "given"
+    elif method == "plan" and model == "learned" and run.dynamics is None:
         raise ConfigError(
             f"{run_dir} learned no dynamics (its config has no [dynamics] section); "
             "plan on them needs a run with FODL or SODL, or use --model true"
@@ -119,11 +127,12 @@ def adapt(
     began = time.perf_counter()
     start: dict[str, Any] = {"method": method, "run": str(run_dir), "sample_time": sample_time}
     if method == "plan":
-        plant = (
-            learned_plant(learner.plant, run.dynamics_results())
-            if model == "learned"
-            else learner.plant
-        )
+        if model == "given":
+            plant = model_plant
+        elif model == "learned":
+            plant = learned_plant(learner.plant, run.dynamics_results())
+        else:
+            plant = learner.plant
         factor = shaping_factor(shaping_code(learner.shaping), sample_time)
         transitions = planning.cell_transitions(
             plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
@@ -142,17 +151,17 @@ def adapt(
         learner.q_table_[0] = run.q_table_[run.sample_time_index(sample_time)]
     start["seconds"] = time.perf_counter() - began
     n = evaluation_episodes or int(config["evaluation"]["episodes"])
-    zero = learner.evaluate(n)
+    zero = learner.evaluate(n).to_dict() if evaluate else None
     if episodes:
         learner.learn(episodes)
-    final = learner.evaluate(n) if episodes else zero
+    final = learner.evaluate(n).to_dict() if evaluate and episodes else zero
     report = {
         "start": start,
         "overrides": list(overrides or []),
         "seed": seed,
         "real_episodes": learner.episodes_,
-        "zero_shot": zero.to_dict(),
-        "final": final.to_dict(),
+        "zero_shot": zero,
+        "final": final,
     }
     return learner, config, report
 

@@ -7,7 +7,7 @@ plant gives the table's own transitions, one per (cell, action), with no real ep
 
 * **A transition** starts at a state of the cell, repeats the action every sample
   time T on the model (the compiled step of :class:`~sdql.envs.base.SampledDataEnv`,
-  RK4 as in training) until the nearest grid point changes, the task ends the episode
+  RK4 as in training, in one compiled loop over every start) until the nearest grid point changes, the task ends the episode
   or ``max_samples`` pass, and records the discounted shaped reward of those samples,
   γ^n and the cell reached (none at a goal or boundary: no bootstrap, as in training).
   Each (cell, action) runs from ``samples_per_cell`` states: the grid point, and
@@ -36,9 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from sdql.envs.base import SampledDataEnv
+from sdql import compiled
+from sdql.envs.base import SampledDataEnv, env_step
 from sdql.learn.qtable import QGrid, nearest_point
-from sdql.tasks.base import RUNNING
+from sdql.tasks.base import RUNNING, problem_bindings
 from sdql.tasks.navigation import HeadingGoalTask
 from sdql.tasks.shaping import shaped_reward
 
@@ -79,6 +80,49 @@ def start_state(task: Any, point: np.ndarray, state: np.ndarray, ctrl: np.ndarra
     ctrl[0] = point[2]
 
 
+@compiled.template(allocates=False)
+def hold_transitions(
+    starts, ctrl_starts, cells, n_actions, state, prev_state, ctrl, u, params, tp,
+    sample_time, h, work, obs, gamma, factor, form, low, spacing, bins, strides,
+    max_samples, reward, discount, next_cell, samples,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Row i of the outputs: every action held from start ``i`` (in cell ``cells[i]``)
+    until its nearest grid point changes, the episode ends or ``max_samples`` pass."""
+    for i in range(starts.shape[0]):
+        c = cells[i]
+        for a in range(n_actions):
+            for k in range(state.shape[0]):
+                state[k] = starts[i, k]
+            for k in range(ctrl.shape[0]):
+                ctrl[k] = ctrl_starts[i, k]
+            total = 0.0
+            disc = 1.0
+            reached = c
+            n = 0
+            while n < max_samples:
+                r, status, _, diverged = env_step(
+                    a, state, prev_state, ctrl, u, params, tp, sample_time, h, work, obs
+                )
+                total += disc * shaped_reward(r, factor, form)
+                disc *= gamma
+                n += 1
+                if status != RUNNING or diverged:
+                    reached = -1
+                    break
+                reached = nearest_point(obs, low, spacing, bins, strides)
+                if reached != c:
+                    break
+            reward[i, a] = total
+            discount[i, a] = disc
+            next_cell[i, a] = reached
+            samples[i, a] = n
+
+
+def _kernel(plant: Any, task: Any) -> Any:
+    label, bindings = problem_bindings(plant, task)
+    return compiled.specialise([hold_transitions], bindings, label)["hold_transitions"]
+
+
 def cell_transitions(
     plant: Any,
     task: Any,
@@ -96,39 +140,33 @@ def cell_transitions(
     module docstring); ``factor`` and ``form`` shape the reward as training does."""
     if samples_per_cell < 1:
         raise ValueError(f"samples_per_cell must be >= 1, got {samples_per_cell}")
-    env = SampledDataEnv(plant, task, sample_time, h)
+    env = SampledDataEnv(plant, task, sample_time, h)  # its task adapted to the plant
+    task = env.task
     low, spacing, _, bins, strides = grid.arrays()
     n_cells, n_actions, k = grid.n_cells, task.n_actions, samples_per_cell
     offsets = (np.random.default_rng(seed).random((k, grid.ndim)) - 0.5) * spacing
     offsets[0] = 0.0  # the grid point itself
-    reward = np.zeros((n_cells, n_actions, k))
-    discount = np.ones((n_cells, n_actions, k))
-    next_cell = np.full((n_cells, n_actions, k), -1, dtype=np.int64)
-    samples = np.zeros((n_cells, n_actions, k), dtype=np.int64)
-    step = env._step_fn
-    for c, point in enumerate(grid.points()):
-        for a in range(n_actions):
-            for j in range(k):
-                start_state(task, point + offsets[j], env.state, env._ctrl)
-                total, disc, reached = 0.0, 1.0, c
-                n = 0
-                while n < max_samples:
-                    r, status, _, diverged = step(
-                        a, env.state, env._prev_state, env._ctrl, env._u, env._params,
-                        env._tp, sample_time, h, env._work, env._obs,
-                    )  # fmt: skip
-                    total += disc * shaped_reward(r, factor, form)
-                    disc *= gamma
-                    n += 1
-                    if status != RUNNING or diverged:
-                        reached = -1
-                        break
-                    reached = nearest_point(env._obs, low, spacing, bins, strides)
-                    if reached != c:
-                        break
-                reward[c, a, j], discount[c, a, j] = total, disc
-                next_cell[c, a, j], samples[c, a, j] = reached, n
-    return Transitions(reward, discount, next_cell, samples)
+    points = (grid.points()[:, None, :] + offsets[None, :, :]).reshape(n_cells * k, grid.ndim)
+    starts = np.zeros((points.shape[0], env.state.shape[0]))
+    ctrl_starts = np.zeros((points.shape[0], env._ctrl.shape[0]))
+    for i, point in enumerate(points):
+        start_state(task, point, starts[i], ctrl_starts[i])
+    shape = (n_cells * k, n_actions)
+    reward, discount = np.zeros(shape), np.ones(shape)
+    next_cell = np.full(shape, -1, dtype=np.int64)
+    samples = np.zeros(shape, dtype=np.int64)
+    _kernel(plant, task)(
+        starts, ctrl_starts, np.repeat(np.arange(n_cells, dtype=np.int64), k), n_actions,
+        env.state, env._prev_state, env._ctrl, env._u, env._params, env._tp,
+        float(sample_time), float(h), env._work, env._obs, float(gamma), float(factor),
+        int(form), low, spacing, bins, strides, int(max_samples),
+        reward, discount, next_cell, samples,
+    )  # fmt: skip
+
+    def per_cell(a: np.ndarray) -> np.ndarray:  # (cell, start, action) -> (cell, action, start)
+        return a.reshape(n_cells, k, n_actions).transpose(0, 2, 1).copy()
+
+    return Transitions(per_cell(reward), per_cell(discount), per_cell(next_cell), per_cell(samples))
 
 
 def value_iteration(

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -72,6 +72,38 @@ def _policy_controller(
     return control
 
 
+@lru_cache(maxsize=256)
+def _planned_policy(run_dir: str, _stamp: int, goal: tuple[float, float], plant: Any) -> Any:
+    from sdql.experiments import adapt
+
+    learner, _, _ = adapt.adapt(
+        run_dir, [f"task.goal=[{goal[0]!r}, {goal[1]!r}]"], "plan", model_plant=plant,
+        evaluate=False,
+    )  # fmt: skip
+    return learner
+
+
+def planned_controller(
+    profile: AgentProfile, goal: tuple[float, float]
+) -> tuple[Controller, float] | None:
+    """A policy for ``goal`` planned on the agent's learned dynamics (value iteration on
+    the Q grid, :func:`sdql.experiments.adapt.adapt`), and its T: the grid, T and task of
+    the agent's first run (by folder name), the plant its profile learned; None for an
+    agent without a run (a hand-written profile)."""
+    runs = sorted(set(profile.policies.values()))
+    if not runs:
+        return None
+    checkpoint = Path(runs[0]) / "checkpoint.npz"
+    stamp = checkpoint.stat().st_mtime_ns if checkpoint.is_file() else 0
+    learner = _planned_policy(runs[0], stamp, tuple(goal), profile.learned_plant())
+    sample_time = float(learner.sample_times[0])
+
+    def control(x: float, y: float, psi: float) -> int:
+        return learner.predict(np.array([x, y, psi]), sample_time)
+
+    return control, sample_time
+
+
 def policy_trial(
     profile: AgentProfile,
     goal_name: str,
@@ -106,12 +138,13 @@ def _trial(
     arena: float,
     stop: str,
     plant: SpeedHeadingRobotParams | None = None,
+    sample_time: float | None = None,
 ) -> Trajectory:
     return simulate(
         plant or profile.learned_plant(),
         profile.initial,
         goal,
-        profile.sample_times[goal_name],
+        profile.sample_times[goal_name] if sample_time is None else sample_time,
         controller,
         time_limit,
         goal_tolerance,
@@ -124,50 +157,76 @@ def _trial(
 #: The label of a pair that neither the agent's policy nor the pursuit law reaches in the
 #: supervisor's simulation (predicted ``inf``); if assigned it flies its policy.
 UNREACHABLE = "unreachable"
+#: The label of a pair flown on a policy planned on the agent's learned dynamics.
+PLANNED = "planned"
+
+
+class Choice(NamedTuple):
+    """How the supervisor flies one pair: its label (``"policy"``, :data:`PLANNED`,
+    ``"pursuit"`` or :data:`UNREACHABLE`), the controller and its sample time in s."""
+
+    label: str
+    controller: Controller
+    sample_time: float
 
 
 def plan(
     scenario: Scenario, profiles: dict[str, AgentProfile], stop: str = "inside"
-) -> tuple[np.ndarray, dict[tuple[str, str], tuple[str, Controller]], dict[tuple[str, str], str]]:
-    """Predicted time to goal in s, shape (agents, goals), the controller of each pair and
-    why each pair not on its policy is not.
+) -> tuple[np.ndarray, dict[tuple[str, str], Choice], dict[tuple[str, str], str]]:
+    """Predicted time to goal in s, shape (agents, goals), how each pair is flown
+    (:class:`Choice`) and why each pair not on its policy is not.
 
     Each pair is simulated with the agent's learned dynamics and its greedy policy for
     that goal (:func:`policy_trial`). Where the agent has no policy, or the simulation
     shows that the policy does not reach the goal from this start within the time limit,
-    the supervisor falls back to the pursuit law (:func:`~sdql.multiagent.simulate.pursuit`)
-    and predicts with it: a supervisor that can simulate its agents does not send one on a
-    policy it has just seen fail. A pair that neither reaches is ``inf`` and labelled
-    :data:`UNREACHABLE` (flown on its policy, or on pursuit where it has none, if the
-    assignment cannot avoid it). ``stop`` is the stop rule the agents will fly with (see
+    the supervisor plans one on the agent's learned dynamics (:func:`planned_controller`)
+    and, where that does not reach either, falls back to the pursuit law
+    (:func:`~sdql.multiagent.simulate.pursuit`), predicting with whichever flies: a
+    supervisor that can simulate its agents does not send one on a policy it has just
+    seen fail. A pair that none reaches is ``inf`` and labelled :data:`UNREACHABLE`
+    (flown on its policy, or on pursuit where it has none, if the assignment cannot
+    avoid it). ``stop`` is the stop rule the agents will fly with (see
     :mod:`sdql.multiagent.simulate`).
     """
     out = np.full((len(scenario.agents), len(scenario.goals)), math.inf)
-    chosen: dict[tuple[str, str], tuple[str, Controller]] = {}
+    chosen: dict[tuple[str, str], Choice] = {}
     reasons: dict[tuple[str, str], str] = {}
     limits = (scenario.time_limit, scenario.goal_tolerance, scenario.arena, stop)
     for i, agent in enumerate(scenario.agents):
         profile = profiles[agent.name]
         for j, (goal_name, goal) in enumerate(scenario.goals.items()):
             pair = (agent.name, goal_name)
+            own_t = profile.sample_times[goal_name]
             policy = _policy_controller(profile, goal_name, goal)
             if policy is not None:
                 tried = _trial(profile, goal_name, goal, policy, *limits)
                 if tried.arrival is not None:
-                    chosen[pair] = ("policy", policy)
+                    chosen[pair] = Choice("policy", policy, own_t)
                     out[i, j] = tried.time_to_goal
                     continue
                 why = "its policy, on its learned dynamics, " + tried.outcome(scenario.time_limit)
             else:
                 why = "it has no learned policy for this goal"
+            planned = planned_controller(profile, goal)
+            if planned is not None:
+                controller, planned_t = planned
+                tried = _trial(profile, goal_name, goal, controller, *limits, sample_time=planned_t)
+                if tried.arrival is not None:
+                    chosen[pair] = Choice(PLANNED, controller, planned_t)
+                    out[i, j] = tried.time_to_goal
+                    reasons[pair] = why
+                    continue
+                why += "; a policy planned on its learned dynamics " + tried.outcome(
+                    scenario.time_limit
+                )
             fallback = pursuit(goal)
             chased = _trial(profile, goal_name, goal, fallback, *limits)
             out[i, j] = chased.time_to_goal
             if chased.arrival is not None:
-                chosen[pair] = ("pursuit", fallback)
+                chosen[pair] = Choice("pursuit", fallback, own_t)
                 reasons[pair] = why
             else:
-                chosen[pair] = (UNREACHABLE, policy or fallback)
+                chosen[pair] = Choice(UNREACHABLE, policy or fallback, own_t)
                 reasons[pair] = f"{why}; the pursuit law {chased.outcome(scenario.time_limit)}"
     return out, chosen, reasons
 
@@ -299,14 +358,14 @@ def allocate(
             )
             continue
         goal = scenario.goals[goal_name]
-        label, controller = chosen[agent.name, goal_name]
-        controllers[agent.name] = label
+        choice = chosen[agent.name, goal_name]
+        controllers[agent.name] = choice.label
         trajectories[agent.name] = simulate(
             agent.plant,
             agent.initial,
             goal,
-            profiles[agent.name].sample_times[goal_name],
-            controller,
+            choice.sample_time,
+            choice.controller,
             scenario.time_limit,
             scenario.goal_tolerance,
             scenario.arena,
@@ -314,7 +373,7 @@ def allocate(
             # The supervisor decides when to stop from what it knows: the learned dynamics.
             model=profiles[agent.name].learned_plant(),
         )
-    controller_table = {f"{a}-{g}": label for (a, g), (label, _) in chosen.items()}
+    controller_table = {f"{a}-{g}": choice.label for (a, g), choice in chosen.items()}
     training = {f"{a}-{g}": profiles[a].training[g] for a, g in chosen if g in profiles[a].training}
     return Allocation(
         scenario,

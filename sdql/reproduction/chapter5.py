@@ -24,8 +24,9 @@ def _cost(allocation: dict[str, Any], assignment: dict[str, str], objective: str
     return max(legs) if objective == "makespan" else sum(legs)
 
 
-#: Who flies a leg: the agent's learned policy, or the pursuit fallback law.
-CONTROLLERS = ("policy", "pursuit")
+#: Who flies a leg: the agent's learned policy, a policy planned on its learned dynamics
+#: (sdql.multiagent.supervisor.planned_controller), or the pursuit fallback law.
+CONTROLLERS = ("policy", "planned", "pursuit")
 #: The missions of each scenario, as results.json keys them, and how the report names them.
 MISSIONS = {
     "makespan": "makespan, stop at entry",
@@ -42,12 +43,13 @@ def legs_by_controller(
     A leg is one assigned agent–goal pair of a mission that was flown (an idle agent flies
     none), so a scenario with 3 goals contributes 3 legs per seed. Its controller is
     ``results["chapter_5"][scenario][mission][seed]["controllers"][agent]``: ``"policy"``
-    (the agent's learned greedy policy for that goal) or ``"pursuit"``
-    (:func:`sdql.multiagent.simulate.pursuit`), which the supervisor flies where the
+    (the agent's learned greedy policy for that goal), ``"planned"`` (a policy planned by
+    value iteration on the agent's learned dynamics), which the supervisor flies where the
     agent has no policy for the goal or where the policy, simulated on the agent's learned
-    dynamics from its start, does not reach the goal within the time limit
-    (:func:`sdql.multiagent.supervisor.plan`), or ``"unreachable"`` where neither reaches
-    it in that simulation.
+    dynamics from its start, does not reach the goal within the time limit, or
+    ``"pursuit"`` (:func:`sdql.multiagent.simulate.pursuit`) where the planned one does not
+    reach it either (:func:`sdql.multiagent.supervisor.plan`), or ``"unreachable"`` where
+    none reaches it in that simulation.
 
     ``mission`` is a key of :data:`MISSIONS` (the makespan missions that stop at entry by
     default, those of the report's mission table and arrival checks); ``scope``, a
@@ -66,16 +68,19 @@ def legs_by_controller(
 
 _CONTROLLER_NAMES = {
     "policy": "the learned policy",
+    "planned": "a policy planned on the learned dynamics",
     "pursuit": "the pursuit fallback",
     "unreachable": "a pair predicted unreachable (flown on its policy)",
 }
 
 
 def _legs(counts: dict[str, int]) -> str:
-    """The counts of :func:`legs_by_controller` in words: "63 on the learned policy and 37
-    on the pursuit fallback", and any other label that flew a leg."""
+    """The counts of :func:`legs_by_controller` in words: "63 on the learned policy, 30
+    on a policy planned on the learned dynamics and 7 on the pursuit fallback", and any
+    other label that flew a leg."""
     text = (
-        f"{counts['policy']} on the learned policy and {counts['pursuit']} on the pursuit fallback"
+        f"{counts['policy']} on the learned policy, {counts.get('planned', 0)} on a policy "
+        f"planned on the learned dynamics and {counts['pursuit']} on the pursuit fallback"
     )
     others = [f"{n} {label}" for label, n in counts.items() if label not in CONTROLLERS and n]
     return text + "".join(f", and {o}" for o in others)
@@ -251,7 +256,9 @@ def controller_paragraph(results: dict[str, Any]) -> str:
         split = [(f, legs_by_controller(results, scope=f)) for f in families]
         text += (
             "; by family, "
-            + ", ".join(f"{f} {c['policy']} and {c['pursuit']}" for f, c in split)
+            + ", ".join(
+                f"{f} {c['policy']}, {c.get('planned', 0)} and {c['pursuit']}" for f, c in split
+            )
             + "; per scenario, the table's last column"
         )
     text += (
@@ -259,8 +266,10 @@ def controller_paragraph(results: dict[str, Any]) -> str:
         "agent and goal), so no leg falls back for want of a policy: the supervisor first "
         "simulates each agent–goal pair on the agent's learned dynamics under its policy for "
         f"that goal, and where that simulation does not reach the goal within the {LIMIT_S:g} s "
-        "limit (it times out or leaves the arena) it predicts and flies the pair with the "
-        f"pursuit law instead (sdql.multiagent.supervisor.plan). Of the {sum(pairs.values())} "
+        "limit (it times out or leaves the arena) it predicts and flies the pair with a policy "
+        "planned on the agent's learned dynamics (value iteration on the Q grid, no real "
+        "episode), and where that does not reach it either with the pursuit law "
+        f"(sdql.multiagent.supervisor.plan). Of the {sum(pairs.values())} "
         "agent–goal pairs it predicted for these missions, assigned or not, "
         f"{sum(n for label, n in pairs.items() if label != 'policy')} fell back."
     )
@@ -461,7 +470,7 @@ def render(report: Report, results: dict[str, Any]) -> None:
             "predicted makespan (s)",
             "simulated mission (s)",
             "dissertation mission (s)",
-            "legs: learned policy / pursuit",
+            "legs: learned policy / planned / pursuit",
         ],
         rows,
     )
@@ -486,8 +495,9 @@ def render(report: Report, results: dict[str, Any]) -> None:
 
 
 def _legs_cell(counts: dict[str, int]) -> str:
-    """The table's legs column: "policy / pursuit", and any other label with its name."""
-    cell = f"{counts['policy']} / {counts['pursuit']}"
+    """The table's legs column: "policy / planned / pursuit", and any other label with its
+    name."""
+    cell = f"{counts['policy']} / {counts.get('planned', 0)} / {counts['pursuit']}"
     return cell + "".join(
         f" / {n} {label}" for label, n in counts.items() if label not in CONTROLLERS and n
     )
