@@ -218,3 +218,17 @@ def test_a_run_without_learned_dynamics_is_refused_for_the_learned_model(tmp_pat
         assert_refused(*run_cli(["adapt", str(run), "--out", str(out)]), "learned no dynamics")
     # The true model needs none.
     assert main(["adapt", str(run), "--model", "true", "--out", str(out)]) == 0
+
+
+def test_an_adapted_folder_trains_on_with_resume_bit_identically(fodl_run, tmp_path):
+    # Its folder is a run folder: `sdql train --resume` continues its real episodes.
+    whole, half = tmp_path / "whole", tmp_path / "half"
+    query = ["--set", "task.goal=[5.0, 5.0]", "--seed", "2"]
+    assert main(["adapt", str(fodl_run), *query, "--episodes", "300", "--out", str(whole)]) == 0
+    assert main(["adapt", str(fodl_run), *query, "--episodes", "150", "--out", str(half)]) == 0
+    argv = ["train", str(half / "config.toml"), "--set", "learning.episodes=300",
+            "--out", str(half), "--resume"]  # fmt: skip
+    assert main(argv) == 0
+    a, b = np.load(whole / "checkpoint.npz"), np.load(half / "checkpoint.npz")
+    differ = [k for k in a.files if not np.array_equal(a[k], b[k])]
+    assert differ == ["wall_time_s"]
