@@ -232,3 +232,44 @@ def test_an_adapted_folder_trains_on_with_resume_bit_identically(fodl_run, tmp_p
     a, b = np.load(whole / "checkpoint.npz"), np.load(half / "checkpoint.npz")
     differ = [k for k in a.files if not np.array_equal(a[k], b[k])]
     assert differ == ["wall_time_s"]
+
+
+def test_the_report_section_says_what_its_numbers_show(tmp_path):
+    from sdql.reproduction import beyond_reuse
+    from sdql.reproduction.document import Report
+
+    # Two seeds: planning reaches 90% on both for one query, on one for the other.
+    results = {
+        beyond_reuse.NEW_QUERIES: {
+            "system": "robot-fodl-tau1",
+            "rollouts": 100,
+            "target": 0.9,
+            "sources": [
+                {
+                    "seed": s,
+                    "sample_time": 0.08,
+                    "tau_hat": 1.004,
+                    "success": 0.07,
+                    "episodes": 1000,
+                }
+                for s in (0, 1)
+            ],
+            "queries": {
+                "goal (5, 5)": {
+                    "plan, learned model": [0.97, 0.95],
+                    "plan, true model": [0.97, 0.96],
+                },
+                "goal (6, 0), 3 discs": {
+                    "plan, learned model": [0.85, 0.92],
+                    "plan, true model": [0.90, 0.93],
+                },
+            },
+            "paths": {},
+        }
+    }
+    report = Report(tmp_path)
+    beyond_reuse.render_queries(report, results)
+    text = report.doc.markdown()
+    assert "| goal (5, 5) | plan, learned model | 97.0%, 95.0% | 96.0% | 2/2 |" in text
+    assert "for 1 of the 2 new queries (goal (5, 5))" in text
+    assert "the largest gap of its median to the true-model planner's is 3.0 points" in text

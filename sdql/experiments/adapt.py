@@ -8,7 +8,8 @@ learning and the choice of T are done). Its Q table starts from one of:
 
 * ``"plan"``: value iteration on the model, the plant with the run's learned dynamics
   (``model = "learned"``) or with its true ones (``"true"``, the ceiling);
-* ``"warm"``: the run's own Q table at its T (transfer as a warm start);
+* ``"warm"``: the run's own Q table at its T (transfer as a warm start; on another
+  grid each grid point takes the values of the run's nearest one);
 * ``"scratch"``: zeros, as a new run would start.
 
 ``episodes`` real episodes of Q-learning then follow (0: zero-shot), and the greedy
@@ -148,7 +149,10 @@ def adapt(
             "mean_samples_per_transition": float(np.mean(transitions.samples)),
         })  # fmt: skip
     elif method == "warm":
-        learner.q_table_[0] = run.q_table_[run.sample_time_index(sample_time)]
+        q = run.q_table_[run.sample_time_index(sample_time)]
+        if learner.grid != run.grid:  # each new grid point takes its nearest old one's values
+            q = q[[int(run.grid.lookup(point)[0]) for point in learner.grid.points()]]
+        learner.q_table_[0] = q
     start["seconds"] = time.perf_counter() - began
     n = evaluation_episodes or int(config["evaluation"]["episodes"])
     zero = learner.evaluate(n).to_dict() if evaluate else None

@@ -6,6 +6,7 @@ from __future__ import annotations
 from sdql.reproduction import (
     beyond,
     beyond_holds,
+    beyond_reuse,
     calibration,
     chapter2,
     chapter3,
@@ -22,6 +23,7 @@ SECTIONS: list[Section] = [
     *chapter5.SECTIONS,
     *beyond.SECTIONS,
     *beyond_holds.SECTIONS,
+    *beyond_reuse.SECTIONS,
     *sensitivity.SECTIONS,
     *calibration.SECTIONS,
 ]
