@@ -117,6 +117,7 @@ PAGES: dict[str, Callable[[Path], str]] = {
     "docs/network-holds.md": lambda root: benchmark("network_holds").render(
         stored(root, "docs/network-holds.json")
     ),
+    "docs/reuse.md": lambda root: benchmark("reuse").render(stored(root, "docs/reuse.json")),
     "docs/vector-env.md": lambda root: benchmark("vector_env").render(
         stored(root, "docs/vector-env.json")
     ),

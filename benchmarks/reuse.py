@@ -1,0 +1,431 @@
+"""New queries from what a run learned: planning on its learned dynamics against from
+scratch, a warm start and the true-model planner (issue 38, Recommendation 5).
+
+Per system and seed, a source run learns one query (``robot-fodl-tau1``: the rotating
+robot to the goal (0, 0), SDQL over 10 candidate T with FODL learning τ_ψ;
+``robot-multistate``: Chapter 5's speed-and-heading robot, FODL on its speed and SODL
+on its heading). Each new query (new goals, new starts, obstacles) is then served at
+the run's T from four starting tables
+(:func:`sdql.experiments.adapt.adapt`): zeros (*from scratch*), the run's Q (*warm*),
+value iteration on the plant with the learned τ̂ (*plan, learned model*) and with the
+true τ (*plan, true model*, the ceiling). Each is measured with no real episode (its
+greedy success on the true plant over ``ROLLOUTS`` rollouts), then trained on with
+real episodes, checked every ``CHECK`` episodes on ``CHECK_ROLLOUTS`` rollouts, until a
+check reaches ``TARGET`` or ``BUDGET`` episodes pass.
+
+Usage::
+
+    python benchmarks/reuse.py [--seeds 5] [--out docs/reuse.json]
+    python benchmarks/reuse.py --render docs/reuse.json
+
+Writes ``docs/reuse.json``, ``docs/reuse.md`` and ``docs/reuse/paths.png``; every
+sentence of the page is computed from the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np
+
+from sdql.cli import main as sdql_main
+from sdql.experiments import adapt as adapting
+from sdql.progress import plural
+
+SOURCE_EPISODES = 10_000
+TARGET = 0.95
+ZERO_SHOT = 0.90  # the issue's zero-shot target
+ROLLOUTS = 500
+CHECK, CHECK_ROLLOUTS, BUDGET = 500, 200, 20_000
+#: How the new query's table starts: (label, adapt's method, its model).
+METHODS = [
+    ("from scratch", "scratch", "learned"),
+    ("warm (the run's Q)", "warm", "learned"),
+    ("plan, learned model", "plan", "learned"),
+    ("plan, true model", "plan", "true"),
+]
+PLAN = "plan, learned model"
+CEILING = "plan, true model"
+WARM = "warm (the run's Q)"
+SCRATCH = "from scratch"
+#: A planning grid twice as fine as the runs' (0.5 m, 11.25°): what the discretisation
+#: costs the planner.
+FINE_GRID = (
+    "learning.grid={ low = [-10.0, -10.0, -3.14159], high = [10.0, 10.0, 3.14159], "
+    "bins = [41, 41, 33] }"
+)
+THREE_DISCS = "task.obstacles=[[2.0, 0.0, 2.0], [-4.0, 4.0, 1.5], [3.0, -5.0, 1.5]]"
+#: The new queries: (kind, name, overrides). The source runs flew to (0, 0) from starts
+#: uniform over the arena with any heading.
+QUERIES: list[tuple[str, str, list[str]]] = [
+    ("new goal", "goal (5, 5)", ["task.goal=[5.0, 5.0]"]),
+    ("new goal", "goal (-6, 3)", ["task.goal=[-6.0, 3.0]"]),
+    ("new goal", "goal (7, -7)", ["task.goal=[7.0, -7.0]"]),
+    ("new goal", "goal (-8, -8)", ["task.goal=[-8.0, -8.0]"]),
+    (
+        "new starts",
+        "starts in (-6..-3, -6..-3), facing away from the goal",
+        [
+            "task.initial_x=[-6.0, -3.0]",
+            "task.initial_y=[-6.0, -3.0]",
+            "task.initial_heading_deg=[-180.0, -90.0]",
+        ],
+    ),
+    (
+        "new starts",
+        "starts in the corner (6..9, 6..9), facing the walls",
+        [
+            "task.initial_x=[6.0, 9.0]",
+            "task.initial_y=[6.0, 9.0]",
+            "task.initial_heading_deg=[0.0, 90.0]",
+        ],
+    ),
+    (
+        "obstacles",
+        "goal (6, 0), 1 disc between",
+        ["task.goal=[6.0, 0.0]", "task.obstacles=[[2.0, 0.0, 2.0]]"],
+    ),
+    ("obstacles", "goal (6, 0), 3 discs", ["task.goal=[6.0, 0.0]", THREE_DISCS]),
+    (
+        "obstacles",
+        "goal (6, 0), 3 discs, on a grid twice as fine",
+        ["task.goal=[6.0, 0.0]", THREE_DISCS, FINE_GRID],
+    ),
+]
+#: Per system: its source config and the names of the queries it is asked.
+SYSTEMS: dict[str, dict[str, Any]] = {
+    "rotating robot": {"config": "robot-fodl-tau1", "queries": [q[1] for q in QUERIES]},
+    "speed-and-heading robot": {
+        "config": "robot-multistate",
+        "queries": [
+            "goal (5, 5)",
+            "goal (-6, 3)",
+            "goal (7, -7)",
+            "goal (-8, -8)",
+            "starts in (-6..-3, -6..-3), facing away from the goal",
+            "goal (6, 0), 1 disc between",
+        ],
+    },
+}
+
+
+def source_run(config: str, seed: int, folder: Path) -> Path:
+    out = folder / f"{config}-seed{seed}"
+    if not (out / "summary.json").is_file():
+        argv = ["train", config, "--set", f"run.seed={seed}", "--set",
+                f"learning.episodes={SOURCE_EPISODES}", "--out", str(out)]  # fmt: skip
+        if sdql_main(argv) != 0:
+            raise RuntimeError(f"the source run {config} of seed {seed} failed")
+    return out
+
+
+def one(run: Path, seed: int, overrides: list[str], method: str, model: str) -> dict[str, Any]:
+    """Zero-shot, then real episodes until a check reaches the target."""
+    began = time.perf_counter()
+    learner, _config, report = adapting.adapt(
+        run, overrides, method, model, episodes=0, seed=seed, evaluation_episodes=ROLLOUTS
+    )
+    planned = time.perf_counter() - began
+    zero = report["zero_shot"]
+    check_seed = 10_000 * (seed + 1)
+    reached = None
+    checks = []
+    while learner.episodes_ <= BUDGET:
+        check = learner.evaluate(CHECK_ROLLOUTS, seed=check_seed + learner.episodes_)
+        checks.append([learner.episodes_, check.success_rate])
+        if check.success_rate >= TARGET:
+            reached = learner.episodes_
+            break
+        if learner.episodes_ == BUDGET:
+            break
+        learner.learn(CHECK)
+    final = learner.evaluate(ROLLOUTS)
+    return {
+        "zero_shot": zero["success_rate"],
+        "zero_shot_successes": round(zero["success_rate"] * zero["episodes"]),
+        "rollouts": zero["episodes"],
+        "episodes_to_target": reached,
+        "checks": checks,
+        "final": final.success_rate,
+        "final_episodes": learner.episodes_,
+        "start_seconds": planned,
+        "start": report["start"],
+    }
+
+
+def measure(seeds: int, folder: Path, out: Path, systems: list[str]) -> dict[str, Any]:
+    """Every system, seed, query and method; what ``out`` holds already is kept, and
+    ``out`` is written after each query."""
+    results = json.loads(out.read_text()) if out.exists() else {"systems": {}}
+    queries = {q[1]: q for q in QUERIES}
+    for system in systems:
+        spec = SYSTEMS[system]
+        stored = results["systems"].setdefault(
+            system, {"config": spec["config"], "sources": {}, "queries": {}}
+        )
+        for seed in range(seeds):
+            run = source_run(spec["config"], seed, folder)
+            summary = json.loads((run / "summary.json").read_text())
+            stored["sources"][str(seed)] = {
+                "sample_time": summary["best_sample_time"],
+                "dynamics": {k: v["refined"] for k, v in summary["dynamics"].items()},
+                "source_success": summary["evaluation"]["best"]["success_rate"],
+            }
+            for name in spec["queries"]:
+                kind, _, overrides = queries[name]
+                row = stored["queries"].setdefault(
+                    name, {"kind": kind, "overrides": overrides, "methods": {}}
+                )
+                for label, method, model in METHODS:
+                    per_seed = row["methods"].setdefault(label, {})
+                    if str(seed) in per_seed:
+                        continue
+                    per_seed[str(seed)] = r = one(run, seed, overrides, method, model)
+                    print(f"{system} seed {seed} {name} {label}: zero-shot "
+                          f"{r['zero_shot']:.3f}, to target {r['episodes_to_target']}",
+                          flush=True)  # fmt: skip
+                out.write_text(json.dumps(results, indent=1))
+    return results
+
+
+# ------------------------------------------------------------------ the page
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def _episodes(r: dict[str, Any]) -> str:
+    return (
+        f"{r['episodes_to_target']:,}" if r["episodes_to_target"] is not None else f"> {BUDGET:,}"
+    )
+
+
+def query_lines(name: str, row: dict[str, Any], seeds: list[str]) -> list[str]:
+    methods = row["methods"]
+    lines = [
+        f"### {name}",
+        "",
+        f"`{' '.join(row['overrides'])}`",
+        "",
+        "| start of the table | zero-shot success per seed | median | seeds >= "
+        f"{ZERO_SHOT:.0%} | real episodes to {TARGET:.0%} per seed |",
+        "|---|---|---|---|---|",
+    ]
+    for label, _, _ in METHODS:
+        runs = [methods[label][s] for s in seeds if s in methods.get(label, {})]
+        if not runs:
+            continue
+        zero = [r["zero_shot"] for r in runs]
+        lines.append(
+            f"| {label} | {', '.join(_pct(z) for z in zero)} | {_pct(float(np.median(zero)))} "
+            f"| {sum(z >= ZERO_SHOT for z in zero)}/{len(runs)} | "
+            f"{', '.join(_episodes(r) for r in runs)} |"
+        )
+    lines += ["", *verdicts(name, row, seeds), ""]
+    return lines
+
+
+def verdicts(name: str, row: dict[str, Any], seeds: list[str]) -> list[str]:
+    """The sentences of one query, from its numbers."""
+    m = row["methods"]
+    if PLAN not in m or SCRATCH not in m:
+        return []
+    plan = [m[PLAN][s] for s in seeds]
+    scratch = [m[SCRATCH][s] for s in seeds]
+    out = []
+    zero_ok = sum(r["zero_shot"] >= ZERO_SHOT for r in plan)
+    out.append(
+        f"{name}: planning on the learned dynamics reaches {ZERO_SHOT:.0%} with no real "
+        f"episode on {zero_ok}/{len(seeds)} seeds (median {_pct(float(np.median([r['zero_shot'] for r in plan])))})."
+    )
+    within = 0
+    for p, s in zip(plan, scratch, strict=True):
+        if p["episodes_to_target"] is None:
+            continue
+        bound = s["episodes_to_target"] if s["episodes_to_target"] is not None else BUDGET
+        within += p["episodes_to_target"] <= 0.1 * bound
+    capped = sum(s["episodes_to_target"] is None for s in scratch)
+    text = (
+        f"{name}: it reaches {TARGET:.0%} in at most 0.1x the real episodes from scratch on "
+        f"{within}/{len(seeds)} seeds"
+    )
+    if capped:
+        text += (
+            f" (from scratch did not reach it within {BUDGET:,} episodes on "
+            f"{plural(capped, 'seed')}; "
+            f"those count at {BUDGET:,}, a bound below its true need)"
+        )
+    out.append(text + ".")
+    if CEILING in m:
+        ceiling = [m[CEILING][s]["zero_shot"] for s in seeds]
+        gap = float(np.median([c - p["zero_shot"] for c, p in zip(ceiling, plan, strict=True)]))
+        out.append(
+            f"{name}: the true-model planner's zero-shot success is {_pct(float(np.median(ceiling)))} "
+            f"(median); the learned model's falls short of it by a median {100 * gap:.1f} points."
+        )
+    return out
+
+
+#: The true plants of the source configs, for the table of what each run learned.
+TRUE_DYNAMICS = {
+    "robot-fodl-tau1": {"heading": {"tau": 1.0}},
+    "robot-multistate": {"speed": {"tau": 1.0}, "heading": {"omega_n": 6.0, "zeta": 0.8}},
+}
+
+
+def _dynamics(learned: dict[str, dict[str, float]]) -> str:
+    symbols = {"tau": "τ", "omega_n": "ω_n", "zeta": "ζ"}
+    return "; ".join(
+        f"{state}: " + ", ".join(f"{symbols[k]} = {v:.4g}" for k, v in values.items())
+        for state, values in learned.items()
+    )
+
+
+def _seeds_at(m: dict[str, Any], label: str, seeds: list[str]) -> list[dict[str, Any]]:
+    return [m[label][s] for s in seeds if s in m.get(label, {})]
+
+
+def _fast(m: dict[str, Any], seeds: list[str]) -> int:
+    """Seeds where the plan reaches the target within 0.1x from scratch's episodes (its
+    cap where it never did)."""
+    fast = 0
+    for s in seeds:
+        p, sc = m[PLAN][s], m[SCRATCH][s]
+        bound = sc["episodes_to_target"] if sc["episodes_to_target"] is not None else BUDGET
+        fast += p["episodes_to_target"] is not None and p["episodes_to_target"] <= 0.1 * bound
+    return fast
+
+
+def system_lines(system: str, stored: dict[str, Any]) -> list[str]:
+    sources = stored["sources"]
+    seeds = sorted(
+        (s for s in sources
+         if all(s in m for q in stored["queries"].values() for m in q["methods"].values())),
+        key=int,
+    )  # fmt: skip
+    config = stored["config"]
+    truth = TRUE_DYNAMICS.get(config, {})
+    out = [
+        f"## {system}: `{config}`",
+        "",
+        f"Source runs: {SOURCE_EPISODES:,} episodes each, the goal (0, 0); true dynamics "
+        f"{_dynamics(truth)}.",
+        "",
+        "| seed | T of the run [s] | learned dynamics | the run's own greedy success |",
+        "|---|---|---|---|",
+        *(
+            f"| {s} | {sources[s]['sample_time']:g} | {_dynamics(sources[s]['dynamics'])} | "
+            f"{_pct(sources[s]['source_success'])} |"
+            for s in seeds
+        ),
+        "",
+        "| query | kind | plan, learned: zero-shot median, seeds >= "
+        f"{ZERO_SHOT:.0%} | plan, true: zero-shot median | warm: zero-shot median | from "
+        "scratch: zero-shot median | plan at the target within 0.1x scratch's episodes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, row in stored["queries"].items():
+        m = row["methods"]
+
+        def med(label: str, m: dict[str, Any] = m) -> str:
+            runs = _seeds_at(m, label, seeds)
+            return _pct(float(np.median([r["zero_shot"] for r in runs]))) if runs else "–"
+
+        ok = sum(r["zero_shot"] >= ZERO_SHOT for r in _seeds_at(m, PLAN, seeds))
+        out.append(
+            f"| {name} | {row['kind']} | {med(PLAN)}, {ok}/{len(seeds)} | {med(CEILING)} | "
+            f"{med(WARM)} | {med(SCRATCH)} | {_fast(m, seeds)}/{len(seeds)} |"
+        )
+    out.append("")
+    for name, row in stored["queries"].items():
+        out += query_lines(name, row, seeds)
+    return out
+
+
+def render(results: dict[str, Any]) -> str:
+    out = [
+        "# New queries from learned dynamics",
+        "",
+        "Generated by `python benchmarks/reuse.py --render docs/reuse.json` from the",
+        "measurements in `docs/reuse.json`; every sentence below is computed from them.",
+        "",
+        "Per system and seed, a source run (SDQL over 10 candidate T with its dynamics",
+        "learned: FODL on the rotating robot's heading; FODL on the speed and SODL on the",
+        "heading of Chapter 5's speed-and-heading robot) learned its T, its Q table and its",
+        "dynamics for one query, the goal (0, 0). Each new query below is served at the",
+        "run's T (`sdql adapt RUN --set …`) from four starting tables: zeros (from scratch),",
+        "the run's Q (warm), value iteration on the Q grid over the plant with the learned",
+        "dynamics (plan, learned model) and with the true ones (plan, true model: the",
+        f"ceiling of the planner). Zero-shot success is greedy on the true plant over {ROLLOUTS}",
+        "rollouts with no real episode; then Q-learning runs on real episodes, checked every",
+        f"{CHECK} on {CHECK_ROLLOUTS} rollouts, until a check reaches {TARGET:.0%} or {BUDGET:,} "
+        "episodes pass (from scratch counts at that cap where it never reached it: a bound",
+        "below its true need).",
+        "",
+        "![Greedy paths of the planned policy, rotating robot, seed 0](reuse/paths.png)",
+        "",
+    ]
+    for system, stored in results["systems"].items():
+        out += system_lines(system, stored)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def paths_figure(folder: Path, out: Path) -> None:
+    """Greedy paths of the plan on the learned model, rotating robot seed 0, for the
+    obstacle queries and a new goal."""
+    from sdql._figure import subplots
+
+    run = folder / "robot-fodl-tau1-seed0"
+    names = ["goal (-8, -8)", "goal (6, 0), 1 disc between", "goal (6, 0), 3 discs"]
+    queries = [q for q in QUERIES if q[1] in names]
+    fig, axes = subplots(1, len(queries), figsize=(4.2 * len(queries), 4.2))
+    for ax, (_, name, overrides) in zip(np.atleast_1d(axes), queries, strict=True):
+        learner, config, _ = adapting.adapt(run, overrides, "plan", "learned", evaluate=False)
+        evaluation = learner.evaluate(12, seed=7, keep=12)
+        task = config["task"]
+        for x, y, r in task.get("obstacles", []):
+            ax.add_patch(matplotlib.patches.Circle((x, y), r, color="tab:grey", alpha=0.5))
+        gx, gy = task["goal"]
+        tol = task["goal_tolerance"]
+        ax.add_patch(matplotlib.patches.Rectangle((gx - tol, gy - tol), 2 * tol, 2 * tol,
+                                                  color="tab:green", alpha=0.3))  # fmt: skip
+        for (states, _), ok in zip(evaluation.trajectories, evaluation.successes, strict=True):
+            ax.plot(states[:, 0], states[:, 1], lw=1, color="tab:blue" if ok else "tab:red")
+            ax.plot(states[0, 0], states[0, 1], "k.", ms=4)
+        ax.set_xlim(-10, 10)
+        ax.set_ylim(-10, 10)
+        ax.set_aspect("equal")
+        ax.set_title(name, fontsize=9)
+    fig.suptitle("planned on the learned τ̂, no real episode (blue: goal reached)", fontsize=10)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--systems", default=",".join(SYSTEMS))
+    parser.add_argument("--out", default="docs/reuse.json")
+    parser.add_argument("--runs", default="runs/reuse", help="the source runs' folder")
+    parser.add_argument("--render", default=None, help="render the page from this JSON, no runs")
+    args = parser.parse_args(argv)
+    if args.render:
+        results = json.loads(Path(args.render).read_text())
+        Path(args.render).with_suffix(".md").write_text(render(results))
+        return 0
+    out, folder = Path(args.out), Path(args.runs)
+    results = measure(args.seeds, folder, out, args.systems.split(","))
+    out.with_suffix(".md").write_text(render(results))
+    paths_figure(folder, out.with_suffix("") / "paths.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
