@@ -190,6 +190,8 @@ def test_adapt_is_deterministic_and_writes_its_folder(fodl_run, tmp_path, capsys
     [
         (["--set", "task.goal=[50.0, 0.0]"], "task.goal must lie inside the arena"),
         (["--episodes", "-1"], "episodes must be a whole number >= 0"),
+        (["--set", "sdql.sample_times=[0.5]"], "--set sdql.sample_times: adapt serves"),
+        (["--set", "dynamics.noise=0.1"], "--set dynamics.noise: adapt serves"),
         (["--set", "task.obstacles=[[0.5, 0.0, 1.0]]"], "task.obstacles[0] covers the goal"),
         (
             [

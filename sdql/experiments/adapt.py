@@ -41,6 +41,8 @@ METHODS = ("plan", "warm", "scratch")
 #: Which plant ``"plan"`` plans on.
 MODELS = ("learned", "true")
 SUMMARY_FILE = "adapt.json"
+#: Settings adapt sets itself (the run's T, the value rule, the real episodes, the seed).
+FIXED_BY_ADAPT = ("sdql.sample_times", "sdql.selection", "learning.episodes", "run.seed")
 
 
 def learned_plant(plant: Any, dynamics: dict[str, Any]) -> Any:
@@ -111,6 +113,14 @@ def adapt(
         raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
         raise ConfigError(f"episodes must be a whole number >= 0, got {episodes!r}")
+    for item in overrides or []:
+        key = item.split("=", 1)[0].strip()
+        if key in FIXED_BY_ADAPT or key.startswith("dynamics"):
+            raise ConfigError(
+                f"--set {key}: adapt serves the new query at the run's T with fixed-T "
+                "Q-learning and no dynamics learning; give the query (task.*, learning.grid, "
+                "...), the real episodes with --episodes and the seed with --seed"
+            )
     run_dir = Path(run_dir)
     run, run_config = load_run(run_dir)
     if not isinstance(run, SDQL):
