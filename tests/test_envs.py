@@ -23,7 +23,7 @@ from sdql.envs import ENV_IDS, SampleTimeWrapper
 from sdql.integrate import advance, step_plan
 from sdql.tasks import BOUNDARY, GOAL, RUNNING, BalanceTask, HeadingGoalTask, PlanarGoalTask
 from sdql.tasks.balance import balance_evaluate
-from sdql.tasks.navigation import goal_evaluate
+from sdql.tasks.navigation import START_REDRAWS, goal_evaluate
 
 CARTPOLE = "sdql/CartPole-v0"
 PLANAR = "sdql/PlanarRobot-v0"
@@ -800,18 +800,22 @@ def test_touching_an_obstacle_ends_the_episode_as_a_boundary():
     assert HeadingGoalTask().as_array()[-1] == 0.0
 
 
-def test_a_start_inside_an_obstacle_moves_to_its_edge():
-    env = gym.make(
-        "sdql/HeadingRobot-v0",
-        task=HeadingGoalTask(goal=(8.0, 8.0), obstacles=((0.0, 0.0, 6.0),)),
-    ).unwrapped
-    radii = []
-    for seed in range(200):
-        obs, _ = env.reset(seed=seed)
-        radii.append(math.hypot(obs[0], obs[1]))
-    assert min(radii) > 6.0  # never inside
-    at_edge = sum(r < 6.0 + 1e-6 for r in radii)
-    assert 0 < at_edge < 200  # the starts drawn inside moved out; the rest stayed put
+def test_a_start_inside_an_obstacle_is_drawn_again():
+    def radii(obstacle, seeds=300):
+        task = HeadingGoalTask(goal=(9.0, 9.0), obstacles=(obstacle,))
+        env = gym.make("sdql/HeadingRobot-v0", task=task).unwrapped
+        assert task.n_uniforms == 4 + 3 * START_REDRAWS
+        return [math.hypot(*env.reset(seed=seed)[0][:2]) for seed in range(seeds)]
+
+    # A disc over a third of the starts: every start lands outside, none on its edge.
+    drawn = radii((0.0, 0.0, 6.0))
+    assert min(drawn) > 6.0 + 1e-6
+    # A disc over all but the corners: most starts exhaust their redraws and move out
+    # to its edge, the rest lie in the corners beyond it.
+    crowded = radii((0.0, 0.0, 12.6), seeds=50)
+    assert min(crowded) >= 12.6 and sum(r < 12.6 + 1e-6 for r in crowded) > 25
+    # No obstacle: the dissertation's four draws per episode.
+    assert HeadingGoalTask().n_uniforms == 4
 
 
 @pytest.mark.parametrize(

@@ -27,6 +27,8 @@ _N_ACTIONS = 17
 _ACTIONS = 18
 
 HEADING_REFERENCES = ("heading", "command")
+#: Redraws of a start that lands inside an obstacle (see goal_reset).
+START_REDRAWS = 8
 
 
 @compiled.kernel(cache=True, inline=True)
@@ -56,14 +58,35 @@ def _obstacle_hit(x, y, tp):  # pragma: no cover - compiled
     return -1
 
 
+@compiled.kernel(cache=True, inline=True)
+def _strip_point(pick, u, v, strips, areas):  # pragma: no cover - compiled
+    """A point uniform over the strips from three uniforms: ``pick`` chooses a strip in
+    proportion to its area, ``u`` and ``v`` place the point in it."""
+    pick = pick * areas.sum()
+    chosen = 3
+    for j in range(4):
+        if pick < areas[j]:
+            chosen = j
+            break
+        pick -= areas[j]
+    while areas[chosen] <= 0.0:  # float slack at the top end: take the last non-empty strip
+        chosen -= 1
+    s = strips[chosen]
+    return s[0] + (s[1] - s[0]) * u, s[2] + (s[3] - s[2]) * v
+
+
 @compiled.kernel(cache=True, allocates=True)  # the strips array; once per episode
-def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
-    """Position uniform over the start rectangle minus the goal box; uniform heading; at rest.
+def goal_reset(uniforms, tp, state, ctrl):
+    """Position uniform over the start rectangle minus the goal box and the obstacles;
+    uniform heading; at rest.
 
     The rectangle minus the box is split into up to four strips (left, right, below,
     above the box); one uniform picks a strip in proportion to its area and two more
     place the point in it, so the distribution is exact with a fixed number of draws.
-    """
+    With obstacles, a point inside one is drawn again from the next three uniforms
+    (:data:`START_REDRAWS` times at most, a fixed count); should every draw land in
+    one, the last moves out along the ray from its disc's centre to just past its edge.
+    """  # pragma: no cover - compiled
     for i in range(state.shape[0]):
         state[i] = 0.0
     x0, x1, y0, y1 = tp[_X0_LO], tp[_X0_HI], tp[_Y0_LO], tp[_Y0_HI]
@@ -80,21 +103,16 @@ def goal_reset(uniforms, tp, state, ctrl):  # pragma: no cover - compiled
         ]
     )
     areas = (strips[:, 1] - strips[:, 0]) * (strips[:, 3] - strips[:, 2])
-    pick = uniforms[0] * areas.sum()
-    chosen = 3
-    for j in range(4):
-        if pick < areas[j]:
-            chosen = j
-            break
-        pick -= areas[j]
-    while areas[chosen] <= 0.0:  # float slack at the top end: take the last non-empty strip
-        chosen -= 1
-    s = strips[chosen]
-    x = s[0] + (s[1] - s[0]) * uniforms[1]
-    y = s[2] + (s[3] - s[2]) * uniforms[2]
-    # A start inside an obstacle moves out along the ray from the disc's centre to just
-    # past its edge: the draws stay four per episode (a redraw would need more).
+    x, y = _strip_point(uniforms[0], uniforms[1], uniforms[2], strips, areas)
     hit = _obstacle_hit(x, y, tp)
+    redraws = (uniforms.shape[0] - 4) // 3
+    for r in range(redraws):
+        if hit < 0:
+            break
+        first = 4 + 3 * r
+        x, y = _strip_point(uniforms[first], uniforms[first + 1], uniforms[first + 2],
+                            strips, areas)  # fmt: skip
+        hit = _obstacle_hit(x, y, tp)
     if hit >= 0:
         last = tp.shape[0] - 1
         base = last - 3 * int(tp[last]) + 3 * hit
@@ -198,7 +216,8 @@ class GoalTask:
     obstacles : tuple of (x, y, radius)
         Discs in the arena, in m; touching one ends the episode as leaving the arena
         does (the dissertation's Recommendation 5 names obstacles; it has none). A
-        random start inside one moves out to its edge along the ray from its centre.
+        random start inside one is drawn again, up to 8 times, then moved out to its
+        edge along the ray from its centre.
     """
 
     goal: tuple[float, float] = (0.0, 0.0)  # m
@@ -274,7 +293,9 @@ class GoalTask:
 
     @property
     def n_uniforms(self) -> int:
-        return 4
+        """Four (strip, x, y, heading), and three more per redraw of a start inside an
+        obstacle where there are obstacles (a fixed count: the episode's draws)."""
+        return 4 + (3 * START_REDRAWS if self.obstacles else 0)
 
     def _obstacle_tail(self) -> list[float]:
         """The end of the task array: each obstacle's (x, y, radius), then their count."""
