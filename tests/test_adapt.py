@@ -136,7 +136,7 @@ def test_the_planned_path_goes_around_an_obstacle_between_start_and_goal():
 def test_a_task_without_a_state_per_grid_point_is_refused():
     learner = cfg.build_learner(cfg.load("pendulum-constant"))
     with pytest.raises(ValueError, match="planning needs a task whose grid point gives a state"):
-        planning.start_state(learner.task, np.zeros(3), np.zeros(4), np.zeros(1))
+        planning.start_states(learner.task, np.zeros((1, 3)), 4, 1)
 
 
 @pytest.fixture(scope="module")

@@ -64,20 +64,24 @@ class Transitions:
     samples: np.ndarray
 
 
-def start_state(task: Any, point: np.ndarray, state: np.ndarray, ctrl: np.ndarray) -> None:
-    """Set the plant state and the task's command memory of a grid point."""
+def start_states(
+    task: Any, points: np.ndarray, n_states: int, n_ctrl: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plant states and the task's command memory of grid points ``points``
+    (one per row)."""
     if not isinstance(task, HeadingGoalTask):
         raise ValueError(
             f"planning needs a task whose grid point gives a state; {type(task).__name__} "
             "is not one yet (the heading robots' tasks are)"
         )
-    state[:] = 0.0
-    state[0], state[1] = point[0], point[1]
-    state[task.psi_index] = point[2]
+    states = np.zeros((points.shape[0], n_states))
+    states[:, 0], states[:, 1] = points[:, 0], points[:, 1]
+    states[:, task.psi_index] = points[:, 2]
     if task.speed_index >= 0:  # a robot with a speed state flies at its command
-        state[task.speed_index] = task.speed_command
-    ctrl[:] = 0.0
-    ctrl[0] = point[2]
+        states[:, task.speed_index] = task.speed_command
+    ctrl = np.zeros((points.shape[0], n_ctrl))
+    ctrl[:, 0] = points[:, 2]
+    return states, ctrl
 
 
 @compiled.template(allocates=False)
@@ -147,10 +151,7 @@ def cell_transitions(
     offsets = (np.random.default_rng(seed).random((k, grid.ndim)) - 0.5) * spacing
     offsets[0] = 0.0  # the grid point itself
     points = (grid.points()[:, None, :] + offsets[None, :, :]).reshape(n_cells * k, grid.ndim)
-    starts = np.zeros((points.shape[0], env.state.shape[0]))
-    ctrl_starts = np.zeros((points.shape[0], env._ctrl.shape[0]))
-    for i, point in enumerate(points):
-        start_state(task, point, starts[i], ctrl_starts[i])
+    starts, ctrl_starts = start_states(task, points, env.state.shape[0], env._ctrl.shape[0])
     shape = (n_cells * k, n_actions)
     reward, discount = np.zeros(shape), np.ones(shape)
     next_cell = np.full(shape, -1, dtype=np.int64)
