@@ -7,8 +7,9 @@ plant gives the table's own transitions, one per (cell, action), with no real ep
 
 * **A transition** starts at a state of the cell, repeats the action every sample
   time T on the model (the compiled step of :class:`~sdql.envs.base.SampledDataEnv`,
-  RK4 as in training, in one compiled loop over every start) until the nearest grid point changes, the task ends the episode
-  or ``max_samples`` pass, and records the discounted shaped reward of those samples,
+  RK4 as in training, in one compiled loop over every start) until the nearest grid
+  point changes, the task ends the episode or ``max_samples`` pass, and records the
+  discounted shaped reward of those samples,
   γ^n and the cell reached (none at a goal or boundary: no bootstrap, as in training).
   Each (cell, action) runs from ``samples_per_cell`` states: the grid point, and
   points drawn uniformly over the cell, the same offsets in every cell (from ``seed``).
@@ -20,11 +21,11 @@ plant gives the table's own transitions, one per (cell, action), with no real ep
   measured against.
 
 Why several starts per cell: a trajectory enters a cell at its edge, not at its grid
-point, and one start at the point hides what lies half a cell away. On the rotating
-robot with a disc of 2 m radius between the starts and the goal (1 m cells, 22.5° of
-heading), planning from the grid points alone flew 75% of the starts to the goal and
-8 starts per cell 95%; without the disc, 94% and 97%. The episode's time limit is left
-out (a timeout bootstraps in training too). The start state of a grid point comes from
+point, and one start at the point hides what lies half a cell away (an obstacle's
+edge, the wall); from the grid points alone, a plan around a disc between the starts
+and the goal of the rotating robot lost several times more starts than from eight
+(measured in issue 38's closing note). The episode's time limit is left out (a
+timeout bootstraps in training too). The start state of a grid point comes from
 the task: the heading robots' tasks observe (x, y, ψ), their state is (x, y, ψ[, ψ̇])
 with ψ̇ = 0 (and the speed at its command), and the command starts at ψ.
 """
