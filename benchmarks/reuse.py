@@ -379,31 +379,16 @@ def render(results: dict[str, Any]) -> str:
 
 def paths_figure(folder: Path, out: Path) -> None:
     """Greedy paths of the plan on the learned model, rotating robot seed 0, for the
-    obstacle queries and a new goal."""
-    from sdql._figure import subplots
+    obstacle queries and a far goal."""
+    from sdql.plots.queries import path_record, query_paths
 
     run = folder / "robot-fodl-tau1-seed0"
     names = ["goal (-8, -8)", "goal (6, 0), 1 disc between", "goal (6, 0), 3 discs"]
-    queries = [q for q in QUERIES if q[1] in names]
-    fig, axes = subplots(1, len(queries), figsize=(4.2 * len(queries), 4.2))
-    for ax, (_, name, overrides) in zip(np.atleast_1d(axes), queries, strict=True):
+    records = {}
+    for _, name, overrides in (q for q in QUERIES if q[1] in names):
         learner, config, _ = adapting.adapt(run, overrides, "plan", "learned", evaluate=False)
-        evaluation = learner.evaluate(12, seed=7, keep=12)
-        task = config["task"]
-        for x, y, r in task.get("obstacles", []):
-            ax.add_patch(matplotlib.patches.Circle((x, y), r, color="tab:grey", alpha=0.5))
-        gx, gy = task["goal"]
-        tol = task["goal_tolerance"]
-        ax.add_patch(matplotlib.patches.Rectangle((gx - tol, gy - tol), 2 * tol, 2 * tol,
-                                                  color="tab:green", alpha=0.3))  # fmt: skip
-        for (states, _), ok in zip(evaluation.trajectories, evaluation.successes, strict=True):
-            ax.plot(states[:, 0], states[:, 1], lw=1, color="tab:blue" if ok else "tab:red")
-            ax.plot(states[0, 0], states[0, 1], "k.", ms=4)
-        ax.set_xlim(-10, 10)
-        ax.set_ylim(-10, 10)
-        ax.set_aspect("equal")
-        ax.set_title(name, fontsize=9)
-    fig.suptitle("planned on the learned τ̂, no real episode (blue: goal reached)", fontsize=10)
+        records[name] = path_record(learner, config["task"], 12)
+    fig = query_paths(records, "planned on the learned τ̂, no real episode (blue: goal reached)")
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110, bbox_inches="tight")
 

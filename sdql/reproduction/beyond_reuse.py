@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from sdql.experiments.sweep import RunSpec
+from sdql.plots.queries import path_record, query_paths
 from sdql.reproduction.document import Report
 from sdql.reproduction.section import Collecting, Planning, Section, plan_runs, summary_of
 
@@ -78,18 +79,7 @@ def collect_queries(collecting: Collecting) -> dict[str, Any]:
                 )
                 queries[name].setdefault(label, []).append(report["zero_shot"]["success_rate"])
                 if seed == sources[0]["seed"] and label == METHODS[0][0]:
-                    ev = learner.evaluate(PATHS, seed=7, keep=PATHS)
-                    paths[name] = {
-                        "goal": list(config["task"]["goal"]),
-                        "goal_tolerance": config["task"]["goal_tolerance"],
-                        "obstacles": [list(o) for o in config["task"].get("obstacles", [])],
-                        # every 5th sample and the last: a figure's worth, not the run's
-                        "paths": [
-                            np.round(np.vstack([t[0][:-1:5, :2], t[0][-1:, :2]]), 2).tolist()
-                            for t in ev.trajectories
-                        ],
-                        "successes": [bool(x) for x in ev.successes],
-                    }
+                    paths[name] = path_record(learner, config["task"], PATHS)
     return {
         NEW_QUERIES: {
             "system": SYSTEM,
@@ -145,32 +135,9 @@ def render_queries(report: Report, results: dict[str, Any]) -> None:
         + f"{100 * max(float(np.median(m['plan, true model'])) - float(np.median(m['plan, learned model'])) for m in r['queries'].values()):.1f} points."
     )
     if r["paths"]:
-        report.figure(_paths(r["paths"]), f"{NEW_QUERIES}-paths.png",
+        report.figure(query_paths(r["paths"]), f"{NEW_QUERIES}-paths.png",
                       f"{r['system']}, seed {sources[0]['seed']}: greedy paths planned on τ̂, "
                       "no real episode (blue: the goal reached)")  # fmt: skip
-
-
-def _paths(paths: dict[str, Any]) -> Any:
-    import matplotlib.patches as patches
-
-    from sdql._figure import subplots
-
-    fig, axes = subplots(1, len(paths), figsize=(3.6 * len(paths), 3.6))
-    for ax, (name, p) in zip(np.atleast_1d(axes), paths.items(), strict=True):
-        for x, y, radius in p["obstacles"]:
-            ax.add_patch(patches.Circle((x, y), radius, color="tab:grey", alpha=0.5))
-        (gx, gy), tol = p["goal"], p["goal_tolerance"]
-        ax.add_patch(patches.Rectangle((gx - tol, gy - tol), 2 * tol, 2 * tol,
-                                       color="tab:green", alpha=0.3))  # fmt: skip
-        for path, ok in zip(p["paths"], p["successes"], strict=True):
-            xy = np.asarray(path)
-            ax.plot(xy[:, 0], xy[:, 1], lw=1, color="tab:blue" if ok else "tab:red")
-            ax.plot(xy[0, 0], xy[0, 1], "k.", ms=4)
-        ax.set_xlim(-10, 10)
-        ax.set_ylim(-10, 10)
-        ax.set_aspect("equal")
-        ax.set_title(name, fontsize=8)
-    return fig
 
 
 SECTIONS = [
