@@ -105,6 +105,17 @@ def run(
     return state
 
 
+def resumed(state: CostSearch, learner: Simulated, holds: Any = None) -> CostSearch:
+    """A fresh search restored from ``state``'s arrays, driven to its end."""
+    restored = CostSearch(state.settings, acting=state.acting, holds=holds)
+    restored.restore({k: np.array(v) for k, v in state.arrays().items()})
+    learner.search = restored
+    while not restored.finished:
+        learner.episodes_ += restored.next_segment(learner, learner.episodes_, 10**12, 10**12)
+        restored.after_segment(learner)
+    return restored
+
+
 SETTINGS = AutoCost(
     probe_episodes=2000, check_every=100, settle=300, tolerance=0.1, search_episodes=100_000
 )
@@ -212,12 +223,7 @@ def test_the_search_does_not_depend_on_its_chunks_and_resumes_from_its_arrays():
     while learner.episodes_ < 2500:
         learner.episodes_ += state.next_segment(learner, learner.episodes_, 2500, 100)
         state.after_segment(learner)
-    restored = CostSearch(SETTINGS, acting=2)
-    restored.restore({k: np.array(v) for k, v in state.arrays().items()})
-    learner.search = restored
-    while not restored.finished:
-        learner.episodes_ += restored.next_segment(learner, learner.episodes_, 10**12, 10**12)
-        restored.after_segment(learner)
+    restored = resumed(state, learner)
     assert restored.summary(learner) == whole.summary(whole_learner)
 
 
@@ -275,12 +281,7 @@ def test_the_fixed_holds_resume_from_the_arrays_and_old_checkpoints_restore():
     while state.fixed[max(state.count - 1, 0)] < 0:  # into the fixed holds
         learner.episodes_ += state.next_segment(learner, learner.episodes_, 10**12, 100)
         state.after_segment(learner)
-    restored = CostSearch(SETTINGS, acting=2, holds=HOLDS)
-    restored.restore({k: np.array(v) for k, v in state.arrays().items()})
-    learner.search = restored
-    while not restored.finished:
-        learner.episodes_ += restored.next_segment(learner, learner.episodes_, 10**12, 10**12)
-        restored.after_segment(learner)
+    restored = resumed(state, learner, holds=HOLDS)
     assert restored.summary(learner) == whole.summary(whole_learner)
     # A checkpoint written before the fixed holds lacks their arrays: it restores, with
     # no fixed hold tried.

@@ -29,14 +29,17 @@ from sdql.multiagent.simulate import Controller, Trajectory, pursuit, simulate
 from sdql.systems import SpeedHeadingRobotParams
 
 
-def _policy(run_dir: str) -> Any:
+def _stamp(run_dir: str) -> int:
+    """The run's checkpoint time, part of the caches' keys: a run trained on for more
+    episodes (sdql.multiagent.training) must not be flown on the policy it had before."""
     from sdql.experiments.runner import CHECKPOINT_FILE
 
-    # Keyed by the checkpoint's time as well: a run trained on for more episodes
-    # (sdql.multiagent.training) must not be flown on the policy it had before.
     checkpoint = Path(run_dir) / CHECKPOINT_FILE
-    stamp = checkpoint.stat().st_mtime_ns if checkpoint.is_file() else 0
-    return _load_policy(run_dir, stamp)
+    return checkpoint.stat().st_mtime_ns if checkpoint.is_file() else 0
+
+
+def _policy(run_dir: str) -> Any:
+    return _load_policy(run_dir, _stamp(run_dir))
 
 
 @lru_cache(maxsize=128)  # the reproduction flies 90 runs' policies over and over
@@ -93,9 +96,7 @@ def planned_controller(
     runs = sorted(set(profile.policies.values()))
     if not runs:
         return None
-    checkpoint = Path(runs[0]) / "checkpoint.npz"
-    stamp = checkpoint.stat().st_mtime_ns if checkpoint.is_file() else 0
-    learner = _planned_policy(runs[0], stamp, tuple(goal), profile.learned_plant())
+    learner = _planned_policy(runs[0], _stamp(runs[0]), tuple(goal), profile.learned_plant())
     sample_time = float(learner.sample_times[0])
 
     def control(x: float, y: float, psi: float) -> int:
