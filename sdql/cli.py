@@ -408,6 +408,25 @@ def _add_mission_command(sub: Any) -> None:
     )
     alloc.add_argument("--out", type=Path, help="output folder (default runs/allocate-NAME)")
     alloc.add_argument("--json", action="store_true", help="print the decision as JSON")
+    layered = alloc.add_argument_group(
+        "layers of supervisors (a scenario with a [layers] table; --address local-ray or a "
+        "cluster runs each region supervisor as a Ray actor)"
+    )
+    layered.add_argument(
+        "--kill", metavar="REGION", help="lose this leaf region's supervisor mid-mission"
+    )
+    layered.add_argument(
+        "--kill-at", type=float, default=0.5, metavar="F",
+        help="when, as a fraction of the predicted makespan (default 0.5)",
+    )  # fmt: skip
+    layered.add_argument(
+        "--loss", type=float, default=0.0, metavar="P",
+        help="chance that a message between supervisors is lost (default 0)",
+    )  # fmt: skip
+    layered.add_argument(
+        "--late", type=float, default=0.0, metavar="P",
+        help="chance that a reply arrives after its sender stopped waiting (default 0)",
+    )  # fmt: skip
     _add_backend_arguments(alloc)
 
 
@@ -605,12 +624,47 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
             args.chunk_episodes,
             args.max_chunks,
         )
+    if "layers" in scenario.extra:
+        return _fly_layered(args, scenario, profiles, out)
+    if args.kill is not None:
+        raise ConfigError(f"--kill needs a scenario with a [layers] table; {scenario.name} has none")
     allocation = mission.fly(scenario, profiles, out, args.objective, args.policy, args.stop)
     result = allocation.to_dict()
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(mission.describe(result, args.objective, out))
+    return 0
+
+
+def _fly_layered(args: argparse.Namespace, scenario: Any, profiles: Any, out: Path) -> int:
+    from sdql.distribute import RayBackend, make_backend
+    from sdql.errors import ConfigError
+    from sdql.multiagent.layers import flight as report
+
+    if args.objective != "makespan":
+        raise ConfigError("--objective must be makespan for a layered scenario (the layers minimise it)")
+    if args.policy != "per-goal":
+        raise ConfigError("--policy must be per-goal for a layered scenario")
+    leaves = [r.name for r in scenario.extra["layers"].leaves()]
+    if args.kill is not None and args.kill not in leaves:
+        raise ConfigError(f"--kill must be a leaf region of {scenario.name}: {', '.join(leaves)}; got {args.kill!r}")
+    for flag, value in (("--kill-at", args.kill_at), ("--loss", args.loss), ("--late", args.late)):
+        top = 1.0 if flag == "--kill-at" else 0.9
+        if not 0.0 <= value <= top:
+            raise ConfigError(f"{flag} must be in [0, {top:g}], got {value:g}")
+    supervisors = "local"
+    with make_backend(args.address, 1 if args.address in (None, "local") else args.workers) as backend:
+        if isinstance(backend, RayBackend):
+            supervisors = "ray"
+        result = report.fly_and_write(
+            scenario, profiles, out, supervisors, args.stop, args.kill, args.kill_at,
+            args.loss, args.late, args.seed,
+        )  # fmt: skip
+    if args.json:
+        print(json.dumps(result["layered"], indent=2))
+    else:
+        print(report.describe(result, out))
     return 0
 
 

@@ -40,7 +40,8 @@ def true_profiles(scenario: sc.Scenario) -> dict[str, AgentProfile]:
 
 
 def test_every_shipped_scenario_loads():
-    assert sc.builtin_names() == sorted(NAMES)
+    # The dissertation's eight, and one of layers of supervisors (tests/test_layered.py).
+    assert sc.builtin_names() == sorted([*NAMES, "layered-borrow"])
     for name in NAMES:
         scenario = sc.load(name)
         assert len(scenario.goals) <= len(scenario.agents) == 3

@@ -7,6 +7,10 @@ tau_heading | omega_heading, zeta_heading}``: the *true* speed-and-heading robot
 supervisor knows only ``max_speed`` and ``heading_order``; the rest it learns. An agent
 may also carry ``learned = {tau_speed, tau_heading | omega_heading, zeta_heading,
 sample_times = {G1 = T, ...}}``, a profile written by hand instead of trained.
+
+An optional ``[layers]`` table puts layers of supervisors over regions
+(:mod:`sdql.multiagent.layers`): ``split = [[2, 1]]`` (a grid per layer) or
+``[[layers.regions]]`` tables with ``name``, ``bounds = [x0, x1, y0, y1]`` and ``parent``.
 """
 
 from __future__ import annotations
@@ -124,7 +128,7 @@ def _learned(name: str, learned: Any, order: int, goals: dict[str, Any]) -> dict
 
 def parse(raw: dict[str, Any], origin: str) -> Scenario:
     """Validate a parsed scenario; raise :class:`ConfigError` naming the key."""
-    allowed = {"name", "description", "time_limit", "goals", "agents"}
+    allowed = {"name", "description", "time_limit", "goals", "agents", "layers"}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(
@@ -211,7 +215,14 @@ def parse(raw: dict[str, Any], origin: str) -> Scenario:
         raise ConfigError(
             f"{origin} has {len(goals)} goals but only {len(agents)} agents; each goal needs its own agent"
         )
-    return Scenario(scenario_name, description, goals, tuple(agents), time_limit)
+    extra: dict[str, Any] = {}
+    if "layers" in raw:
+        from sdql.multiagent.layers import regions
+
+        root = regions.from_table(raw["layers"])
+        regions.check(root, {a.name: (a.initial[0], a.initial[1]) for a in agents}, goals)
+        extra["layers"] = root
+    return Scenario(scenario_name, description, goals, tuple(agents), time_limit, extra=extra)
 
 
 def builtin_names() -> list[str]:

@@ -192,44 +192,45 @@ def plan(
     out = np.full((len(scenario.agents), len(scenario.goals)), math.inf)
     chosen: dict[tuple[str, str], Choice] = {}
     reasons: dict[tuple[str, str], str] = {}
-    limits = (scenario.time_limit, scenario.goal_tolerance, scenario.arena, stop)
     for i, agent in enumerate(scenario.agents):
-        profile = profiles[agent.name]
-        for j, (goal_name, goal) in enumerate(scenario.goals.items()):
+        for j, goal_name in enumerate(scenario.goals):
             pair = (agent.name, goal_name)
-            own_t = profile.sample_times[goal_name]
-            policy = _policy_controller(profile, goal_name, goal)
-            if policy is not None:
-                tried = _trial(profile, goal_name, goal, policy, *limits)
-                if tried.arrival is not None:
-                    chosen[pair] = Choice("policy", policy, own_t)
-                    out[i, j] = tried.time_to_goal
-                    continue
-                why = "its policy, on its learned dynamics, " + tried.outcome(scenario.time_limit)
-            else:
-                why = "it has no learned policy for this goal"
-            planned = planned_controller(profile, goal)
-            if planned is not None:
-                controller, planned_t = planned
-                tried = _trial(profile, goal_name, goal, controller, *limits, sample_time=planned_t)
-                if tried.arrival is not None:
-                    chosen[pair] = Choice(PLANNED, controller, planned_t)
-                    out[i, j] = tried.time_to_goal
-                    reasons[pair] = why
-                    continue
-                why += "; a policy planned on its learned dynamics " + tried.outcome(
-                    scenario.time_limit
-                )
-            fallback = pursuit(goal)
-            chased = _trial(profile, goal_name, goal, fallback, *limits)
-            out[i, j] = chased.time_to_goal
-            if chased.arrival is not None:
-                chosen[pair] = Choice("pursuit", fallback, own_t)
+            out[i, j], chosen[pair], why = choose(scenario, profiles[agent.name], goal_name, stop)
+            if why is not None:
                 reasons[pair] = why
-            else:
-                chosen[pair] = Choice(UNREACHABLE, policy or fallback, own_t)
-                reasons[pair] = f"{why}; the pursuit law {chased.outcome(scenario.time_limit)}"
     return out, chosen, reasons
+
+
+def choose(
+    scenario: Scenario, profile: AgentProfile, goal_name: str, stop: str = "inside"
+) -> tuple[float, Choice, str | None]:
+    """One pair of :func:`plan`: the predicted time, how it is flown and, where not on
+    its policy, why. A layered supervisor (:mod:`sdql.multiagent.layers`) asks for the
+    pairs of its own region only."""
+    goal = scenario.goals[goal_name]
+    limits = (scenario.time_limit, scenario.goal_tolerance, scenario.arena, stop)
+    own_t = profile.sample_times[goal_name]
+    policy = _policy_controller(profile, goal_name, goal)
+    if policy is not None:
+        tried = _trial(profile, goal_name, goal, policy, *limits)
+        if tried.arrival is not None:
+            return tried.time_to_goal, Choice("policy", policy, own_t), None
+        why = "its policy, on its learned dynamics, " + tried.outcome(scenario.time_limit)
+    else:
+        why = "it has no learned policy for this goal"
+    planned = planned_controller(profile, goal)
+    if planned is not None:
+        controller, planned_t = planned
+        tried = _trial(profile, goal_name, goal, controller, *limits, sample_time=planned_t)
+        if tried.arrival is not None:
+            return tried.time_to_goal, Choice(PLANNED, controller, planned_t), why
+        why += "; a policy planned on its learned dynamics " + tried.outcome(scenario.time_limit)
+    fallback = pursuit(goal)
+    chased = _trial(profile, goal_name, goal, fallback, *limits)
+    if chased.arrival is not None:
+        return chased.time_to_goal, Choice("pursuit", fallback, own_t), why
+    why = f"{why}; the pursuit law {chased.outcome(scenario.time_limit)}"
+    return chased.time_to_goal, Choice(UNREACHABLE, policy or fallback, own_t), why
 
 
 def predict_times(

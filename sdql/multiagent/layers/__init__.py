@@ -1,0 +1,1 @@
+"""Layers of supervisors over regions (the dissertation's Recommendation 6)."""

@@ -1,0 +1,141 @@
+"""A leaf region's supervisor: its own agents, the goals it is given, their times.
+
+It is the only supervisor that simulates: it predicts its own agents' times to the goals
+it holds or is offered (:mod:`sdql.multiagent.layers.times`), keeps each, and assigns
+its goals to its agents with Chapter 5's exact assignment
+(:func:`sdql.multiagent.assign.assign`, least makespan). Everything it does is an answer
+to one message (:meth:`RegionSupervisor.handle`), so it runs the same in this process
+or as a Ray actor (:mod:`sdql.multiagent.layers.backends`):
+
+``plan``   {agents: {id: [x, y, ψ deg, departure s]}}: the agents it holds from now on;
+``assign`` {goals: [id, ...]}: hold these goals and assign them; replies its
+           :func:`score`, its assignment and its longest legs;
+``quote``  {add: [id], remove: [id]}: what its score would be with those goals added and
+           removed (nothing changes);
+``status`` {}: alive, and how many simulations so far.
+
+A goal set that is sent again, or a quote asked again, gives the same answer: a request
+repeated after a lost reply changes nothing (:mod:`sdql.multiagent.layers.messages`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from sdql.multiagent.assign import assign
+
+#: How many of its longest legs a region reports: the goals its parent offers others.
+LONGEST = 5
+
+#: A score: (goals left unreached, the largest finite time in s). Fewer unreached goals
+#: come first, as in :func:`sdql.multiagent.assign.assign`.
+Score = tuple[int, float]
+
+
+def score_of(times: np.ndarray, goal_to_agent: Sequence[int], n_goals: int) -> Score:
+    """The score of an assignment of ``times`` (agents × goals) that serves the first
+    goals; goals beyond the agents are unreached."""
+    assigned = [times[a, g] for g, a in enumerate(goal_to_agent)]
+    unreached = sum(1 for t in assigned if not math.isfinite(t)) + n_goals - len(assigned)
+    finite = [t for t in assigned if math.isfinite(t)]
+    return unreached, float(max(finite, default=0.0))
+
+
+class RegionSupervisor:
+    """The supervisor of one leaf region (see the module docstring)."""
+
+    def __init__(self, name: str, source: Any) -> None:
+        self.name = name
+        self.source = source  # a times source: predict(agents, starts, goals)
+        self.agents: dict[int, tuple[float, float, float, float]] = {}
+        self.goals: list[int] = []
+        self._columns: dict[int, np.ndarray] = {}  # goal -> time of each agent, id order
+        self.simulations = 0
+        self._assignment: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ messages
+    def handle(self, kind: str, content: dict[str, Any]) -> dict[str, Any]:
+        if kind == "plan":
+            return self._plan(content["agents"])
+        if kind == "assign":
+            return self._assign([int(g) for g in content["goals"]])
+        if kind == "times":
+            goals = [int(g) for g in content["goals"]]
+            return {"agents": sorted(self.agents), "times": self.times(goals).tolist()}
+        if kind == "status":
+            return {"alive": True, "simulations": self.simulations}
+        raise ValueError(f"region {self.name}: unknown message kind {kind!r}")
+
+    def _plan(self, agents: dict[Any, Sequence[float]]) -> dict[str, Any]:
+        new = {int(a): tuple(float(v) for v in s) for a, s in agents.items()}
+        if new != self.agents:
+            self._columns = {}  # other agents, or the same from elsewhere: simulate again
+        self.agents = new  # type: ignore[assignment]
+        self._assignment = None
+        return {"agents": len(new)}
+
+    def _assign(self, goals: list[int]) -> dict[str, Any]:
+        if self._assignment is None or goals != self.goals:
+            self.goals = goals
+            self._assignment = self._solve(goals)
+        return self._assignment
+
+    # ------------------------------------------------------------------ solving
+    def times(self, goals: Sequence[int]) -> np.ndarray:
+        """This region's agents (in id order) × ``goals``: each pair simulated once,
+        plus each agent's departure."""
+        agents = sorted(self.agents)
+        missing = sorted({int(g) for g in goals} - set(self._columns))
+        if missing:
+            starts = np.array([self.agents[a][:3] for a in agents], dtype=float).reshape(-1, 3)
+            depart = np.array([self.agents[a][3] for a in agents], dtype=float)
+            block = (
+                self.source.predict(agents, starts, missing)
+                if agents
+                else np.empty((0, len(missing)))
+            )
+            for j, g in enumerate(missing):
+                self._columns[g] = depart + block[:, j]
+            self.simulations += len(agents) * len(missing)
+        if not len(goals):
+            return np.empty((len(agents), 0))
+        return np.column_stack([self._columns[int(g)] for g in goals])
+
+    def _solve(self, goals: list[int]) -> dict[str, Any]:
+        """Assign ``goals`` to the agents; more goals than agents leaves the farthest
+        unreached (each goal is kept by one agent at most)."""
+        agents = sorted(self.agents)
+        times = self.times(goals)
+        served = list(range(len(goals)))
+        if len(goals) > len(agents):
+            # The goals nearest to some agent first; the rest wait for another region.
+            order = (
+                np.argsort(times.min(axis=0), kind="stable") if agents else np.arange(len(goals))
+            )
+            served = sorted(int(g) for g in order[: len(agents)])
+        sub = times[:, served]
+        decision = assign(sub, "makespan")
+        score = score_of(sub, decision.goal_to_agent, len(goals))
+        legs = sorted(
+            ((float(sub[a, k]), goals[served[k]]) for k, a in enumerate(decision.goal_to_agent)),
+            key=lambda leg: (-leg[0], leg[1]),
+        )
+        unserved = [g for k, g in enumerate(goals) if k not in set(served)]
+        return {
+            "score": score,
+            "assignment": {
+                int(goals[served[k]]): int(agents[a]) for k, a in enumerate(decision.goal_to_agent)
+            },
+            "times": {
+                int(goals[served[k]]): float(sub[a, k])
+                for k, a in enumerate(decision.goal_to_agent)
+            },
+            # The goals it most needs taken off it: the unreached, then its longest legs.
+            "longest": [int(g) for g in unserved][:LONGEST]
+            + [int(g) for _, g in legs][: max(LONGEST - len(unserved), 0)],
+            "simulations": self.simulations,
+        }
