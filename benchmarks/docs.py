@@ -111,6 +111,7 @@ PAGES: dict[str, Callable[[Path], str]] = {
     "docs/gym-twins.md": lambda root: benchmark("gym_twins").render(
         stored(root, "docs/gym-twins.json")
     ),
+    "docs/layers.md": lambda root: benchmark("layers").render(stored(root, "docs/layers.json")),
     "docs/network-q.md": lambda root: benchmark("network_q").render(
         stored(root, "docs/network-q.json")
     ),

@@ -283,12 +283,17 @@ class Layer:
             n for n in self._alive() if n != worst and self.children[n].region.touches(region)
         ]
         best = None
-        for size in (1, 2):
-            for others in itertools.combinations(touching, size):
-                if size == 2 and not self.children[others[0]].region.touches(
-                    self.children[others[1]].region
-                ):
-                    continue
+        # Pairs, then triples of children touching each other too, then the worst child
+        # with every child touching it: the larger pools cost more simulations.
+        groups = [[(n,) for n in touching]]
+        groups.append([
+            (a, b) for a, b in itertools.combinations(touching, 2)
+            if self.children[a].region.touches(self.children[b].region)
+        ])  # fmt: skip
+        if len(touching) > 2:
+            groups.append([tuple(touching)])
+        for group in groups:
+            for others in group:
                 tried = self._pool(
                     [worst, *others], best[0] if best else self.children[worst].score
                 )
