@@ -10,9 +10,13 @@ machine code for every pair (it reaches a pair only through the callbacks' addre
 compiled once per machine.
 
 It is exactly ``num_envs`` :class:`~sdql.envs.SampledDataEnv` side by side, step for
-step, under Gymnasium 1.x's autoreset semantics (``AutoresetMode.NEXT_STEP``): a copy
-that terminates or truncates returns its last observation, and the next ``step``
-resets it (its action is ignored there, its reward is 0). ``reset(seed=s)`` seeds copy
+step, under Gymnasium 1.x's autoreset semantics (``AutoresetMode.NEXT_STEP``, the
+default): a copy that terminates or truncates returns its last observation, and the
+next ``step`` resets it (its action is ignored there, its reward is 0). With
+``autoreset_mode="SameStep"`` (``AutoresetMode.SAME_STEP``) a copy that ends is reset
+in the same ``step``, which returns its first observation and puts its last in
+``info["final_obs"]`` (mask ``_final_obs``), as ``SyncVectorEnv`` does: the semantics of
+Stable-Baselines3's ``VecEnv`` (:class:`sdql.envs.sb3.SB3VecEnv` adapts it). ``reset(seed=s)`` seeds copy
 ``i`` with ``s + i`` (a list gives each its own), as ``SyncVectorEnv`` does, and each
 copy draws its starts from its own generator the way one environment does; a copy's
 sample time is ``sample_times[i]``, settable per copy between its episodes
@@ -106,8 +110,11 @@ class SampledDataVectorEnv(gym.vector.VectorEnv):
         sample_time: float | Sequence[float],
         num_envs: int = 1,
         h: float | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ):
         self.num_envs = _validate.positive_int("num_envs", num_envs)
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.plant = plant
         self.task = adapted(task, plant)
         if h is None:
@@ -198,10 +205,9 @@ class SampledDataVectorEnv(gym.vector.VectorEnv):
         resetting = self._resetting.copy()
         self._step(chosen.astype(np.int64, copy=False))
         ended = self._terminated | self._truncated
-        self._resetting[:] = ended  # NEXT_STEP: these start again on the next call
         success = (self._outcomes == TIMEOUT) & self._success_timeout
         success |= self._terminated & (self._outcomes == GOAL)
-        info = {
+        info: dict[str, Any] = {
             "success": success,
             "_success": ended,
             "outcome": self._outcomes.copy(),
@@ -209,6 +215,15 @@ class SampledDataVectorEnv(gym.vector.VectorEnv):
             "rk4_steps": self._rk4.copy(),
             "_rk4_steps": ~resetting,
         }
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            final = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(ended):
+                final[i] = self._obs[i].copy()
+            info["final_obs"], info["_final_obs"] = final, ended.copy()
+            if ended.any():
+                self._restart(np.flatnonzero(ended))
+        else:
+            self._resetting[:] = ended  # NEXT_STEP: these start again on the next call
         return (
             self._obs.copy(),
             self._rewards.copy(),
@@ -216,6 +231,25 @@ class SampledDataVectorEnv(gym.vector.VectorEnv):
             self._truncated.copy(),
             info,
         )
+
+    def _restart(self, copies: np.ndarray) -> None:
+        """Start the episodes of ``copies`` now (SAME_STEP), leaving every other copy and
+        this step's rewards and ends as they are: one compiled call over those copies'
+        rows, copied out and back."""
+        rows = [self.states, self._prev, self._ctrls, self._us, self._obs, self.times]
+        own = [a[copies].copy() for a in rows]
+        uniforms = np.stack([self._generators[i].random(self._uniforms.shape[1]) for i in copies])
+        n = copies.size
+        scratch = [np.zeros(n), np.zeros(n, np.bool_), np.zeros(n, np.bool_),
+                   np.zeros(n, np.int64), np.zeros(n, np.int64)]  # fmt: skip
+        self._kernel(
+            self._start_fn, self._step_fn, self._sizes, np.zeros(n, np.int64),
+            np.ones(n, np.bool_), uniforms, own[0], own[1], own[2], own[3], self._params,
+            self._tp, self.sample_times[copies], self.h, self._work, self._out, own[4],
+            own[5], float(self.task.max_time), *scratch,
+        )  # fmt: skip
+        for array, mine in zip(rows, own, strict=True):
+            array[copies] = mine
 
     def _step(self, actions: np.ndarray) -> None:
         for i in np.flatnonzero(self._resetting):
@@ -229,6 +263,20 @@ class SampledDataVectorEnv(gym.vector.VectorEnv):
         )  # fmt: skip
 
 
+def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    allowed = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    try:
+        chosen = AutoresetMode(mode)
+    except ValueError:
+        chosen = None
+    if chosen not in allowed:
+        raise ValueError(
+            f"autoreset_mode must be one of {', '.join(m.value for m in allowed)}, got {mode!r}"
+        )
+    assert chosen is not None
+    return chosen
+
+
 def from_single(entry_point: str, num_envs: int = 1, **kwargs: Any) -> SampledDataVectorEnv:
     """The vector env of a registered single environment: ``entry_point`` built with
     ``kwargs`` gives the plant, task, sample time and step (``gymnasium.make_vec``'s
@@ -236,10 +284,12 @@ def from_single(entry_point: str, num_envs: int = 1, **kwargs: Any) -> SampledDa
     from gymnasium.envs.registration import load_env_creator
 
     kwargs.pop("max_episode_steps", None)  # the task's max_time is the limit
+    mode = kwargs.pop("autoreset_mode", AutoresetMode.NEXT_STEP)
     single: Any = load_env_creator(entry_point)(**kwargs)
     return SampledDataVectorEnv(
-        single.plant, single.task, single.sample_time, num_envs=num_envs, h=single.h
-    )
+        single.plant, single.task, single.sample_time, num_envs=num_envs, h=single.h,
+        autoreset_mode=mode,
+    )  # fmt: skip
 
 
 def twin_vector(
@@ -255,5 +305,7 @@ def twin_vector(
     those of the environment the twin has (``max_episode_steps``)."""
     from sdql.envs.twins import twin
 
+    mode = kwargs.pop("autoreset_mode", AutoresetMode.NEXT_STEP)
     plant, task, h = twin(env_id, kwargs, step)
-    return SampledDataVectorEnv(plant, task, h if sample_time is None else sample_time, num_envs, h)
+    hold = h if sample_time is None else sample_time
+    return SampledDataVectorEnv(plant, task, hold, num_envs, h, autoreset_mode=mode)

@@ -1,8 +1,8 @@
-"""Layers of supervisors: each region's supervisor runs an auction among its children.
+"""Layers of supervisors: each region's supervisor trades goals among its children.
 
 The flat supervisor of Chapter 5 simulates every agent to every goal. Here the arena is
 split into regions (:mod:`sdql.multiagent.layers.regions`); a leaf region's supervisor
-simulates only its own agents, to the goals it holds or is offered
+simulates only its own agents, to the goals it holds or is shown
 (:mod:`sdql.multiagent.layers.region`); a region with children (a :class:`Layer`) holds
 no agent itself, only the ledger of which child holds each of its goals. Given goals, a
 layer:
@@ -10,34 +10,37 @@ layer:
 1. gives each goal to the child whose region holds it;
 2. **balances the counts**: while a child holds more goals than it has agents, the goal
    of such a child nearest to a child with agents to spare (by distance to its region)
-   moves there. Positions only, no simulation: a region short of agents borrows the
-   nearest that any neighbour can spare;
+   moves there. Positions only, no simulation;
 3. asks every child to assign its goals, and hears back each child's score (goals left
-   unreached, then its makespan) and its longest legs;
-4. **runs an auction** on the worst child (the largest score): it offers that child's
-   longest legs to the children whose regions touch it. Each answers a quote, its score
-   with the goal added (a transfer), or with the goal added and one of its own goals
-   nearest to it handed back (a swap); the worst child quotes its score with the goal
-   gone (and the swapped one taken). The best offer whose worse side is better than the
-   worst child's score now is carried out. The score of the pair's worse side falls
-   with every exchange and no other child changes, so the auction ends; it ends when no
-   offer lowers the worst child's score, which is the layer's makespan.
+   unreached, then its makespan);
+4. **pools across borders**: the worst child (the largest score) and a child whose
+   region touches it each send the times of their own agents to both children's goals
+   (``times``); the layer assigns the pool's goals to the pool's agents exactly, and
+   each goal goes to the child whose agent got it: goals and, through them, agents
+   change hands across the border, in any number at once. Pairs are tried first, then
+   triples of children touching each other, then the worst child with every child
+   touching it (ties of makespans quantised by T stall the smaller pools); the best
+   pool is carried out if it lowers the worst child's score, and the layer pools again,
+   until no pool does.
 
-A layer answers its own parent the same messages a leaf does (``plan``, ``assign``,
-``quote``), so layers nest to any depth; its quote for an added goal is the best over its
-children of that child's quote, beside the others' scores. Why an auction on the worst
-child: the makespan is the worst child's, so only an exchange that lowers it can lower
-the mission's; one offer at a time keeps the quotes true (no two exchanges are priced
-against the same state), and each child quotes from its own simulations, which is what
-the layers are for. A market that trades every child's goals at once (CBBA's bundles)
-would decide in fewer rounds at the price of quotes made on states that have changed.
+Why pools and not one goal at a time: a region short of a fast agent needs its
+neighbour's, and that neighbour then needs one of its own goals served by someone else;
+an auction of single goals prices each move alone and stalls where only a swap or a
+chain of moves helps, while an exact assignment over the pool finds every exchange
+between its members at once. Only the worst child's pools can lower the layer's
+makespan, and each carried out lowers the worse side of the pool (no other child
+changes), so the exchange ends. The pool's simulations are the price: its members'
+agents to each other's goals, once each (a child keeps every time it simulated).
+
+A layer answers its own parent the messages a leaf does (``plan``, ``assign``,
+``times``), so layers nest to any depth: its times are its children's stacked.
 
 The ledger makes faults safe. A goal is held by exactly one child in the ledger at every
 moment; a child's assignment counts only for the goals the ledger gives it, and every
-``assign`` carries the whole goal set, so a lost or late message, sent again, cannot
+``assign`` carries the whole goal set, so a request lost or late, sent again, cannot
 give a goal twice, and one never answered changes nothing. A child that is gone (a
 killed actor) is found by the next message to it: its agents and goals go to the
-touching live children (each to the nearest), and the layer balances and auctions again.
+touching live children (each to the nearest), and the layer balances and pools again.
 """
 
 from __future__ import annotations
@@ -285,7 +288,7 @@ class Layer:
         best = None
         # Pairs, then triples of children touching each other too, then the worst child
         # with every child touching it: the larger pools cost more simulations.
-        groups = [[(n,) for n in touching]]
+        groups: list[list[tuple[str, ...]]] = [[(n,) for n in touching]]
         groups.append([
             (a, b) for a, b in itertools.combinations(touching, 2)
             if self.children[a].region.touches(self.children[b].region)
