@@ -113,7 +113,13 @@ class LayeredMission:
                 {"name": r.name, "bounds": list(r.bounds), "leaf": r.is_leaf}
                 for r in self.root.walk()
             ],
-            "assignment": {leg.goal: leg.agent for leg in self.legs if leg.cut_at is None},
+            "assignment": {
+                g: a
+                for g in self.scenario.goals
+                for leg in self.legs
+                if leg.goal == g and leg.cut_at is None
+                for a in [leg.agent]
+            },  # the goals in the scenario's order
             "legs": [
                 {
                     "agent": leg.agent,
