@@ -106,6 +106,7 @@ class LayeredMission:
 
     def to_dict(self) -> dict[str, Any]:
         reached = self.reached
+        flown = {leg.goal: leg.agent for leg in self.legs if leg.cut_at is None}
         return {
             "scenario": self.scenario.name,
             "backend": self.backend,
@@ -113,13 +114,7 @@ class LayeredMission:
                 {"name": r.name, "bounds": list(r.bounds), "leaf": r.is_leaf}
                 for r in self.root.walk()
             ],
-            "assignment": {
-                g: a
-                for g in self.scenario.goals
-                for leg in self.legs
-                if leg.goal == g and leg.cut_at is None
-                for a in [leg.agent]
-            },  # the goals in the scenario's order
+            "assignment": {g: flown[g] for g in self.scenario.goals if g in flown},
             "legs": [
                 {
                     "agent": leg.agent,
