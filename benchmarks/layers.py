@@ -234,8 +234,7 @@ def fault(types: list[dict[str, Any]], n: int = 100, seed: int = 0) -> dict[str,
     }
     root = regions.grid(SIZES[n])
     whole = flight.fly(scenario, profiles, root, stop=STOP)
-    used = [leg.region for leg in whole.legs]
-    lost = max(sorted(set(used)), key=used.count)
+    lost = whole.busiest_region()
     hit = flight.fly(scenario, profiles, root, stop=STOP, kill=lost, kill_at=0.5).to_dict()
     base = whole.to_dict()
     reached = hit["reached"]

@@ -658,8 +658,8 @@ def _fly_layered(args: argparse.Namespace, scenario: Any, profiles: Any, out: Pa
         if isinstance(backend, RayBackend):
             supervisors = "ray"
         result = report.fly_and_write(
-            scenario, profiles, out, supervisors, args.stop, args.kill, args.kill_at,
-            args.loss, args.late, args.seed,
+            scenario, profiles, out, backend=supervisors, stop=args.stop, kill=args.kill,
+            kill_at=args.kill_at, loss=args.loss, late=args.late, seed=args.seed,
         )  # fmt: skip
     if args.json:
         print(json.dumps(result["layered"], indent=2))

@@ -158,10 +158,7 @@ def test_a_region_lost_mid_mission_loses_no_goal_and_serves_none_twice(tmp_path)
     scenario = _ring_scenario(tmp_path)
     profiles = _profiles(scenario)
     root = scenario.extra["layers"]
-    whole = flight.fly(scenario, profiles, root, stop="entry")
-    # The region whose agents fly the most legs.
-    regions_used = [leg.region for leg in whole.legs]
-    lost = max(sorted(set(regions_used)), key=regions_used.count)
+    lost = flight.fly(scenario, profiles, root, stop="entry").busiest_region()
     mission = flight.fly(scenario, profiles, root, stop="entry", kill=lost, kill_at=0.3)
     _check_fault(mission, lost)
     assert mission.to_dict()["fault"]["goals_to_reassign"]
@@ -172,8 +169,7 @@ def test_a_killed_ray_actor_is_taken_over_on_a_local_ray_instance(tmp_path):
     profiles = _profiles(scenario)
     root = scenario.extra["layers"]
     local = flight.fly(scenario, profiles, root, stop="entry")
-    regions_used = [leg.region for leg in local.legs]
-    lost = max(sorted(set(regions_used)), key=regions_used.count)
+    lost = local.busiest_region()
     with local_ray():
         on_ray = flight.fly(scenario, profiles, root, "ray", stop="entry")
         mission = flight.fly(scenario, profiles, root, "ray", stop="entry", kill=lost, kill_at=0.3)

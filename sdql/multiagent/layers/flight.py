@@ -96,6 +96,11 @@ class LayeredMission:
     def makespan_predicted(self) -> float:
         return max(self.predicted.values(), default=0.0)
 
+    def busiest_region(self) -> str:
+        """The leaf whose agents fly the most legs (the first such, by name)."""
+        sent = [leg.region for leg in self.legs]
+        return max(sorted(set(sent)), key=sent.count)
+
     def handovers(self) -> list[dict[str, str]]:
         """Legs whose goal lies in another region than the one that sent the agent."""
         return [
@@ -296,26 +301,16 @@ def _lose(
 
 
 def fly_and_write(
-    scenario: Scenario,
-    profiles: dict[str, Any],
-    out: Path,
-    backend: str = "local",
-    stop: str = "inside",
-    kill: str | None = None,
-    kill_at: float = 0.5,
-    loss: float = 0.0,
-    late: float = 0.0,
-    seed: int = 0,
+    scenario: Scenario, profiles: dict[str, Any], out: Path, **options: Any
 ) -> dict[str, Any]:
-    """``sdql allocate`` of a layered scenario: the layers' mission and the flat
-    supervisor's beside it, into ``out`` (``layered.json``, every message in
-    ``messages.jsonl``, the figure ``layered.png``)."""
+    """``sdql allocate`` of a layered scenario: the layers' mission (:func:`fly` with
+    ``options``) and the flat supervisor's beside it, into ``out`` (``layered.json``,
+    every message in ``messages.jsonl``, the figure ``layered.png``)."""
     from sdql import _io
     from sdql.multiagent.supervisor import allocate
 
-    root = scenario.extra["layers"]
-    mission = fly(scenario, profiles, root, backend, stop, kill, kill_at, loss, late, seed)
-    flat = allocate(scenario, profiles, "makespan", stop)
+    mission = fly(scenario, profiles, scenario.extra["layers"], **options)
+    flat = allocate(scenario, profiles, "makespan", options.get("stop", "inside"))
     layered = mission.to_dict()
     result = {
         "layered": layered,
