@@ -43,7 +43,7 @@ from sdql.multiagent import scenario as sc
 from sdql.multiagent.assign import assign
 from sdql.multiagent.layers import flight, regions
 from sdql.multiagent.layers.layered import LayeredSupervisor, Places
-from sdql.multiagent.layers.times import PursuitTimes
+from sdql.multiagent.layers.times import PursuitTimes, predict
 from sdql.multiagent.profiles import AgentProfile
 from sdql.multiagent.scenario import AgentSpec, Scenario
 from sdql.multiagent.supervisor import allocate
@@ -188,7 +188,7 @@ def one_random(types: list[dict[str, Any]], n: int, seed: int) -> dict[str, Any]
     pairs = n * n
     if n <= 1000:
         start = time.perf_counter()
-        matrix = source.predict(list(range(n)), mission["starts"], list(range(n)))
+        matrix = predict(source, list(range(n)), mission["starts"], list(range(n)))
         fill_s = time.perf_counter() - start
         flat = assign(matrix)
         row["flat"] = {"makespan": _finite(flat.makespan), "simulations": pairs, "fill_s": fill_s,

@@ -17,7 +17,7 @@ from sdql.multiagent import scenario as sc
 from sdql.multiagent.assign import assign
 from sdql.multiagent.layers import flight, regions
 from sdql.multiagent.layers.layered import LayeredSupervisor, Places
-from sdql.multiagent.layers.times import MatrixTimes, ScenarioTimes
+from sdql.multiagent.layers.times import MatrixTimes, ScenarioTimes, predict
 from sdql.multiagent.profiles import AgentProfile, profile_from_spec
 from sdql.multiagent.supervisor import allocate, predict_times
 
@@ -186,7 +186,7 @@ def test_scenario_times_are_the_flat_supervisors_predictions():
     profiles = _profiles(scenario)
     flat = predict_times(scenario, profiles)
     starts = np.array([a.initial for a in scenario.agents])
-    got = ScenarioTimes(scenario, profiles).predict(range(4), starts, range(3))
+    got = predict(ScenarioTimes(scenario, profiles), range(4), starts, range(3))
     np.testing.assert_array_equal(got, flat)
 
 

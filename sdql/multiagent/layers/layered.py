@@ -129,7 +129,7 @@ class Layer:
                 self._reply = self._assign(goals)
             return self._reply
         if kind == "times":
-            return self._times([int(g) for g in content["goals"]])
+            return self._times([int(g) for g in content["goals"]], content.get("below"))
         if kind == "status":
             return self._status()
         raise ValueError(f"layer {self.name}: unknown message kind {kind!r}")
@@ -295,6 +295,14 @@ class Layer:
         ])  # fmt: skip
         if len(touching) > 2:
             groups.append([tuple(touching)])
+        # Then two rings: a region short of a fast agent may need one two borders away.
+        ring = {worst, *touching}
+        second = [
+            n for n in self._alive()
+            if n not in ring and any(self.children[n].region.touches(self.children[m].region) for m in ring)
+        ]  # fmt: skip
+        if second:
+            groups.append([(*touching, *second)])
         for group in groups:
             for others in group:
                 tried = self._pool(
@@ -312,7 +320,11 @@ class Layer:
         """The pool of ``names``: its best score and the ledger of its goals, or None if
         it cannot beat ``beat`` (or a member was not heard)."""
         goals = sorted(g for g, c in self.ledger.items() if c in names)
-        requests = [(n, "times", {"goals": goals}) for n in names]
+        # Only pairs that could beat it are simulated: the rest cannot change the answer.
+        shown: dict[str, Any] = {"goals": goals}
+        if beat[0] == 0:
+            shown["below"] = beat[1]
+        requests = [(n, "times", shown) for n in names]
         replies = self._call(requests)
         if any(r is None for r in replies):
             return None  # a member not heard: no exchange with it
@@ -343,9 +355,12 @@ class Layer:
             {g: owners[a] for g, a in zip(goals, decision.goal_to_agent, strict=True)},
         )
 
-    def _times(self, goals: list[int]) -> dict[str, Any]:
+    def _times(self, goals: list[int], below: float | None = None) -> dict[str, Any]:
         """Every agent below this layer to ``goals``: its children's answers stacked."""
-        requests = [(n, "times", {"goals": goals}) for n in self._alive()]
+        shown: dict[str, Any] = {"goals": goals}
+        if below is not None:
+            shown["below"] = below
+        requests = [(n, "times", shown) for n in self._alive()]
         agents: list[int] = []
         rows: list[Any] = []
         for reply in self._call(requests):

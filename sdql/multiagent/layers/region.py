@@ -65,7 +65,8 @@ class RegionSupervisor:
             return self._assign([int(g) for g in content["goals"]])
         if kind == "times":
             goals = [int(g) for g in content["goals"]]
-            return {"agents": sorted(self.agents), "times": self.times(goals).tolist()}
+            below = float(content.get("below", math.inf))
+            return {"agents": sorted(self.agents), "times": self.times(goals, below).tolist()}
         if kind == "status":
             return {"alive": True, "simulations": self.simulations}
         raise ValueError(f"region {self.name}: unknown message kind {kind!r}")
@@ -85,25 +86,35 @@ class RegionSupervisor:
         return self._assignment
 
     # ------------------------------------------------------------------ solving
-    def times(self, goals: Sequence[int]) -> np.ndarray:
-        """This region's agents (in id order) × ``goals``: each pair simulated once,
-        plus each agent's departure."""
+    def times(self, goals: Sequence[int], below: float = math.inf) -> np.ndarray:
+        """This region's agents (in id order) × ``goals``, each pair simulated once, plus
+        each agent's departure. A pair that cannot arrive before ``below`` s (its time
+        at top speed along the straight line to the goal box is no shorter) is not
+        simulated and reads ``inf``: no assignment under ``below`` could use it."""
         agents = sorted(self.agents)
-        missing = sorted({int(g) for g in goals} - set(self._columns))
-        if missing:
-            starts = np.array([self.agents[a][:3] for a in agents], dtype=float).reshape(-1, 3)
-            depart = np.array([self.agents[a][3] for a in agents], dtype=float)
-            block = (
-                self.source.predict(agents, starts, missing)
-                if agents
-                else np.empty((0, len(missing)))
-            )
-            for j, g in enumerate(missing):
-                self._columns[g] = depart + block[:, j]
-            self.simulations += len(agents) * len(missing)
-        if not len(goals):
-            return np.empty((len(agents), 0))
-        return np.column_stack([self._columns[int(g)] for g in goals])
+        goals = [int(g) for g in goals]
+        for g in goals:
+            if g not in self._columns:
+                self._columns[g] = np.full(len(agents), np.nan)
+        if not agents or not goals:
+            return np.empty((len(agents), len(goals)))
+        known = np.column_stack([self._columns[g] for g in goals])
+        starts = np.array([self.agents[a][:3] for a in agents], dtype=float)
+        depart = np.array([self.agents[a][3] for a in agents], dtype=float)
+        unknown = np.isnan(known)
+        if unknown.any():
+            bound = depart[:, None] + self.source.lower_bound(agents, starts, goals)
+            todo = unknown & (bound < below)
+            rows, cols = np.nonzero(todo)
+            if rows.size:
+                values = self.source.pairs(
+                    [agents[r] for r in rows], starts[rows], [goals[c] for c in cols]
+                )
+                for r, c, v in zip(rows, cols, values, strict=True):
+                    self._columns[goals[c]][r] = depart[r] + v
+                    known[r, c] = depart[r] + v
+                self.simulations += int(rows.size)
+        return np.where(np.isnan(known), np.inf, known)
 
     def _solve(self, goals: list[int]) -> dict[str, Any]:
         """Assign ``goals`` to the agents; more goals than agents leaves the farthest

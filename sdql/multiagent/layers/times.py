@@ -1,10 +1,12 @@
 """Where a region supervisor's predicted times come from: each one a simulation.
 
-A source answers ``predict(agents, starts, goals)``: the predicted time in s of each
-agent, from its start (x m, y m, ψ deg, at rest), to each goal, as a matrix. A region
-supervisor asks only for its own agents and the goals it holds or is offered, keeps
-every answer and counts each pair it asked for as one simulation (the flat supervisor
-asks for every pair).
+A source answers ``pairs(agents, starts, goals)``: the predicted time in s of pair i,
+agent ``agents[i]`` from ``starts[i]`` (x m, y m, ψ deg, at rest) to goal ``goals[i]``;
+and ``lower_bound(agents, starts, goals)``, a matrix (agents × goals) of times no
+prediction can be below: the straight line to the goal box at the agent's top speed
+(its speed never exceeds it). A region supervisor asks only for its own agents and the
+goals it holds or is shown, keeps every answer and counts each pair it asked for as
+one simulation (the flat supervisor asks for every pair: :func:`predict`).
 
 * :class:`ScenarioTimes`: the flat supervisor's own choice per pair
   (:func:`sdql.multiagent.supervisor.plan`: the agent's policy, a policy planned on its
@@ -17,7 +19,6 @@ asks for every pair).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -33,10 +34,13 @@ class MatrixTimes:
 
     matrix: np.ndarray
 
-    def predict(
+    def pairs(self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]) -> np.ndarray:
+        return self.matrix[list(agents), list(goals)].astype(float)
+
+    def lower_bound(
         self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
     ) -> np.ndarray:
-        return self.matrix[np.ix_(list(agents), list(goals))].astype(float)
+        return np.zeros((len(agents), len(goals)))  # a matrix knows no speeds
 
 
 @dataclass(frozen=True)
@@ -51,28 +55,28 @@ class PursuitTimes:
     arena: float = 10.0
     stop: str = "inside"
 
-    def predict(
-        self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
-    ) -> np.ndarray:
+    def pairs(self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]) -> np.ndarray:
         from sdql.multiagent.layers.pursuit_times import pursuit_times
 
-        out = np.empty((len(agents), len(goals)))
-        if not len(agents) or not len(goals):
-            return out
-        # Agents of one plant and T go to the compiled loop together.
+        out = np.empty(len(agents))
+        # Pairs of one plant and T go to the compiled loop together.
         kinds: dict[tuple[Any, float], list[int]] = {}
-        for row, agent in enumerate(agents):
-            kinds.setdefault((self.plants[agent], self.sample_times[agent]), []).append(row)
-        targets = self.goals[list(goals)]
+        for i, agent in enumerate(agents):
+            kinds.setdefault((self.plants[agent], self.sample_times[agent]), []).append(i)
+        targets = self.goals[list(goals)].reshape(-1, 2)
         for (plant, sample_time), rows in kinds.items():
-            pair_starts = np.repeat(starts[rows], len(goals), axis=0)
-            pair_goals = np.tile(targets, (len(rows), 1))
-            values = pursuit_times(
-                plant, pair_starts, pair_goals, sample_time, self.time_limit,
+            out[rows] = pursuit_times(
+                plant, starts[rows], targets[rows], sample_time, self.time_limit,
                 self.goal_tolerance, self.arena, self.stop,
             )  # fmt: skip
-            out[rows] = values.reshape(len(rows), len(goals))
         return out
+
+    def lower_bound(
+        self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
+    ) -> np.ndarray:
+        speeds = np.array([self.plants[a].max_speed for a in agents])
+        where = self.goals[list(goals)].reshape(-1, 2)
+        return box_distance(starts, where, self.goal_tolerance) / speeds[:, None]
 
 
 @dataclass(frozen=True)
@@ -87,24 +91,47 @@ class ScenarioTimes:
     profiles: dict[str, Any]  # agent name -> AgentProfile
     stop: str = "inside"
 
-    def predict(
-        self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
-    ) -> np.ndarray:
+    def pairs(self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]) -> np.ndarray:
         from sdql.multiagent.supervisor import choose
 
         names = [a.name for a in self.scenario.agents]
         goal_names = list(self.scenario.goals)
-        out = np.empty((len(agents), len(goals)))
-        for r, agent in enumerate(agents):
+        out = np.empty(len(agents))
+        for i, (agent, goal) in enumerate(zip(agents, goals, strict=True)):
             profile = self.profiles[names[agent]]
-            start = tuple(float(v) for v in starts[r])
+            start = tuple(float(v) for v in starts[i])
             if start != tuple(profile.initial):
                 profile = replace(profile, initial=start)
-            for c, goal in enumerate(goals):
-                name = goal_names[goal]
-                out[r, c] = choose(self.scenario, profile, name, self.stop)[0]
+            out[i] = choose(self.scenario, profile, goal_names[goal], self.stop)[0]
         return out
 
+    def lower_bound(
+        self, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
+    ) -> np.ndarray:
+        names = [a.name for a in self.scenario.agents]
+        speeds = np.array([self.profiles[names[a]].max_speed for a in agents])
+        where = np.array(list(self.scenario.goals.values()), dtype=float)[list(goals)]
+        return (
+            box_distance(starts, where.reshape(-1, 2), self.scenario.goal_tolerance)
+            / speeds[:, None]
+        )
 
-def finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+
+def predict(
+    source: Any, agents: Sequence[int], starts: np.ndarray, goals: Sequence[int]
+) -> np.ndarray:
+    """Every agent × every goal from a source's ``pairs``: the flat supervisor's matrix."""
+    agents, goals = list(agents), list(goals)
+    rows = np.repeat(np.arange(len(agents)), len(goals))
+    cols = np.tile(np.arange(len(goals)), len(agents))
+    values = source.pairs(
+        [agents[r] for r in rows], np.asarray(starts)[rows], [goals[c] for c in cols]
+    )
+    return np.asarray(values, dtype=float).reshape(len(agents), len(goals))
+
+
+def box_distance(starts: np.ndarray, goals: np.ndarray, tolerance: float) -> np.ndarray:
+    """Distance in m from each start (rows) to each goal's box (columns, ± ``tolerance``)."""
+    dx = np.maximum(np.abs(starts[:, None, 0] - goals[None, :, 0]) - tolerance, 0.0)
+    dy = np.maximum(np.abs(starts[:, None, 1] - goals[None, :, 1]) - tolerance, 0.0)
+    return np.hypot(dx, dy)
