@@ -256,3 +256,26 @@ def test_allocate_flies_a_layered_scenario_and_writes_it(tmp_path):
     assert (out / "layered.png").stat().st_size > 0
     logged = (out / "messages.jsonl").read_text().splitlines()
     assert len(logged) == result["layered"]["messages"]["messages"]
+
+
+def test_the_lower_bound_a_pool_prunes_by_is_never_above_a_prediction():
+    """A pool leaves out the pairs whose straight line to the goal box, at top speed,
+    is no shorter than the makespan to beat: sound only if no prediction is below it."""
+    from sdql.multiagent.layers.times import PursuitTimes
+    from sdql.systems import SpeedHeadingRobotParams
+
+    rng = np.random.default_rng(4)
+    plants = (
+        SpeedHeadingRobotParams(1.0, 1.0, 1, 0.22),
+        SpeedHeadingRobotParams(2.0, 1.0, 2, omega_heading=5.9, zeta_heading=0.9),
+        SpeedHeadingRobotParams(0.5, 1.0, 2, omega_heading=10.0, zeta_heading=1.24),
+    )
+    n = 60
+    kinds = rng.integers(0, 3, n)
+    starts = np.c_[rng.uniform(-9, 9, (n, 2)), rng.uniform(-180, 180, n)]
+    goals = rng.uniform(-9, 9, (n, 2))
+    source = PursuitTimes(tuple(plants[k] for k in kinds), (0.1,) * n, goals, stop="entry")
+    times = predict(source, range(n), starts, range(n))
+    bound = source.lower_bound(range(n), starts, range(n))
+    assert np.isfinite(times).sum() > n  # enough pairs arrive to test
+    assert (times >= bound).all()

@@ -19,9 +19,12 @@ layer:
    each goal goes to the child whose agent got it: goals and, through them, agents
    change hands across the border, in any number at once. Pairs are tried first, then
    triples of children touching each other, then the worst child with every child
-   touching it (ties of makespans quantised by T stall the smaller pools); the best
+   touching it, then with two rings of children (ties of makespans quantised by T, and
+   regions whose goals equal their agents in number, stall the smaller pools); the best
    pool is carried out if it lowers the worst child's score, and the layer pools again,
-   until no pool does.
+   until no pool does. A pool simulates only the pairs that could arrive before the
+   worst child's makespan (the straight line to the goal box at the agent's top speed
+   is a lower bound on its time): the others cannot be in a better assignment.
 
 Why pools and not one goal at a time: a region short of a fast agent needs its
 neighbour's, and that neighbour then needs one of its own goals served by someone else;
