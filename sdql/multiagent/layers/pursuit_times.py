@@ -56,7 +56,7 @@ def pursuit_action(x, y, psi, gx, gy, changes):  # pragma: no cover - compiled
 
 @compiled.template(allocates=False, inline=True)
 def within_coast(state, gx, gy, goal_tolerance, tau_speed):  # pragma: no cover - compiled
-    """simulate's ``_within_coast``: the goal box lies within |V|·τ_V (with its slack).
+    """simulate's ``_within_coast``: the goal box lies within ``|V|·τ_V`` (with its slack).
 
     numba's ``math.hypot`` is the C library's and Python's its own, which may differ in
     the last bit; that changes nothing. Only a point within the slack of the bound (1%

@@ -7,14 +7,14 @@ its goals to its agents with Chapter 5's exact assignment
 to one message (:meth:`RegionSupervisor.handle`), so it runs the same in this process
 or as a Ray actor (:mod:`sdql.multiagent.layers.backends`):
 
-``plan``   {agents: {id: [x, y, ψ deg, departure s]}}: the agents it holds from now on;
-``assign`` {goals: [id, ...]}: hold these goals and assign them; replies its
-           :func:`score`, its assignment and its longest legs;
-``quote``  {add: [id], remove: [id]}: what its score would be with those goals added and
-           removed (nothing changes);
-``status`` {}: alive, and how many simulations so far.
+* ``plan`` ``{agents: {id: [x, y, ψ deg, departure s]}}``: the agents it holds from now on;
+* ``assign`` ``{goals: [id, ...]}``: hold these goals and assign them; replies its score
+  (:func:`score_of`), its assignment and its longest legs;
+* ``times`` ``{goals: [id, ...], below: s}``: its agents' times to those goals, each pair
+  simulated once, those that cannot arrive before ``below`` left out (``inf``);
+* ``status`` ``{}``: alive, and how many simulations so far.
 
-A goal set that is sent again, or a quote asked again, gives the same answer: a request
+A goal set sent again, or times asked again, give the same answer: a request
 repeated after a lost reply changes nothing (:mod:`sdql.multiagent.layers.messages`).
 """
 
