@@ -627,7 +627,9 @@ def _cmd_allocate(args: argparse.Namespace) -> int:
     if "layers" in scenario.extra:
         return _fly_layered(args, scenario, profiles, out)
     if args.kill is not None:
-        raise ConfigError(f"--kill needs a scenario with a [layers] table; {scenario.name} has none")
+        raise ConfigError(
+            f"--kill needs a scenario with a [layers] table; {scenario.name} has none"
+        )
     allocation = mission.fly(scenario, profiles, out, args.objective, args.policy, args.stop)
     result = allocation.to_dict()
     if args.json:
@@ -643,18 +645,24 @@ def _fly_layered(args: argparse.Namespace, scenario: Any, profiles: Any, out: Pa
     from sdql.multiagent.layers import flight as report
 
     if args.objective != "makespan":
-        raise ConfigError("--objective must be makespan for a layered scenario (the layers minimise it)")
+        raise ConfigError(
+            "--objective must be makespan for a layered scenario (the layers minimise it)"
+        )
     if args.policy != "per-goal":
         raise ConfigError("--policy must be per-goal for a layered scenario")
     leaves = [r.name for r in scenario.extra["layers"].leaves()]
     if args.kill is not None and args.kill not in leaves:
-        raise ConfigError(f"--kill must be a leaf region of {scenario.name}: {', '.join(leaves)}; got {args.kill!r}")
+        raise ConfigError(
+            f"--kill must be a leaf region of {scenario.name}: {', '.join(leaves)}; got {args.kill!r}"
+        )
     for flag, value in (("--kill-at", args.kill_at), ("--loss", args.loss), ("--late", args.late)):
         top = 1.0 if flag == "--kill-at" else 0.9
         if not 0.0 <= value <= top:
             raise ConfigError(f"{flag} must be in [0, {top:g}], got {value:g}")
     supervisors = "local"
-    with make_backend(args.address, 1 if args.address in (None, "local") else args.workers) as backend:
+    with make_backend(
+        args.address, 1 if args.address in (None, "local") else args.workers
+    ) as backend:
         if isinstance(backend, RayBackend):
             supervisors = "ray"
         result = report.fly_and_write(
