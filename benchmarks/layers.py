@@ -217,7 +217,8 @@ def one_random(types: list[dict[str, Any]], n: int, seed: int) -> dict[str, Any]
 
 
 # ------------------------------------------------------------- a fault
-def fault(types: list[dict[str, Any]], n: int = 100, seed: int = 0) -> dict[str, Any]:
+def fault_mission(types: list[dict[str, Any]], n: int = 100, seed: int = 0) -> tuple[Any, Any]:
+    """The fault run's mission flown whole, and flown losing its busiest region halfway."""
     mission = random_mission(types, n, seed)
     goal_names = [f"G{i + 1}" for i in range(n)]
     goals = {
@@ -235,8 +236,12 @@ def fault(types: list[dict[str, Any]], n: int = 100, seed: int = 0) -> dict[str,
     root = regions.grid(SIZES[n])
     whole = flight.fly(scenario, profiles, root, stop=STOP)
     lost = whole.busiest_region()
-    hit = flight.fly(scenario, profiles, root, stop=STOP, kill=lost, kill_at=0.5).to_dict()
-    base = whole.to_dict()
+    return whole, flight.fly(scenario, profiles, root, stop=STOP, kill=lost, kill_at=0.5)
+
+
+def fault(types: list[dict[str, Any]], n: int = 100, seed: int = 0) -> dict[str, Any]:
+    whole, flown = fault_mission(types, n, seed)
+    hit, base, lost = flown.to_dict(), whole.to_dict(), flown.fault["region"]
     reached = hit["reached"]
     return {
         "n": n, "seed": seed, "lost": lost, "at": hit["fault"]["at"],
@@ -411,6 +416,10 @@ def render(result: dict[str, Any]) -> str:
         f"{f['mission_with_fault']:.2f} s, against {f['mission_without_fault']:.2f} s without the fault, "
         f"with {f['messages']:,} messages.",
         "",
+        "![The fault run: regions, paths in the colour of the region that sent each agent "
+        "(dashed: a goal in another region), the lost region hatched, × where its agents "
+        "stopped](layers/fault.png)",
+        "",
     ]
     return "\n".join(lines)
 
@@ -420,7 +429,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--missions", default="40,10,1", help="missions at 10^2, 10^3, 10^4")
     parser.add_argument("--out", default="docs/layers.json")
     parser.add_argument("--render", default=None, help="render the doc from this JSON, no runs")
+    parser.add_argument(
+        "--figure", action="store_true", help="only fly the fault run again and draw it"
+    )
     args = parser.parse_args(argv)
+    if args.figure:
+        _, flown = fault_mission(learned_types())
+        folder = Path(args.out).with_suffix("")
+        folder.mkdir(parents=True, exist_ok=True)
+        flown.plot().savefig(folder / "fault.png", dpi=90)
+        return 0
     if args.render:
         result = json.loads(Path(args.render).read_text("utf-8"))
         Path(args.render).with_suffix(".md").write_text(render(result), "utf-8")
