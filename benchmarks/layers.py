@@ -56,6 +56,8 @@ STOP = "entry"
 SIZES = {100: [(2, 2)], 1000: [(4, 4)], 10000: [(10, 10)]}
 #: Within this fraction of the flat optimum counts as near it (the issue's 5%).
 NEAR = 0.05
+#: Starts and goals are uniform in ± these (m), inside the ±10 m arena.
+START_SPAN = 9.5
 #: Pairs the flat supervisor's rate is measured on at 10^4.
 RATE_SAMPLE = 20_000
 
@@ -157,7 +159,7 @@ def dissertation(types: list[dict[str, Any]]) -> list[dict[str, Any]]:
 def random_mission(types: list[dict[str, Any]], n: int, seed: int) -> dict[str, Any]:
     rng = np.random.default_rng([n, seed])
     kinds = rng.integers(0, len(types), n)
-    starts = np.c_[rng.uniform(-9.5, 9.5, (n, 2)), rng.uniform(-180.0, 180.0, n)]
+    starts = np.c_[rng.uniform(-START_SPAN, START_SPAN, (n, 2)), rng.uniform(-180.0, 180.0, n)]
     goals = rng.uniform(-9.0, 9.0, (n, 2))
     return {"kinds": kinds, "starts": starts, "goals": goals}
 
@@ -374,20 +376,26 @@ def render(result: dict[str, Any]) -> str:
             exact = int(np.sum(ratio <= 1 + 1e-12))
             ratio_cell = f"{np.median(ratio):.3f}, {ratio.max():.3f}"
             near_cell = f"{_pct(near)} ({round(near * len(measured))}/{len(measured)})"
+            far = [
+                f"seed {r['seed']}, {r['layered']['makespan']:.2f} s against {r['flat']['makespan']:.2f} s"
+                for r, q in zip(measured, ratio, strict=True)
+                if q > 1 + result["near"] + 1e-12
+            ]
             verdicts.append(
                 f"At {n:,} agents and goals, the layered makespan is within 5% of the flat "
                 f"optimum on {near_cell} of the missions ({'meets' if near >= 0.95 else 'misses'} "
-                f"the 95% target), and equal to it on {exact}."
+                f"the 95% target), and equal to it on {exact}"
+                + (f"; beyond 5%: {'; '.join(far)}." if far else ".")
             )
         else:
             ratio_cell, near_cell, exact = "flat not filled", "—", "—"
-        flat_cell = f"{flat_s:,.0f}" + (
+        flat_cell = f"{flat_s:,.1f}" + (
             "" if rows[0]["flat"]["measured"] else " (its fill, estimated)"
         )
         lines.append(
             f"| {n:,} | {cells} | {len(rows)} | {near_cell} | {exact} | {ratio_cell} | "
             f"{rows[0]['flat']['simulations']:,} / {np.median([r['layered']['simulations'] for r in rows]):,.0f} "
-            f"({sims:.1f}x fewer) | {msgs:,.0f} | {flat_cell} / {lay_s:,.0f} |"
+            f"({sims:.1f}x fewer) | {msgs:,.0f} | {flat_cell} / {lay_s:,.1f} |"
         )
         if not rows[0]["flat"]["measured"]:
             r = rows[0]
@@ -400,7 +408,10 @@ def render(result: dict[str, Any]) -> str:
                 f"{r['flat']['fill_s']:,.0f} s the flat supervisor needs to fill its matrix "
                 f"(its rate measured in the same run on {r['flat']['sample']:,} pairs: "
                 f"{r['flat']['rate']:,.0f} simulations a second; the flat assignment after that is not counted) "
-                f"({'less' if r['layered']['wall_s'] < r['flat']['fill_s'] else 'not less'} wall time)."
+                f"({'less' if r['layered']['wall_s'] < r['flat']['fill_s'] else 'not less'} wall time). "
+                f"Its layered makespan is {r['layered']['makespan']:.2f} s: {n:,} starts drawn "
+                f"in ±{START_SPAN:g} m stand {n / (2 * START_SPAN) ** 2:.0f} to a square metre, "
+                f"about {4 * n / (2 * START_SPAN) ** 2:.0f} inside each 2 m goal box."
             )
     lines += ["", *verdicts, ""]
     f = result["fault"]

@@ -63,7 +63,8 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     "quadrotor-network": {
         "times": [0.01, 0.02, 0.04, 0.08],
         # The hover pays 100 at the goal and a small cost per step of distance before it.
-        "costs": [1.0, 4.0],
+        # 0.5 and 2 were added after 1 reached the target on 3 of 5 seeds and 4 on none.
+        "costs": [0.5, 1.0, 2.0, 4.0],
         # The config's screening: 50 greedy rollouts every 250 episodes; at 0.01 s its
         # workable rule confirmed after about 1,250 (docs/network-q.md).
         "episodes": 4000,
