@@ -172,7 +172,12 @@ def _source(types: list[dict[str, Any]], mission: dict[str, Any]) -> PursuitTime
     )  # fmt: skip
 
 
-def one_random(types: list[dict[str, Any]], n: int, seed: int) -> dict[str, Any]:
+def one_random(
+    types: list[dict[str, Any]], n: int, seed: int, flat: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """One random mission: the layers' decision, and the flat one's (``flat``, when given,
+    is a stored flat result of the same mission, kept: the flat optimum does not depend
+    on the layers)."""
     mission = random_mission(types, n, seed)
     source = _source(types, mission)
     places = Places(mission["starts"], mission["goals"])
@@ -188,7 +193,9 @@ def one_random(types: list[dict[str, Any]], n: int, seed: int) -> dict[str, Any]
                     "exchanges": len(supervisor.exchanges), "wall_s": layered_s},
     }  # fmt: skip
     pairs = n * n
-    if n <= 1000:
+    if flat is not None:
+        row["flat"] = {**flat, "kept": True}
+    elif n <= 1000:
         start = time.perf_counter()
         matrix = predict(source, list(range(n)), mission["starts"], list(range(n)))
         fill_s = time.perf_counter() - start
@@ -262,7 +269,7 @@ def _finite(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def measure(missions: dict[int, int], out: Path) -> dict[str, Any]:
+def measure(missions: dict[int, int], out: Path, layers_again: bool = False) -> dict[str, Any]:
     types = learned_types()
     result: dict[str, Any] = json.loads(out.read_text("utf-8")) if out.exists() else {}
     result["types"] = [
@@ -276,18 +283,24 @@ def measure(missions: dict[int, int], out: Path) -> dict[str, Any]:
     def save() -> None:
         out.write_text(json.dumps(result, indent=1) + "\n", "utf-8")
 
-    if "dissertation" not in result:
+    if "dissertation" not in result or layers_again:
         print("dissertation missions", flush=True)
         result["dissertation"] = dissertation(types)
         save()
     result.setdefault("random", [])
+    if layers_again:
+        # The layers changed: their decisions again, the stored flat ones kept.
+        result["random"] = [
+            one_random(types, r["n"], r["seed"], r["flat"]) for r in result["random"]
+        ]
+        save()
     for n, count in missions.items():
         for seed in range(count):
             if any(r["n"] == n and r["seed"] == seed for r in result["random"]):
                 continue
             result["random"].append(one_random(types, n, seed))
             save()
-    if "fault" not in result:
+    if "fault" not in result or layers_again:
         print("fault", flush=True)
         result["fault"] = fault(types)
         save()
@@ -406,13 +419,20 @@ def render(result: dict[str, Any]) -> str:
                 f"({'meets' if r['flat']['simulations'] >= 10 * r['layered']['simulations'] else 'misses'} the 10x target), "
                 f"in {r['layered']['wall_s']:,.0f} s including its simulations, against "
                 f"{r['flat']['fill_s']:,.0f} s the flat supervisor needs to fill its matrix "
-                f"(its rate measured in the same run on {r['flat']['sample']:,} pairs: "
+                f"(its rate, measured by the benchmark on {r['flat']['sample']:,} pairs: "
                 f"{r['flat']['rate']:,.0f} simulations a second; the flat assignment after that is not counted) "
                 f"({'less' if r['layered']['wall_s'] < r['flat']['fill_s'] else 'not less'} wall time). "
                 f"Its layered makespan is {r['layered']['makespan']:.2f} s: {n:,} starts drawn "
                 f"in ±{START_SPAN:g} m stand {n / (2 * START_SPAN) ** 2:.0f} to a square metre, "
                 f"about {4 * n / (2 * START_SPAN) ** 2:.0f} inside each 2 m goal box."
             )
+    if any(r["flat"].get("kept") for r in result["random"]):
+        verdicts.append(
+            "The flat results (optimum, simulations, fill and wall times, the rate at 10^4) "
+            "are from the first run of these same missions, with the same predictions; the "
+            "layers were run again after a change to them (`--layers-again`), so the wall "
+            "times of a row come from two runs on this machine."
+        )
     lines += ["", *verdicts, ""]
     f = result["fault"]
     lines += [
@@ -443,6 +463,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--figure", action="store_true", help="only fly the fault run again and draw it"
     )
+    parser.add_argument(
+        "--layers-again", action="store_true",
+        help="decide every stored mission with the layers again, keeping the flat results",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.figure:
         _, flown = fault_mission(learned_types())
@@ -459,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
         print("--missions: three counts >= 0, at 10^2, 10^3 and 10^4", file=sys.stderr)
         return 2
     out = Path(args.out)
-    result = measure(dict(zip(SIZES, counts, strict=True)), out)
+    result = measure(dict(zip(SIZES, counts, strict=True)), out, args.layers_again)
     out.with_suffix(".md").write_text(render(result), "utf-8")
     return 0
 

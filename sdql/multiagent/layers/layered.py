@@ -22,7 +22,11 @@ layer:
    touching it, then with two rings of children (ties of makespans quantised by T, and
    regions whose goals equal their agents in number, stall the smaller pools); the best
    pool is carried out if it lowers the worst child's score, and the layer pools again,
-   until no pool does. A pool simulates only the pairs that could arrive before the
+   until no pool does. Children tied at the worst score each get their pools in turn:
+   the makespan falls only once each of them has improved. (Accepting instead any pool
+   that lowers the children's scores sorted worst first, ties included, was tried: on
+   1,000-agent missions of the benchmark it ended worse: 1.5 s where this ends at 1.4 s
+   and 1.47 s.) A pool simulates only the pairs that could arrive before the
    worst child's makespan (the straight line to the goal box at the agent's top speed
    is a lower bound on its time): the others cannot be in a better assignment.
 
@@ -259,13 +263,18 @@ class Layer:
         return max((self.children[n].score for n in alive), default=(0, 0.0))
 
     def _auction(self) -> None:
-        """Pool the worst child with touching children until no pool lowers its score."""
+        """Pool a worst child with touching children until no pool lowers its score."""
         for _ in range(4 * max(len(self.ledger), 1)):
-            worst = self._worst()
-            now = self.children[worst].score
+            now = self.score()
             if now == (0, 0.0):
                 return
-            best = self._best_pool(worst)
+            # Children tied at the worst score (times are quantised by T) each get their
+            # pools: the makespan falls only once every one of them has improved.
+            best = None
+            for worst in [n for n in self._alive() if self.children[n].score == now]:
+                best = self._best_pool(worst)
+                if best is not None and _better(best[0], now):
+                    break
             if best is None or not _better(best[0], now):
                 return
             value, pool, ledger = best
