@@ -62,7 +62,7 @@ import numpy as np
 from sdql.multiagent.assign import assign
 from sdql.multiagent.assign.matching import matching_size
 from sdql.multiagent.layers.messages import Postbox, SupervisorLost
-from sdql.multiagent.layers.region import LONGEST, Score, score_of
+from sdql.multiagent.layers.region import Score, score_of
 from sdql.multiagent.layers.regions import Region
 
 #: Two makespans closer than this (s) are equal: an exchange must gain more.
@@ -88,7 +88,6 @@ class _Child:
     region: Region
     agents: dict[int, list[float]] = field(default_factory=dict)  # id -> x, y, ψ, departure
     score: Score = (0, 0.0)
-    longest: list[int] = field(default_factory=list)
     assignment: dict[int, int] = field(default_factory=dict)
     times: dict[int, float] = field(default_factory=dict)
     simulations: int = 0
@@ -248,15 +247,10 @@ class Layer:
                     continue
                 child.sent = tuple(content["goals"])
                 child.score = (int(reply["score"][0]), float(reply["score"][1]))
-                child.longest = [int(g) for g in reply["longest"]]
                 child.assignment = {int(g): int(a) for g, a in reply["assignment"].items()}
                 child.times = {int(g): float(t) for g, t in reply["times"].items()}
                 child.simulations = int(reply["simulations"])
         raise MessagesLost(f"layer {self.name}: children did not answer assign")
-
-    def _worst(self) -> str:
-        alive = self._alive()
-        return max(alive, key=lambda n: (self.children[n].score, -alive.index(n)))
 
     def score(self) -> Score:
         alive = self._alive()
@@ -434,12 +428,10 @@ class Layer:
             mine = set(self._goals_of(name))
             assignment.update({g: a for g, a in child.assignment.items() if g in mine})
             times.update({g: t for g, t in child.times.items() if g in mine})
-        worst = self._worst() if self._alive() else None
         return {
             "score": list(self.score()),
             "assignment": assignment,
             "times": times,
-            "longest": [] if worst is None else self.children[worst].longest[:LONGEST],
             "simulations": sum(c.simulations for c in self.children.values()),
         }
 

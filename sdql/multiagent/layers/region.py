@@ -9,7 +9,7 @@ or as a Ray actor (:mod:`sdql.multiagent.layers.backends`):
 
 * ``plan`` ``{agents: {id: [x, y, ψ deg, departure s]}}``: the agents it holds from now on;
 * ``assign`` ``{goals: [id, ...]}``: hold these goals and assign them; replies its score
-  (:func:`score_of`), its assignment and its longest legs;
+  (:func:`score_of`), its assignment and its legs' times;
 * ``times`` ``{goals: [id, ...], below: s}``: its agents' times to those goals, each pair
   simulated once, those that cannot arrive before ``below`` left out (``inf``);
 * ``status`` ``{}``: alive, and how many simulations so far.
@@ -27,9 +27,6 @@ from typing import Any
 import numpy as np
 
 from sdql.multiagent.assign import assign
-
-#: How many of its longest legs a region reports: the goals its parent offers others.
-LONGEST = 5
 
 #: A score: (goals left unreached, the largest finite time in s). Fewer unreached goals
 #: come first, as in :func:`sdql.multiagent.assign.assign`.
@@ -131,11 +128,6 @@ class RegionSupervisor:
         sub = times[:, served]
         decision = assign(sub, "makespan")
         score = score_of(sub, decision.goal_to_agent, len(goals))
-        legs = sorted(
-            ((float(sub[a, k]), goals[served[k]]) for k, a in enumerate(decision.goal_to_agent)),
-            key=lambda leg: (-leg[0], leg[1]),
-        )
-        unserved = [g for k, g in enumerate(goals) if k not in set(served)]
         return {
             "score": score,
             "assignment": {
@@ -145,8 +137,5 @@ class RegionSupervisor:
                 int(goals[served[k]]): float(sub[a, k])
                 for k, a in enumerate(decision.goal_to_agent)
             },
-            # The goals it most needs taken off it: the unreached, then its longest legs.
-            "longest": [int(g) for g in unserved][:LONGEST]
-            + [int(g) for _, g in legs][: max(LONGEST - len(unserved), 0)],
             "simulations": self.simulations,
         }
