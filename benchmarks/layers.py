@@ -206,17 +206,9 @@ def one_random(
         rng = np.random.default_rng(seed)
         agents = rng.integers(0, n, RATE_SAMPLE)
         goals = rng.integers(0, n, RATE_SAMPLE)
-        per_kind = {}
-        for k in range(len(types)):
-            rows = agents[mission["kinds"][agents] == k]
-            cols = goals[mission["kinds"][agents] == k]
-            per_kind[k] = (rows, cols)
+        # The flat supervisor's own source on a sample of its pairs: its rate.
         start = time.perf_counter()
-        from sdql.multiagent.layers.pursuit_times import pursuit_times
-
-        for k, (rows, cols) in per_kind.items():
-            pursuit_times(types[k]["learned"], mission["starts"][rows], mission["goals"][cols],
-                          types[k]["T"], stop=STOP)  # fmt: skip
+        source.pairs(list(agents), mission["starts"][agents], list(goals))
         sample_s = time.perf_counter() - start
         rate = RATE_SAMPLE / sample_s
         row["flat"] = {"makespan": None, "simulations": pairs, "fill_s": pairs / rate,

@@ -63,7 +63,7 @@ from sdql.multiagent.assign import assign
 from sdql.multiagent.assign.matching import matching_size
 from sdql.multiagent.layers.messages import Postbox, SupervisorLost
 from sdql.multiagent.layers.region import Score, score_of
-from sdql.multiagent.layers.regions import Region
+from sdql.multiagent.layers.regions import Region, distances
 
 #: Two makespans closer than this (s) are equal: an exchange must gain more.
 TOLERANCE = 1e-9
@@ -100,15 +100,6 @@ def _better(a: Score, b: Score) -> bool:
     if a[0] != b[0]:
         return a[0] < b[0]
     return a[1] < b[1] - TOLERANCE
-
-
-def _distances(points: np.ndarray, regions: Sequence[Region]) -> np.ndarray:
-    """Distance from each point to each region's rectangle, m: (points, regions)."""
-    bounds = np.array([r.bounds for r in regions], dtype=float).reshape(-1, 4)
-    x, y = points[:, :1], points[:, 1:2]
-    dx = np.maximum(np.maximum(bounds[:, 0] - x, 0.0), x - bounds[:, 1])
-    dy = np.maximum(np.maximum(bounds[:, 2] - y, 0.0), y - bounds[:, 3])
-    return np.hypot(dx, dy)
 
 
 class Layer:
@@ -225,9 +216,7 @@ class Layer:
             if not spare or not short:
                 return
             goals = [g for g, c in sorted(self.ledger.items()) if c in set(short)]
-            distance = _distances(
-                self.places.goals[goals], [self.children[n].region for n in spare]
-            )
+            distance = distances(self.places.goals[goals], [self.children[n].region for n in spare])
             i, j = np.unravel_index(int(np.argmin(distance)), distance.shape)
             room[self.ledger[goals[i]]] += 1
             room[spare[j]] -= 1

@@ -25,6 +25,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from sdql.errors import ConfigError
 
 Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 in m
@@ -85,6 +87,15 @@ class Region:
     @property
     def depth(self) -> int:
         return 0 if self.is_leaf else 1 + max(c.depth for c in self.children)
+
+
+def distances(points: np.ndarray, regions: Sequence[Region]) -> np.ndarray:
+    """:meth:`Region.distance` of each point (rows) to each region (columns), in m."""
+    bounds = np.array([r.bounds for r in regions], dtype=float).reshape(-1, 4)
+    x, y = points[:, :1], points[:, 1:2]
+    dx = np.maximum(np.maximum(bounds[:, 0] - x, 0.0), x - bounds[:, 1])
+    dy = np.maximum(np.maximum(bounds[:, 2] - y, 0.0), y - bounds[:, 3])
+    return np.hypot(dx, dy)
 
 
 def grid(splits: Sequence[tuple[int, int]], arena: float = 10.0, name: str = "top") -> Region:
