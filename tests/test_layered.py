@@ -59,6 +59,23 @@ def test_the_west_borrows_the_east_s_only_fast_agent():
     assert {"sender", "receiver", "kind", "content", "fate"} <= set(mission.log[0])
 
 
+def test_a_rescue_three_borders_away_is_found_by_the_widening_rings():
+    """By construction, four regions in a row, an agent and a goal in each: R4's own agent
+    needs 100 s to its goal, and only R1's agent, three borders away, is fast to it (2 s,
+    R4's agent then taking R1's goal in 2 s). Pairs, triples and two rings hold no such
+    exchange; the ring of every region does, and it is the flat optimum."""
+    x = np.array([-7.5, -2.5, 2.5, 7.5])
+    places = Places(np.c_[x, np.zeros(4), np.zeros(4)], np.c_[x, np.ones(4)])
+    times = np.full((4, 4), np.inf)
+    times[[0, 1, 2], [0, 1, 2]] = 1.0
+    times[3, 3], times[0, 3], times[3, 0] = 100.0, 2.0, 2.0
+    supervisor = LayeredSupervisor(regions.grid([(4, 1)]), places, MatrixTimes(times))
+    answer = supervisor.decide()
+    assert answer["score"] == [0, assign(times).makespan] == [0, 2.0]
+    assert answer["assignment"] == {0: 3, 1: 1, 2: 2, 3: 0}
+    assert [sorted(e["pool"]) for e in supervisor.exchanges] == [["R1", "R2", "R3", "R4"]]
+
+
 def test_layers_nest_to_any_depth():
     scenario = sc.load("layered-borrow")
     root = regions.grid([(2, 1), (1, 2)])

@@ -19,8 +19,10 @@ layer:
    each goal goes to the child whose agent got it: goals and, through them, agents
    change hands across the border, in any number at once. Pairs are tried first, then
    triples of children touching each other, then the worst child with every child
-   touching it, then with two rings of children (ties of makespans quantised by T, and
-   regions whose goals equal their agents in number, stall the smaller pools); the best
+   touching it, then with the children within two borders of it, three, and so on to
+   every child (ties of makespans quantised by T, and regions whose goals equal their
+   agents in number, stall the smaller pools; a larger ring is tried only when every
+   smaller pool has failed, and prunes the same way, below); the best
    pool is carried out if it lowers the worst child's score, and the layer pools again,
    until no pool does. Children tied at the worst score each get their pools in turn:
    the makespan falls only once each of them has improved. (Accepting instead any pool
@@ -274,8 +276,9 @@ class Layer:
 
     def _best_pool(self, worst: str) -> tuple[Score, list[str], dict[int, str]] | None:
         """The best exchange of the worst child with one touching child (then, if none
-        helps, with two that touch each other too): the pool's agents and goals assigned
-        exactly, each goal then held by the child of the agent it got."""
+        helps, with two that touch each other too, then with rings of children ever
+        farther out): the pool's agents and goals assigned exactly, each goal then held
+        by the child of the agent it got."""
         region = self.children[worst].region
         touching = [
             n for n in self._alive() if n != worst and self.children[n].region.touches(region)
@@ -290,14 +293,18 @@ class Layer:
         ])  # fmt: skip
         if len(touching) > 2:
             groups.append([tuple(touching)])
-        # Then two rings: a region short of a fast agent may need one two borders away.
+        # Then rings: a region short of a fast agent may need one two or more borders
+        # away. Ring k is every child within k borders of the worst; the last is all.
         ring = {worst, *touching}
-        second = [
-            n for n in self._alive()
-            if n not in ring and any(self.children[n].region.touches(self.children[m].region) for m in ring)
-        ]  # fmt: skip
-        if second:
-            groups.append([(*touching, *second)])
+        while True:
+            outer = [
+                n for n in self._alive()
+                if n not in ring and any(self.children[n].region.touches(self.children[m].region) for m in ring)
+            ]  # fmt: skip
+            if not outer:
+                break
+            ring |= set(outer)
+            groups.append([tuple(n for n in self._alive() if n in ring and n != worst)])
         for group in groups:
             for others in group:
                 tried = self._pool(
