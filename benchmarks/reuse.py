@@ -4,11 +4,16 @@ scratch, a warm start and the true-model planner (issue 38, Recommendation 5).
 Per system and seed, a source run learns one query (``robot-fodl-tau1``: the rotating
 robot to the goal (0, 0), SDQL over 10 candidate T with FODL learning τ_ψ;
 ``robot-multistate``: Chapter 5's speed-and-heading robot, FODL on its speed and SODL
-on its heading). Each new query (new goals, new starts, obstacles) is then served at
-the run's T from four starting tables
+on its heading; ``aircraft-pitch``: the 747 to θ = 0.05 rad, its two modes learned).
+Each new query (new goals, new starts, obstacles, new target attitudes) is then served
+at the run's T from four starting tables
 (:func:`sdql.experiments.adapt.adapt`): zeros (*from scratch*), the run's Q (*warm*),
-value iteration on the plant with the learned τ̂ (*plan, learned model*) and with the
-true τ (*plan, true model*, the ceiling). Each is measured with no real episode (its
+a plan on the plant with the learned dynamics (*plan, learned model*) and with the
+true ones (*plan, true model*, the ceiling). The robots' plan is value iteration on the
+Q grid; the aircraft's, whose grid point (θ − target, q) is not a state (u and w are
+hidden), is Dyna's with every update from the model: Q-learning from the run's Q on
+``MODEL_EPISODES`` episodes of the model (the 747's A and B from its learned modes), as
+many as from scratch may spend real ones. Each is measured with no real episode (its
 greedy success on the true plant over ``ROLLOUTS`` rollouts), then trained on with
 real episodes, checked every ``CHECK`` episodes on ``CHECK_ROLLOUTS`` rollouts, until a
 check reaches ``TARGET`` or ``BUDGET`` episodes pass.
@@ -40,11 +45,13 @@ from sdql.cli import main as sdql_main
 from sdql.experiments import adapt as adapting
 from sdql.progress import plural
 
-SOURCE_EPISODES = 10_000
+SOURCE_EPISODES = 10_000  # the robots' (their 10 candidate T share them)
 TARGET = 0.95
 ZERO_SHOT = 0.90  # the issue's zero-shot target
 ROLLOUTS = 500
 CHECK, CHECK_ROLLOUTS, BUDGET = 500, 200, 20_000
+#: Where the plan is Q-learning on the model: its episodes, the real budget's.
+MODEL_EPISODES = BUDGET
 #: How the new query's table starts: (label, adapt's method, its model).
 METHODS = [
     ("from scratch", "scratch", "learned"),
@@ -94,6 +101,10 @@ QUERIES: list[tuple[str, str, list[str]]] = [
         ["task.goal=[6.0, 0.0]", "task.obstacles=[[2.0, 0.0, 2.0]]"],
     ),
     ("obstacles", "goal (6, 0), 3 discs", ["task.goal=[6.0, 0.0]", THREE_DISCS]),
+    ("new target", "θ = 0.1 rad", ["task.target=0.1"]),
+    ("new target", "θ = -0.1 rad", ["task.target=-0.1"]),
+    ("new target", "θ = 0.15 rad", ["task.target=0.15"]),
+    ("new target", "θ = -0.15 rad", ["task.target=-0.15"]),
     (
         "obstacles",
         "goal (6, 0), 3 discs, on a grid twice as fine",
@@ -102,9 +113,14 @@ QUERIES: list[tuple[str, str, list[str]]] = [
 ]
 #: Per system: its source config and the names of the queries it is asked.
 SYSTEMS: dict[str, dict[str, Any]] = {
-    "rotating robot": {"config": "robot-fodl-tau1", "queries": [q[1] for q in QUERIES]},
+    "rotating robot": {
+        "config": "robot-fodl-tau1",
+        "source": "the goal (0, 0)",
+        "queries": [q[1] for q in QUERIES if q[0] != "new target"],
+    },
     "speed-and-heading robot": {
         "config": "robot-multistate",
+        "source": "the goal (0, 0)",
         "queries": [
             "goal (5, 5)",
             "goal (-6, 3)",
@@ -114,25 +130,34 @@ SYSTEMS: dict[str, dict[str, Any]] = {
             "goal (6, 0), 1 disc between",
         ],
     },
+    "aircraft pitch": {
+        "config": "aircraft-pitch",
+        "source": "θ = 0.05 rad",
+        "source_episodes": 3_000,
+        "model_episodes": MODEL_EPISODES,
+        "queries": [q[1] for q in QUERIES if q[0] == "new target"],
+    },
 }
 
 
-def source_run(config: str, seed: int, folder: Path) -> Path:
+def source_run(config: str, seed: int, folder: Path, episodes: int = SOURCE_EPISODES) -> Path:
     out = folder / f"{config}-seed{seed}"
     if not (out / "summary.json").is_file():
         argv = ["train", config, "--set", f"run.seed={seed}", "--set",
-                f"learning.episodes={SOURCE_EPISODES}", "--out", str(out)]  # fmt: skip
+                f"learning.episodes={episodes}", "--out", str(out)]  # fmt: skip
         if sdql_main(argv) != 0:
             raise RuntimeError(f"the source run {config} of seed {seed} failed")
     return out
 
 
-def one(run: Path, seed: int, overrides: list[str], method: str, model: str) -> dict[str, Any]:
+def one(run: Path, seed: int, overrides: list[str], method: str, model: str,
+        model_episodes: int | None = None) -> dict[str, Any]:  # fmt: skip
     """Zero-shot, then real episodes until a check reaches the target."""
     began = time.perf_counter()
     learner, _config, report = adapting.adapt(
-        run, overrides, method, model, episodes=0, seed=seed, evaluation_episodes=ROLLOUTS
-    )
+        run, overrides, method, model, episodes=0, seed=seed, evaluation_episodes=ROLLOUTS,
+        model_episodes=model_episodes,
+    )  # fmt: skip
     planned = time.perf_counter() - began
     zero = report["zero_shot"]
     check_seed = 10_000 * (seed + 1)
@@ -172,11 +197,13 @@ def measure(seeds: int, folder: Path, out: Path, systems: list[str]) -> dict[str
             system, {"config": spec["config"], "sources": {}, "queries": {}}
         )
         for seed in range(seeds):
-            run = source_run(spec["config"], seed, folder)
+            run = source_run(
+                spec["config"], seed, folder, spec.get("source_episodes", SOURCE_EPISODES)
+            )
             summary = json.loads((run / "summary.json").read_text())
             stored["sources"][str(seed)] = {
                 "sample_time": summary["best_sample_time"],
-                "dynamics": {k: v["refined"] for k, v in summary["dynamics"].items()},
+                "dynamics": learned_dynamics(summary["dynamics"]),
                 "source_success": summary["evaluation"]["best"]["success_rate"],
             }
             for name in spec["queries"]:
@@ -188,7 +215,9 @@ def measure(seeds: int, folder: Path, out: Path, systems: list[str]) -> dict[str
                     per_seed = row["methods"].setdefault(label, {})
                     if str(seed) in per_seed:
                         continue
-                    per_seed[str(seed)] = r = one(run, seed, overrides, method, model)
+                    per_seed[str(seed)] = r = one(
+                        run, seed, overrides, method, model, spec.get("model_episodes")
+                    )
                     print(f"{system} seed {seed} {name} {label}: zero-shot "
                           f"{r['zero_shot']:.3f}, to target {r['episodes_to_target']}",
                           flush=True)  # fmt: skip
@@ -273,11 +302,26 @@ def verdicts(name: str, row: dict[str, Any], seeds: list[str]) -> list[str]:
     return out
 
 
-#: The true plants of the source configs, for the table of what each run learned.
-TRUE_DYNAMICS = {
-    "robot-fodl-tau1": {"heading": {"tau": 1.0}},
-    "robot-multistate": {"speed": {"tau": 1.0}, "heading": {"omega_n": 6.0, "zeta": 0.8}},
-}
+def learned_dynamics(dynamics: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """A summary's refined estimates per state, or per mode (``mode 1``, …)."""
+    if "modes" in dynamics:
+        return {f"mode {i + 1}": m["refined"] for i, m in enumerate(dynamics["modes"])}
+    return {k: v["refined"] for k, v in dynamics.items()}
+
+
+def true_dynamics(config: str) -> dict[str, dict[str, float]]:
+    """The source config's true plant, in the terms its run learns it."""
+    if config == "robot-fodl-tau1":
+        return {"heading": {"tau": 1.0}}
+    if config == "robot-multistate":
+        return {"speed": {"tau": 1.0}, "heading": {"omega_n": 6.0, "zeta": 0.8}}
+    from sdql.experiments import config as cfg
+    from sdql.learn.dynamics.modes import modes_of_eigenvalues
+
+    modes = modes_of_eigenvalues(np.linalg.eigvals(np.array(cfg.load(config)["system"]["A"])))
+    return {
+        f"mode {i + 1}": {k: v for k, v in m.items() if k != "kind"} for i, m in enumerate(modes)
+    }
 
 
 def _dynamics(learned: dict[str, dict[str, float]]) -> str:
@@ -286,6 +330,32 @@ def _dynamics(learned: dict[str, dict[str, float]]) -> str:
         f"{state}: " + ", ".join(f"{symbols[k]} = {v:.4g}" for k, v in values.items())
         for state, values in learned.items()
     )
+
+
+def model_error_lines(config: str, stored: dict[str, Any], seeds: list[str]) -> list[str]:
+    """For a linear plant: how far the learned A and B are from the truth, per seed."""
+    from sdql.experiments import config as cfg
+
+    system = cfg.load(config)["system"]
+    if system["kind"] != "linear":
+        return []
+    a, b = np.array(system["A"]), np.array(system["B"])
+    errors = []
+    for s in seeds:
+        plant = next(
+            r[s]["start"]["plant"] for q in stored["queries"].values()
+            for label, r in q["methods"].items() if label == PLAN and s in r
+        )  # fmt: skip
+        errors.append((
+            np.linalg.norm(np.array(plant["A"]) - a) / np.linalg.norm(a),
+            np.linalg.norm(np.array(plant["B"]) - b) / np.linalg.norm(b),
+        ))  # fmt: skip
+    worst_a, worst_b = (max(e[i] for e in errors) for i in (0, 1))
+    return [
+        f"The model the plan learns on: A and B from the learned modes; on every seed "
+        f"‖Â − A‖/‖A‖ <= {worst_a:.1e} and ‖B̂ − B‖/‖B‖ <= {worst_b:.1e} (Frobenius).",
+        "",
+    ]
 
 
 def _seeds_at(m: dict[str, Any], label: str, seeds: list[str]) -> list[dict[str, Any]]:
@@ -311,12 +381,12 @@ def system_lines(system: str, stored: dict[str, Any]) -> list[str]:
         key=int,
     )  # fmt: skip
     config = stored["config"]
-    truth = TRUE_DYNAMICS.get(config, {})
+    spec = SYSTEMS[system]
     out = [
         f"## {system}: `{config}`",
         "",
-        f"Source runs: {SOURCE_EPISODES:,} episodes each, the goal (0, 0); true dynamics "
-        f"{_dynamics(truth)}.",
+        f"Source runs: {spec.get('source_episodes', SOURCE_EPISODES):,} episodes each, "
+        f"{spec['source']}; true dynamics {_dynamics(true_dynamics(config))}.",
         "",
         "| seed | T of the run [s] | learned dynamics | the run's own greedy success |",
         "|---|---|---|---|",
@@ -326,6 +396,7 @@ def system_lines(system: str, stored: dict[str, Any]) -> list[str]:
             for s in seeds
         ),
         "",
+        *model_error_lines(config, stored, seeds),
         "| query | kind | plan, learned: zero-shot median, seeds >= "
         f"{ZERO_SHOT:.0%} | plan, true: zero-shot median | warm: zero-shot median | from "
         "scratch: zero-shot median | plan at the target within 0.1x scratch's episodes |",
@@ -356,14 +427,21 @@ def render(results: dict[str, Any]) -> str:
         "Generated by `python benchmarks/reuse.py --render docs/reuse.json` from the",
         "measurements in `docs/reuse.json`; every sentence below is computed from them.",
         "",
-        "Per system and seed, a source run (SDQL over 10 candidate T with its dynamics",
-        "learned: FODL on the rotating robot's heading; FODL on the speed and SODL on the",
-        "heading of Chapter 5's speed-and-heading robot) learned its T, its Q table and its",
-        "dynamics for one query, the goal (0, 0). Each new query below is served at the",
-        "run's T (`sdql adapt RUN --set …`) from four starting tables: zeros (from scratch),",
-        "the run's Q (warm), value iteration on the Q grid over the plant with the learned",
-        "dynamics (plan, learned model) and with the true ones (plan, true model: the",
-        f"ceiling of the planner). Zero-shot success is greedy on the true plant over {ROLLOUTS}",
+        "Per system and seed, a source run (for the robots SDQL over 10 candidate T with",
+        "its dynamics learned: FODL on the rotating robot's heading; FODL on the speed and",
+        "SODL on the heading of Chapter 5's speed-and-heading robot; for the 747 its two",
+        "modes, at its one T) learned its T, its Q table and its dynamics for one query.",
+        "Each new query below is served at the run's T (`sdql adapt RUN --set …`) from four",
+        "starting tables: zeros (from scratch), the run's Q (warm), a plan on the plant with",
+        "the learned dynamics (plan, learned model) and with the true ones (plan, true",
+        "model: the ceiling of the planner). The robots' plan is value iteration on the Q",
+        "grid. The 747's grid point (θ − target, q) is not a state (the airspeed u and the",
+        "vertical speed w are hidden), so its plan is Dyna's with every update from the",
+        f"model: Q-learning from the run's Q on {MODEL_EPISODES:,} episodes of the model (A and",
+        "B from the learned modes in the plant's coordinates), as many as from scratch may",
+        "spend real ones; on the true plant that plan is the warm start trained on as many",
+        "real episodes.",
+        f"Zero-shot success is greedy on the true plant over {ROLLOUTS}",
         "rollouts with no real episode; then Q-learning runs on real episodes, checked every",
         f"{CHECK} on {CHECK_ROLLOUTS} rollouts, until a check reaches {TARGET:.0%} or {BUDGET:,} "
         "episodes pass (from scratch counts at that cap where it never reached it: a bound",
@@ -408,7 +486,8 @@ def main(argv: list[str] | None = None) -> int:
     out, folder = Path(args.out), Path(args.runs)
     results = measure(args.seeds, folder, out, args.systems.split(","))
     out.with_suffix(".md").write_text(render(results))
-    paths_figure(folder, out.with_suffix("") / "paths.png")
+    if "rotating robot" in args.systems.split(","):
+        paths_figure(folder, out.with_suffix("") / "paths.png")
     return 0
 
 

@@ -348,7 +348,7 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 def _add_mission_command(sub: Any) -> None:
     """allocate."""
     adapt = sub.add_parser(
-        "adapt", help="a new goal or new starts from a run's learned dynamics (planning)"
+        "adapt", help="a new goal, starts or target from a run's learned dynamics (planning)"
     )
     adapt.add_argument("run", metavar="RUN", help="a run folder that learned its dynamics")
     adapt.add_argument(
@@ -366,6 +366,11 @@ def _add_mission_command(sub: Any) -> None:
     adapt.add_argument(
         "--episodes", type=int, default=0, help="real episodes of Q-learning after (default 0)"
     )
+    adapt.add_argument(
+        "--model-episodes", type=int, default=None, metavar="N",
+        help="where a grid point is not a state (a linear plant's setpoint): episodes of "
+        "Q-learning on the model the plan runs (default: the run's own)",
+    )  # fmt: skip
     adapt.add_argument("--seed", type=int, default=0, help="seed of the real episodes")
     adapt.add_argument("--out", help="output folder (default RUN-adapted)")
 
@@ -594,11 +599,11 @@ def _cmd_config(args: argparse.Namespace) -> int:
 def _cmd_adapt(args: argparse.Namespace) -> int:
     from sdql.experiments import adapt
 
-    print(
-        adapt.run_cli(
-            args.run, args.overrides, args.method, args.model, args.episodes, args.seed, args.out
-        )
-    )
+    line = adapt.run_cli(
+        args.run, args.overrides, args.method, args.model, args.episodes, args.seed, args.out,
+        args.model_episodes,
+    )  # fmt: skip
+    print(line)
     return 0
 
 

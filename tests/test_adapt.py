@@ -275,3 +275,63 @@ def test_the_report_section_says_what_its_numbers_show(tmp_path):
     assert "| goal (5, 5) | plan, learned model | 97.0%, 95.0% | 96.0% | 2/2 |" in text
     assert "for 1 of the 2 new queries (goal (5, 5))" in text
     assert "the largest gap of its median to the true-model planner's is 3.0 points" in text
+
+
+# ------------------------------------------------------- a plant whose grid point is no state
+@pytest.fixture(scope="module")
+def pitch_run(tmp_path_factory):
+    """The 747 holding θ = 0.05 rad, its two modes learned (the config's 3,000 episodes)."""
+    out = tmp_path_factory.mktemp("pitch") / "run"
+    assert main(["train", "aircraft-pitch", "--set", "evaluation.episodes=50",
+                 "--out", str(out)]) == 0  # fmt: skip
+    return out
+
+
+def test_the_learned_modes_give_the_747_in_its_own_coordinates(pitch_run):
+    from sdql.experiments.runner import load_run
+
+    run, config = load_run(pitch_run)
+    plant = adapting.learned_plant(run.plant, run.dynamics_results())
+    a, b = np.array(config["system"]["A"]), np.array(config["system"]["B"])
+    assert plant.state_names == run.plant.state_names
+    # Noise-free samples pin A and B: the model is the plant, to fit precision.
+    assert np.linalg.norm(np.array(plant.A) - a) / np.linalg.norm(a) < 1e-3
+    assert np.linalg.norm(np.array(plant.B) - b) / np.linalg.norm(b) < 1e-3
+    assert plant.B[3] == (0.0,)  # θ̇ = q: the elevator does not move θ directly
+
+
+def test_a_new_target_attitude_is_flown_with_no_real_episode_from_the_learned_modes(pitch_run):
+    query = ["task.target=-0.1"]
+    _, _, report = adapting.adapt(pitch_run, query, evaluation_episodes=200)
+    assert report["start"]["model_episodes"] == 3000 and report["real_episodes"] == 0
+    assert report["zero_shot"]["success_rate"] >= 0.9
+    # The run's own table, trained for +0.05 rad, does not fly -0.1 rad.
+    warm = adapting.adapt(pitch_run, query, method="warm", evaluation_episodes=200)[2]
+    assert warm["zero_shot"]["success_rate"] < 0.5
+
+
+def test_the_plan_on_the_true_747_is_real_episodes_from_the_run_s_table_bit_for_bit(pitch_run):
+    planned = adapting.adapt(pitch_run, ["task.target=0.1"], model="true", model_episodes=400,
+                             evaluate=False)[0]  # fmt: skip
+    warm = adapting.adapt(pitch_run, ["task.target=0.1"], method="warm", episodes=400,
+                          evaluate=False)[0]  # fmt: skip
+    assert np.array_equal(planned.q_table_, warm.q_table_)
+    assert planned.episodes_ == 0 and warm.episodes_ == 400
+
+
+def test_bad_model_episodes_are_refused(pitch_run, tmp_path):
+    with nothing_written(tmp_path), nothing_written(pitch_run):
+        out = tmp_path / "adapted"
+        argv = ["adapt", str(pitch_run), "--model-episodes", "0", "--out", str(out)]
+        assert_refused(*run_cli(argv), "model_episodes must be a whole number >= 1")
+
+
+def test_modes_that_do_not_cover_every_state_are_refused(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "aircraft-pitch", "--set", "dynamics.modes=1", "--episodes", "300",
+                 "--no-eval", "--out", str(out)]) == 0  # fmt: skip
+    with nothing_written(tmp_path):
+        assert_refused(
+            *run_cli(["adapt", str(out), "--out", str(tmp_path / "adapted")]),
+            "no model in the plant's coordinates",
+        )

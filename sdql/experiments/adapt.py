@@ -34,6 +34,7 @@ from sdql.experiments import toml_out
 from sdql.experiments.runner import CHECKPOINT_FILE, CONFIG_FILE, check_out_dir, load_run
 from sdql.learn import planning
 from sdql.learn.sdql import SDQL
+from sdql.systems.linear import LinearPlant
 from sdql.tasks.shaping import form_code, shaping_code, shaping_factor
 
 #: How a new query's Q table starts.
@@ -41,13 +42,18 @@ METHODS = ("plan", "warm", "scratch")
 #: Which plant ``"plan"`` plans on.
 MODELS = ("learned", "true")
 SUMMARY_FILE = "adapt.json"
+#: Entries of a learned B this small against its largest are a zero the fit rounded.
+STRUCTURAL_ZERO = 1e-9
 #: Settings adapt sets itself (the run's T, the value rule, the real episodes, the seed).
 FIXED_BY_ADAPT = ("sdql.sample_times", "sdql.selection", "learning.episodes", "run.seed")
 
 
-def learned_plant(plant: Any, dynamics: dict[str, Any]) -> Any:
+def learned_plant(plant: Any, dynamics: Any) -> Any:
     """``plant`` with every parameter its run learned in place of the true one: the
-    heading's τ_ψ (order 1) or (ω_n, ζ) (order 2), the speed's τ_V; refined estimates."""
+    heading's τ_ψ (order 1) or (ω_n, ζ) (order 2), the speed's τ_V; a linear plant's
+    A and B from its learned modes (:func:`modal_plant`); refined estimates."""
+    if "modes" in dynamics:
+        return modal_plant(plant, dynamics)
     changes: dict[str, float] = {}
     for name, entry in dynamics.items():
         if name == "modes" or not isinstance(entry, dict) or "refined" not in entry:
@@ -68,6 +74,41 @@ def learned_plant(plant: Any, dynamics: dict[str, Any]) -> Any:
     if unknown:
         raise ConfigError(f"the run's plant {type(plant).__name__} has no {', '.join(unknown)}")
     return dataclasses.replace(plant, **changes)
+
+
+def modal_plant(plant: Any, dynamics: Any) -> Any:
+    """The linear ``plant`` with A and B of its learned modes, in its own coordinates.
+
+    The modal realisation (:meth:`~sdql.learn.dynamics.DynamicsResults.to_state_space`,
+    B and C fitted on the recorded samples) has the modes' poles as eigenvalues and the
+    plant's recorded states as outputs, x = C z; where the modes hold as many states as
+    the plant (C square and invertible), the plant's coordinates give A = C A_z C⁻¹ and
+    B = C B_z."""
+    if not isinstance(plant, LinearPlant) or plant.C:
+        raise ConfigError(
+            "adapt plans on learned modes only for a linear plant that observes its states"
+        )
+    if getattr(dynamics, "episodes", None) is None:
+        raise ConfigError("the run's checkpoint keeps no recorded samples: its modes give no B")
+    space = dynamics.to_state_space()
+    c = np.asarray(space.C, dtype=float)
+    n, m = len(plant.state_names), len(plant.input_names)
+    if c.shape != (n, n) or np.asarray(space.B).shape[1] != m:
+        raise ConfigError(
+            f"the run's modes hold {c.shape[1]} states of its plant's {n} (and "
+            f"{np.asarray(space.B).shape[1]} of its {m} inputs): no model in the plant's "
+            "coordinates; learn dynamics.modes covering every state"
+        )
+    a = c @ np.asarray(space.A, dtype=float) @ np.linalg.inv(c)
+    b = c @ np.asarray(space.B, dtype=float)
+    # A structural zero of B (θ̇ = q: the elevator does not move θ directly) comes out of
+    # the fit as rounding (8e-11 of 17.9 on the aircraft); a task's rate rule needs it 0.
+    b[np.abs(b) <= STRUCTURAL_ZERO * np.max(np.abs(b))] = 0.0
+    return dataclasses.replace(plant, A=_rows(a), B=_rows(b))
+
+
+def _rows(matrix: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in matrix)
 
 
 def query_config(run_config: dict[str, Any], run_dir: Path, overrides: list[str],
@@ -100,9 +141,13 @@ def adapt(
     evaluation_episodes: int | None = None,
     model_plant: Any = None,
     evaluate: bool = True,
+    model_episodes: int | None = None,
 ) -> tuple[SDQL, dict[str, Any], dict[str, Any]]:
     """Serve a new query from run ``run_dir`` (see the module docstring): the learner of
     the new query, its config and what it measured (``adapt.json``).
+
+    ``model_episodes``: where a grid point is not a state, the episodes of the model the
+    plan runs (default: as many as the run learned on the plant).
 
     ``model_plant`` plans on that plant instead (``model = "given"``: the supervisor's
     model of an agent, its learned dynamics over all its runs); without ``evaluate``
@@ -113,6 +158,12 @@ def adapt(
         raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
         raise ConfigError(f"episodes must be a whole number >= 0, got {episodes!r}")
+    if model_episodes is not None and (
+        isinstance(model_episodes, bool)
+        or not isinstance(model_episodes, int)
+        or model_episodes < 1
+    ):
+        raise ConfigError(f"model_episodes must be a whole number >= 1, got {model_episodes!r}")
     for item in overrides or []:
         key = item.split("=", 1)[0].strip()
         if key in FIXED_BY_ADAPT or key.startswith("dynamics"):
@@ -144,25 +195,32 @@ def adapt(
             plant = learned_plant(learner.plant, run.dynamics_results())
         else:
             plant = learner.plant
-        factor = shaping_factor(shaping_code(learner.shaping), sample_time)
-        transitions = planning.cell_transitions(
-            plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
-            form_code(learner.shaping_form), float(learner.h),
-        )  # fmt: skip
-        q, sweeps = planning.value_iteration(transitions)
-        learner.q_table_[0] = q
         start.update({
             "model": model,
             "plant": {k: float(v) for k, v in dataclasses.asdict(plant).items()
                       if isinstance(v, int | float) and not isinstance(v, bool)},
-            "sweeps": sweeps,
-            "mean_samples_per_transition": float(np.mean(transitions.samples)),
         })  # fmt: skip
+        if isinstance(plant, LinearPlant):
+            start["plant"].update(
+                {"A": [list(r) for r in plant.A], "B": [list(r) for r in plant.B]}
+            )
+        if planning.has_state_per_point(learner.task):
+            factor = shaping_factor(shaping_code(learner.shaping), sample_time)
+            transitions = planning.cell_transitions(
+                plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
+                form_code(learner.shaping_form), float(learner.h),
+            )  # fmt: skip
+            learner.q_table_[0], start["sweeps"] = planning.value_iteration(transitions)
+            start["mean_samples_per_transition"] = float(np.mean(transitions.samples))
+        else:
+            # Dyna's planning updates go to the agent's own Q: the run's table is where
+            # they start (the 747 trained to one attitude knows how to pitch).
+            start["model_episodes"] = model_episodes or int(run_config["learning"]["episodes"])
+            learner.q_table_[0] = planning.model_episodes(
+                learner, plant, start["model_episodes"], _run_table(run, learner, sample_time)
+            )
     elif method == "warm":
-        q = run.q_table_[run.sample_time_index(sample_time)]
-        if learner.grid != run.grid:  # each new grid point takes its nearest old one's values
-            q = q[[int(run.grid.lookup(point)[0]) for point in learner.grid.points()]]
-        learner.q_table_[0] = q
+        learner.q_table_[0] = _run_table(run, learner, sample_time)
     start["seconds"] = time.perf_counter() - began
     n = evaluation_episodes or int(config["evaluation"]["episodes"])
     zero = learner.evaluate(n).to_dict() if evaluate else None
@@ -180,6 +238,15 @@ def adapt(
     return learner, config, report
 
 
+def _run_table(run: SDQL, learner: SDQL, sample_time: float) -> np.ndarray:
+    """The run's Q table at ``sample_time`` on the new query's grid (each new grid point
+    takes its nearest old one's values)."""
+    q = run.q_table_[run.sample_time_index(sample_time)]
+    if learner.grid != run.grid:
+        q = q[[int(run.grid.lookup(point)[0]) for point in learner.grid.points()]]
+    return q
+
+
 def write(out: Path, learner: SDQL, config: dict[str, Any], report: dict[str, Any]) -> None:
     """The new query's folder: its config, checkpoint and ``adapt.json``."""
     _io.make_folder(out)
@@ -193,7 +260,10 @@ def answer_line(report: dict[str, Any]) -> str:
     start, zero, final = report["start"], report["zero_shot"], report["final"]
     how = {
         "plan": f"value iteration on the {start.get('model')} model "
-        f"({start.get('sweeps')} sweeps, {start['seconds']:.1f} s)",
+        f"({start.get('sweeps')} sweeps, {start['seconds']:.1f} s)"
+        if "model_episodes" not in start
+        else f"{start['model_episodes']:,} episodes of Q-learning on the {start.get('model')} "
+        f"model ({start['seconds']:.1f} s)",
         "warm": "the run's Q table at its T",
         "scratch": "zeros",
     }[start["method"]]
@@ -207,10 +277,12 @@ def answer_line(report: dict[str, Any]) -> str:
 
 
 def run_cli(run_dir: str, overrides: list[str], method: str, model: str, episodes: int,
-            seed: int, out: str | None) -> str:  # fmt: skip
+            seed: int, out: str | None, model_episodes: int | None = None) -> str:  # fmt: skip
     """``sdql adapt``: adapt, write the folder, return the line to print."""
     target = Path(out) if out else Path(run_dir).with_name(Path(run_dir).name + "-adapted")
     check_out_dir(target, resume=False)
-    learner, config, report = adapt(run_dir, overrides, method, model, episodes, seed)
+    learner, config, report = adapt(
+        run_dir, overrides, method, model, episodes, seed, model_episodes=model_episodes
+    )
     write(target, learner, config, report)
     return f"{answer_line(report)}\nfolder: {target} ({CONFIG_FILE}, {CHECKPOINT_FILE}, {SUMMARY_FILE})"

@@ -1,4 +1,5 @@
-"""Planning on a model of the plant: value iteration on the Q grid (Recommendation 5).
+"""Planning on a model of the plant (Recommendation 5): value iteration on the Q grid
+where a grid point is a state, Q-learning on episodes of the model where it is not.
 
 A learner's Q table lives on a grid of observations, and its greedy policy acts on the
 nearest grid point: from anywhere in a cell it repeats that cell's action, sample after
@@ -28,6 +29,15 @@ and the goal of the rotating robot lost several times more starts than from eigh
 timeout bootstraps in training too). The start state of a grid point comes from
 the task: the heading robots' tasks observe (x, y, ψ), their state is (x, y, ψ[, ψ̇])
 with ψ̇ = 0 (and the speed at its command), and the command starts at ψ.
+
+**Where a grid point is not a state** (the aircraft's pitch task observes θ − target and
+q; the airspeed u and the vertical speed w are hidden, and along a pitch manoeuvre w is far
+from any value a grid point could assume), the cell's transitions depend on what the cell
+does not show. There the plan is Dyna's with every update from the model
+(:func:`model_episodes`): the learner's own Q-learning, run on episodes of the model
+instead of the plant, whose hidden states are the ones the policy itself drives the model
+through, its updates (as Dyna's) to the table the agent has, here the source run's. No
+real episode is spent; the model episodes are the plan's price in compute.
 """
 
 from __future__ import annotations
@@ -63,6 +73,12 @@ class Transitions:
     discount: np.ndarray
     next_cell: np.ndarray
     samples: np.ndarray
+
+
+def has_state_per_point(task: Any) -> bool:
+    """Whether a grid point of ``task``'s observation gives a plant state (then the plan
+    is value iteration, else episodes of the model)."""
+    return isinstance(task, HeadingGoalTask)
 
 
 def start_states(
@@ -188,3 +204,14 @@ def value_iteration(
         if moved <= tolerance:
             return q, sweep
     raise RuntimeError(f"value iteration did not converge in {max_sweeps} sweeps")
+
+
+def model_episodes(learner: Any, plant: Any, episodes: int, start: np.ndarray) -> np.ndarray:
+    """Q after ``episodes`` episodes of ``learner``'s Q-learning on ``plant`` (the model)
+    in place of its own, from the table ``start`` (one sample time, ``(n_cells,
+    n_actions)``): a learner of the same task, grid, settings and seed. On the true plant
+    this is ``episodes`` real episodes from ``start``, bit for bit."""
+    model = type(learner)(plant, learner.task, **learner.settings_values())
+    model.q_table_[0] = start
+    model.learn(episodes)
+    return model.q_table_[0].copy()
