@@ -65,6 +65,7 @@ NAMES = [
     "quadrotor-hover",
     "quadrotor-network",
     "cartpole-v1-network",
+    "acrobot-v1-network",
     "lunarlander-v3-network",
 ]
 COARSE = "planar-robot-coarse"

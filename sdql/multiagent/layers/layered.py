@@ -19,10 +19,11 @@ layer:
    each goal goes to the child whose agent got it: goals and, through them, agents
    change hands across the border, in any number at once. Pairs are tried first, then
    triples of children touching each other, then the worst child with every child
-   touching it, then with the children within two borders of it, three, and so on to
-   every child (ties of makespans quantised by T, and regions whose goals equal their
-   agents in number, stall the smaller pools; a larger ring is tried only when every
-   smaller pool has failed, and prunes the same way, below); the best
+   touching it, then with the children within two borders of it, three, and so on,
+   up to :data:`MAX_POOL_CHILDREN` children (ties of makespans quantised by T, and
+   regions whose goals equal their agents in number, stall the smaller pools; a larger
+   ring is tried only when every smaller pool has failed, and prunes the same way,
+   below); the best
    pool is carried out if it lowers the worst child's score, and the layer pools again,
    until no pool does. Children tied at the worst score each get their pools in turn:
    the makespan falls only once each of them has improved. (Accepting instead any pool
@@ -69,6 +70,10 @@ from sdql.multiagent.layers.regions import Region, distances
 
 #: Two makespans closer than this (s) are equal: an exchange must gain more.
 TOLERANCE = 1e-9
+#: The most children a pool may hold: two rings around a child inside a grid. A pool of
+#: more would be the flat problem of a large layer again (its matrix, its assignment);
+#: a layer of many more children is better split into layers of its own.
+MAX_POOL_CHILDREN = 25
 #: How many times an ``assign`` is sent again before a layer gives up on a child.
 RESENDS = 6
 
@@ -294,14 +299,15 @@ class Layer:
         if len(touching) > 2:
             groups.append([tuple(touching)])
         # Then rings: a region short of a fast agent may need one two or more borders
-        # away. Ring k is every child within k borders of the worst; the last is all.
+        # away. Ring k is every child within k borders of the worst, while it holds at
+        # most MAX_POOL_CHILDREN children.
         ring = {worst, *touching}
         while True:
             outer = [
                 n for n in self._alive()
                 if n not in ring and any(self.children[n].region.touches(self.children[m].region) for m in ring)
             ]  # fmt: skip
-            if not outer:
+            if not outer or len(ring) + len(outer) > MAX_POOL_CHILDREN:
                 break
             ring |= set(outer)
             groups.append([tuple(n for n in self._alive() if n in ring and n != worst)])
