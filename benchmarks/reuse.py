@@ -351,9 +351,18 @@ def model_error_lines(config: str, stored: dict[str, Any], seeds: list[str]) -> 
             np.linalg.norm(np.array(plant["B"]) - b) / np.linalg.norm(b),
         ))  # fmt: skip
     worst_a, worst_b = (max(e[i] for e in errors) for i in (0, 1))
+    plans = [
+        r[s] for q in stored["queries"].values() for label, r in q["methods"].items()
+        if label == PLAN for s in seeds if s in r
+    ]  # fmt: skip
+    episodes = sorted({p["start"]["model_episodes"] for p in plans})
     return [
         f"The model the plan learns on: A and B from the learned modes; on every seed "
-        f"‖Â − A‖/‖A‖ <= {worst_a:.1e} and ‖B̂ − B‖/‖B‖ <= {worst_b:.1e} (Frobenius).",
+        f"‖Â − A‖/‖A‖ <= {worst_a:.1e} and ‖B̂ − B‖/‖B‖ <= {worst_b:.1e} (Frobenius). "
+        f"The plan's price is compute, not real episodes: "
+        f"{' or '.join(f'{e:,}' for e in episodes)} episodes of the model took a median "
+        f"{float(np.median([p['start']['seconds'] for p in plans])):.1f} s per query and seed "
+        f"(at most {max(p['start']['seconds'] for p in plans):.1f} s).",
         "",
     ]
 
