@@ -76,11 +76,12 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # Holds of 1, 2, 4 and 8 of Acrobot-v1's 0.2 s steps.
         "times": [0.2, 0.4, 0.8, 1.6],
         # Acrobot pays -1 a step: a cost of 1 prices a decision at one step's reward.
-        # Cost 0.5 is left out of this sweep for time (cost 0 runs as everywhere).
-        "costs": [1.0, 2.0, 4.0],
+        # Costs 0.5 and 4 are left out of this sweep for time (cost 0 runs as everywhere).
+        "costs": [1.0, 2.0],
         # The config's own screening: 20 greedy rollouts every 25 episodes; at 0.2 s
-        # seed 0 was confirmed after 150.
-        "episodes": 1500,
+        # seed 0 was at the target after 150. At most 800 (the Zoo's 1e5 steps are 200
+        # to 1,000 episodes): a seed that fails trains them all, about 10 min here.
+        "episodes": 800,
         "check": 25,
         "check_rollouts": 20,
         "rollouts": 200,
