@@ -101,6 +101,11 @@ QUERIES: list[tuple[str, str, list[str]]] = [
         ["task.goal=[6.0, 0.0]", "task.obstacles=[[2.0, 0.0, 2.0]]"],
     ),
     ("obstacles", "goal (6, 0), 3 discs", ["task.goal=[6.0, 0.0]", THREE_DISCS]),
+    (
+        "obstacles",
+        "goal (6, 0), 3 discs, 64 starts per cell",
+        ["task.goal=[6.0, 0.0]", THREE_DISCS],
+    ),
     ("new target", "θ = 0.1 rad", ["task.target=0.1"]),
     ("new target", "θ = -0.1 rad", ["task.target=-0.1"]),
     ("new target", "θ = 0.15 rad", ["task.target=0.15"]),
@@ -140,6 +145,15 @@ SYSTEMS: dict[str, dict[str, Any]] = {
 }
 
 
+#: Queries whose plan is set otherwise than adapt's default (its other methods are not).
+PLAN_OPTIONS: dict[str, dict[str, Any]] = {
+    # Eight states a cell (the default) see little of a disc's edge: 8, 32 and 64 on the
+    # five seeds' runs gave medians 89.8%, 93.0% and 93.0% zero-shot (500 rollouts),
+    # 2/5, 3/5 and 4/5 seeds at 90%; 64, at 8x the planning time, is measured here.
+    "goal (6, 0), 3 discs, 64 starts per cell": {"starts_per_cell": 64},
+}
+
+
 def source_run(config: str, seed: int, folder: Path, episodes: int = SOURCE_EPISODES) -> Path:
     out = folder / f"{config}-seed{seed}"
     if not (out / "summary.json").is_file():
@@ -151,12 +165,13 @@ def source_run(config: str, seed: int, folder: Path, episodes: int = SOURCE_EPIS
 
 
 def one(run: Path, seed: int, overrides: list[str], method: str, model: str,
-        model_episodes: int | None = None) -> dict[str, Any]:  # fmt: skip
-    """Zero-shot, then real episodes until a check reaches the target."""
+        options: dict[str, Any]) -> dict[str, Any]:  # fmt: skip
+    """Zero-shot, then real episodes until a check reaches the target; ``options`` go to
+    :func:`~sdql.experiments.adapt.adapt`."""
     began = time.perf_counter()
     learner, _config, report = adapting.adapt(
         run, overrides, method, model, episodes=0, seed=seed, evaluation_episodes=ROLLOUTS,
-        model_episodes=model_episodes,
+        **options,
     )  # fmt: skip
     planned = time.perf_counter() - began
     zero = report["zero_shot"]
@@ -215,9 +230,10 @@ def measure(seeds: int, folder: Path, out: Path, systems: list[str]) -> dict[str
                     per_seed = row["methods"].setdefault(label, {})
                     if str(seed) in per_seed:
                         continue
-                    per_seed[str(seed)] = r = one(
-                        run, seed, overrides, method, model, spec.get("model_episodes")
-                    )
+                    options = {"model_episodes": spec.get("model_episodes")}
+                    if method == "plan":
+                        options.update(PLAN_OPTIONS.get(name, {}))
+                    per_seed[str(seed)] = r = one(run, seed, overrides, method, model, options)
                     print(f"{system} seed {seed} {name} {label}: zero-shot "
                           f"{r['zero_shot']:.3f}, to target {r['episodes_to_target']}",
                           flush=True)  # fmt: skip

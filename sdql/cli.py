@@ -371,6 +371,11 @@ def _add_mission_command(sub: Any) -> None:
         help="where a grid point is not a state (a linear plant's setpoint): episodes of "
         "Q-learning on the model the plan runs (default: the run's own)",
     )  # fmt: skip
+    adapt.add_argument(
+        "--starts-per-cell", type=int, default=8, metavar="N",
+        help="where a grid point is a state: the states of a cell each transition of "
+        "value iteration starts from (default 8; more see an obstacle's edge better)",
+    )  # fmt: skip
     adapt.add_argument("--seed", type=int, default=0, help="seed of the real episodes")
     adapt.add_argument("--out", help="output folder (default RUN-adapted)")
 
@@ -601,7 +606,7 @@ def _cmd_adapt(args: argparse.Namespace) -> int:
 
     line = adapt.run_cli(
         args.run, args.overrides, args.method, args.model, args.episodes, args.seed, args.out,
-        args.model_episodes,
+        args.model_episodes, args.starts_per_cell,
     )  # fmt: skip
     print(line)
     return 0

@@ -157,6 +157,7 @@ def test_a_new_goal_is_flown_with_no_real_episode_from_the_learned_tau(fodl_run)
         fodl_run, ["task.goal=[5.0, 5.0]"], evaluation_episodes=200
     )
     assert report["start"]["plant"]["tau_heading"] == tau  # the learned τ, not the true one
+    assert report["start"]["starts_per_cell"] == planning.SAMPLES_PER_CELL
     assert config["task"]["goal"] == [5.0, 5.0] and "dynamics" not in config
     assert list(learner.sample_times) == [summary["best_sample_time"]]
     assert report["real_episodes"] == 0 and learner.episodes_ == 0
@@ -190,6 +191,7 @@ def test_adapt_is_deterministic_and_writes_its_folder(fodl_run, tmp_path, capsys
     [
         (["--set", "task.goal=[50.0, 0.0]"], "task.goal must lie inside the arena"),
         (["--episodes", "-1"], "episodes must be a whole number >= 0"),
+        (["--starts-per-cell", "0"], "starts_per_cell must be a whole number >= 1"),
         (["--set", "sdql.sample_times=[0.5]"], "--set sdql.sample_times: adapt serves"),
         (["--set", "dynamics.noise=0.1"], "--set dynamics.noise: adapt serves"),
         (["--set", "task.obstacles=[[0.5, 0.0, 1.0]]"], "task.obstacles[0] covers the goal"),

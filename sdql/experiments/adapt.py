@@ -142,12 +142,15 @@ def adapt(
     model_plant: Any = None,
     evaluate: bool = True,
     model_episodes: int | None = None,
+    starts_per_cell: int = planning.SAMPLES_PER_CELL,
 ) -> tuple[SDQL, dict[str, Any], dict[str, Any]]:
     """Serve a new query from run ``run_dir`` (see the module docstring): the learner of
     the new query, its config and what it measured (``adapt.json``).
 
     ``model_episodes``: where a grid point is not a state, the episodes of the model the
-    plan runs (default: as many as the run learned on the plant).
+    plan runs (default: as many as the run learned on the plant). ``starts_per_cell``:
+    where it is, the states of a cell each (cell, action) transition of value iteration
+    starts from (more see more of a cell's edge, an obstacle's, at a cost linear in them).
 
     ``model_plant`` plans on that plant instead (``model = "given"``: the supervisor's
     model of an agent, its learned dynamics over all its runs); without ``evaluate``
@@ -164,6 +167,12 @@ def adapt(
         or model_episodes < 1
     ):
         raise ConfigError(f"model_episodes must be a whole number >= 1, got {model_episodes!r}")
+    if (
+        isinstance(starts_per_cell, bool)
+        or not isinstance(starts_per_cell, int)
+        or starts_per_cell < 1
+    ):
+        raise ConfigError(f"starts_per_cell must be a whole number >= 1, got {starts_per_cell!r}")
     for item in overrides or []:
         key = item.split("=", 1)[0].strip()
         if key in FIXED_BY_ADAPT or key.startswith("dynamics"):
@@ -208,10 +217,11 @@ def adapt(
             factor = shaping_factor(shaping_code(learner.shaping), sample_time)
             transitions = planning.cell_transitions(
                 plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
-                form_code(learner.shaping_form), float(learner.h),
+                form_code(learner.shaping_form), float(learner.h), samples_per_cell=starts_per_cell,
             )  # fmt: skip
             learner.q_table_[0], start["sweeps"] = planning.value_iteration(transitions)
             start["mean_samples_per_transition"] = float(np.mean(transitions.samples))
+            start["starts_per_cell"] = starts_per_cell
         else:
             # Dyna's planning updates go to the agent's own Q: the run's table is where
             # they start (the 747 trained to one attitude knows how to pitch).
@@ -277,12 +287,20 @@ def answer_line(report: dict[str, Any]) -> str:
 
 
 def run_cli(run_dir: str, overrides: list[str], method: str, model: str, episodes: int,
-            seed: int, out: str | None, model_episodes: int | None = None) -> str:  # fmt: skip
+            seed: int, out: str | None, model_episodes: int | None = None,
+            starts_per_cell: int = planning.SAMPLES_PER_CELL) -> str:  # fmt: skip
     """``sdql adapt``: adapt, write the folder, return the line to print."""
     target = Path(out) if out else Path(run_dir).with_name(Path(run_dir).name + "-adapted")
     check_out_dir(target, resume=False)
     learner, config, report = adapt(
-        run_dir, overrides, method, model, episodes, seed, model_episodes=model_episodes
+        run_dir,
+        overrides,
+        method,
+        model,
+        episodes,
+        seed,
+        model_episodes=model_episodes,
+        starts_per_cell=starts_per_cell,
     )
     write(target, learner, config, report)
     return f"{answer_line(report)}\nfolder: {target} ({CONFIG_FILE}, {CHECKPOINT_FILE}, {SUMMARY_FILE})"
