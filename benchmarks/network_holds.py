@@ -295,7 +295,38 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"{'equal or better' if no_lower else 'lower'} success "
             f"({_percent(fewest['success'])})."
         )
+    lines += against_temporl(system, found)
     return lines
+
+
+def against_temporl(system: str, found: dict[str, Any]) -> list[str]:
+    """The issue's reading of "no more decisions than TempoRL at equal or better
+    success": any decision cost whose pooled success is at least TempoRL's (no rule on
+    seeds), the fewest decisions among them; per 100 primitive steps beside it, since an
+    episode that fails early is short."""
+    temporl = found["temporl"]
+    adaptive = [r for r in found["table"] if r["name"].startswith("adaptive, cost")]
+    if temporl is None or not adaptive:
+        return []
+    as_good = [r for r in adaptive if r["success"] >= temporl["success"]]
+    if not as_good:
+        return [
+            f"{system}, any cost against TempoRL's t-DQN: no decision cost reaches its "
+            f"pooled success of {_percent(temporl['success'])}."
+        ]
+    best = min(as_good, key=lambda r: r["decisions"])
+
+    def rate(r: dict[str, Any]) -> float:
+        return 100 * r["decisions"] / r["primitive"]
+
+    fewer = best["decisions"] <= temporl["decisions"]
+    return [
+        f"{system}, any cost against TempoRL's t-DQN (pooled success at least its "
+        f"{_percent(temporl['success'])}, no rule on seeds): {best['name']} makes "
+        f"{best['decisions']:.1f} decisions per episode at {_percent(best['success'])}, "
+        f"TempoRL {temporl['decisions']:.1f}: {'no more' if fewer else 'more'} per episode; "
+        f"per 100 primitive steps {rate(best):.1f} against {rate(temporl):.1f}."
+    ]
 
 
 def render(results: list[dict[str, Any]]) -> str:
@@ -316,7 +347,10 @@ def render(results: list[dict[str, Any]]) -> str:
         "t-DQN holds per state over the same candidates. Success is pooled over the seeds "
         "with its Wilson 95% interval; a comparison at equal or better success (a pooled "
         "success at least the other's) is made only where both reach the target on every "
-        "seed.",
+        "seed. Against TempoRL a looser reading is given as well: the cost with the fewest "
+        "decisions among those whose pooled success is at least TempoRL's, seeds aside, "
+        "with decisions per 100 primitive steps beside decisions per episode (an episode "
+        "that fails early is short, and makes few decisions for that).",
         "",
     ]
     for result in results:
