@@ -257,7 +257,8 @@ def query_lines(name: str, row: dict[str, Any], seeds: list[str]) -> list[str]:
     lines = [
         f"### {name}",
         "",
-        f"`{' '.join(row['overrides'])}`",
+        f"`{' '.join(row['overrides'])}`"
+        + "".join(f"; the plan with `{k} = {v}`" for k, v in PLAN_OPTIONS.get(name, {}).items()),
         "",
         "| start of the table | zero-shot success per seed | median | seeds >= "
         f"{ZERO_SHOT:.0%} | real episodes to {TARGET:.0%} per seed |",
