@@ -106,6 +106,11 @@ QUERIES: list[tuple[str, str, list[str]]] = [
         "goal (6, 0), 3 discs, 64 starts per cell",
         ["task.goal=[6.0, 0.0]", THREE_DISCS],
     ),
+    (
+        "obstacles",
+        "goal (6, 0), 3 discs, on a grid twice as fine, 32 starts per cell",
+        ["task.goal=[6.0, 0.0]", THREE_DISCS, FINE_GRID],
+    ),
     ("new target", "θ = 0.1 rad", ["task.target=0.1"]),
     ("new target", "θ = -0.1 rad", ["task.target=-0.1"]),
     ("new target", "θ = 0.15 rad", ["task.target=0.15"]),
@@ -151,6 +156,8 @@ PLAN_OPTIONS: dict[str, dict[str, Any]] = {
     # five seeds' runs gave medians 89.8%, 93.0% and 93.0% zero-shot (500 rollouts),
     # 2/5, 3/5 and 4/5 seeds at 90%; 64, at 8x the planning time, is measured here.
     "goal (6, 0), 3 discs, 64 starts per cell": {"starts_per_cell": 64},
+    # Both: seeds 2 and 1 at 94.4% and 95.0% zero-shot (500 rollouts), 28 s a plan.
+    "goal (6, 0), 3 discs, on a grid twice as fine, 32 starts per cell": {"starts_per_cell": 32},
 }
 
 
