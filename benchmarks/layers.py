@@ -418,12 +418,14 @@ def render(result: dict[str, Any]) -> str:
                 f"in ±{START_SPAN:g} m stand {n / (2 * START_SPAN) ** 2:.0f} to a square metre, "
                 f"about {4 * n / (2 * START_SPAN) ** 2:.0f} inside each 2 m goal box."
             )
-    if any(r["flat"].get("kept") for r in result["random"]):
+    kept = [r for r in result["random"] if r["flat"].get("kept")]
+    if kept:
         verdicts.append(
-            "The flat results (optimum, simulations, fill and wall times, the rate at 10^4) "
-            "are from the first run of these same missions, with the same predictions; the "
-            "layers were run again after a change to them (`--layers-again`), so the wall "
-            "times of a row come from two runs on this machine."
+            f"The flat results (optimum, simulations, fill and wall times, the rate at 10^4) "
+            f"of {len(kept)} of the {len(result['random'])} random missions are from an "
+            "earlier run of these same missions, with the same predictions; the layers were "
+            "run again after a change to them (`--layers-again`), so those rows' wall times "
+            "come from two runs on this machine (the other missions' from one)."
         )
     lines += ["", *verdicts, ""]
     f = result["fault"]
