@@ -159,20 +159,10 @@ def adapt(
         raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if model not in MODELS:
         raise ConfigError(f"model must be one of {', '.join(MODELS)}, got {model!r}")
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 0:
-        raise ConfigError(f"episodes must be a whole number >= 0, got {episodes!r}")
-    if model_episodes is not None and (
-        isinstance(model_episodes, bool)
-        or not isinstance(model_episodes, int)
-        or model_episodes < 1
-    ):
-        raise ConfigError(f"model_episodes must be a whole number >= 1, got {model_episodes!r}")
-    if (
-        isinstance(starts_per_cell, bool)
-        or not isinstance(starts_per_cell, int)
-        or starts_per_cell < 1
-    ):
-        raise ConfigError(f"starts_per_cell must be a whole number >= 1, got {starts_per_cell!r}")
+    _whole("episodes", episodes, 0)
+    if model_episodes is not None:
+        _whole("model_episodes", model_episodes, 1)
+    _whole("starts_per_cell", starts_per_cell, 1)
     for item in overrides or []:
         key = item.split("=", 1)[0].strip()
         if key in FIXED_BY_ADAPT or key.startswith("dynamics"):
@@ -255,6 +245,11 @@ def _run_table(run: SDQL, learner: SDQL, sample_time: float) -> np.ndarray:
     if learner.grid != run.grid:
         q = q[[int(run.grid.lookup(point)[0]) for point in learner.grid.points()]]
     return q
+
+
+def _whole(name: str, value: Any, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{name} must be a whole number >= {minimum}, got {value!r}")
 
 
 def write(out: Path, learner: SDQL, config: dict[str, Any], report: dict[str, Any]) -> None:
