@@ -194,31 +194,11 @@ def adapt(
             plant = learned_plant(learner.plant, run.dynamics_results())
         else:
             plant = learner.plant
-        start.update({
-            "model": model,
-            "plant": {k: float(v) for k, v in dataclasses.asdict(plant).items()
-                      if isinstance(v, int | float) and not isinstance(v, bool)},
-        })  # fmt: skip
-        if isinstance(plant, LinearPlant):
-            start["plant"].update(
-                {"A": [list(r) for r in plant.A], "B": [list(r) for r in plant.B]}
-            )
-        if planning.has_state_per_point(learner.task):
-            factor = shaping_factor(shaping_code(learner.shaping), sample_time)
-            transitions = planning.cell_transitions(
-                plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
-                form_code(learner.shaping_form), float(learner.h), samples_per_cell=starts_per_cell,
-            )  # fmt: skip
-            learner.q_table_[0], start["sweeps"] = planning.value_iteration(transitions)
-            start["mean_samples_per_transition"] = float(np.mean(transitions.samples))
-            start["starts_per_cell"] = starts_per_cell
-        else:
-            # Dyna's planning updates go to the agent's own Q: the run's table is where
-            # they start (the 747 trained to one attitude knows how to pitch).
-            start["model_episodes"] = model_episodes or int(run_config["learning"]["episodes"])
-            learner.q_table_[0] = planning.model_episodes(
-                learner, plant, start["model_episodes"], _run_table(run, learner, sample_time)
-            )
+        runs_own = int(run_config["learning"]["episodes"])
+        start["model"] = model
+        start.update(
+            _plan(learner, plant, run, sample_time, model_episodes or runs_own, starts_per_cell)
+        )
     elif method == "warm":
         learner.q_table_[0] = _run_table(run, learner, sample_time)
     start["seconds"] = time.perf_counter() - began
@@ -236,6 +216,34 @@ def adapt(
         "final": final,
     }
     return learner, config, report
+
+
+def _plan(learner: SDQL, plant: Any, run: SDQL, sample_time: float, model_episodes: int,
+          starts_per_cell: int) -> dict[str, Any]:  # fmt: skip
+    """Start ``learner``'s table by a plan on ``plant``; what it did, for adapt.json."""
+    done: dict[str, Any] = {
+        "plant": {k: float(v) for k, v in dataclasses.asdict(plant).items()
+                  if isinstance(v, int | float) and not isinstance(v, bool)},
+    }  # fmt: skip
+    if isinstance(plant, LinearPlant):
+        done["plant"].update({"A": [list(r) for r in plant.A], "B": [list(r) for r in plant.B]})
+    if planning.has_state_per_point(learner.task):
+        factor = shaping_factor(shaping_code(learner.shaping), sample_time)
+        transitions = planning.cell_transitions(
+            plant, learner.task, learner.grid, sample_time, float(learner.gamma), factor,
+            form_code(learner.shaping_form), float(learner.h), samples_per_cell=starts_per_cell,
+        )  # fmt: skip
+        learner.q_table_[0], done["sweeps"] = planning.value_iteration(transitions)
+        done["mean_samples_per_transition"] = float(np.mean(transitions.samples))
+        done["starts_per_cell"] = starts_per_cell
+    else:
+        # Dyna's planning updates go to the agent's own Q: the run's table is where they
+        # start (the 747 trained to one attitude knows how to pitch).
+        done["model_episodes"] = model_episodes
+        learner.q_table_[0] = planning.model_episodes(
+            learner, plant, model_episodes, _run_table(run, learner, sample_time)
+        )
+    return done
 
 
 def _run_table(run: SDQL, learner: SDQL, sample_time: float) -> np.ndarray:
