@@ -111,6 +111,16 @@ QUERIES: list[tuple[str, str, list[str]]] = [
         "goal (6, 0), 3 discs, on a grid twice as fine, 32 starts per cell",
         ["task.goal=[6.0, 0.0]", THREE_DISCS, FINE_GRID],
     ),
+    (
+        "new starts",
+        "starts in the corner, on a grid twice as fine, 32 starts per cell",
+        [
+            "task.initial_x=[6.0, 9.0]",
+            "task.initial_y=[6.0, 9.0]",
+            "task.initial_heading_deg=[0.0, 90.0]",
+            FINE_GRID,
+        ],
+    ),
     ("new target", "θ = 0.1 rad", ["task.target=0.1"]),
     ("new target", "θ = -0.1 rad", ["task.target=-0.1"]),
     ("new target", "θ = 0.15 rad", ["task.target=0.15"]),
@@ -158,6 +168,9 @@ PLAN_OPTIONS: dict[str, dict[str, Any]] = {
     "goal (6, 0), 3 discs, 64 starts per cell": {"starts_per_cell": 64},
     # Both: seeds 2 and 1 at 94.4% and 95.0% zero-shot (500 rollouts), 28 s a plan.
     "goal (6, 0), 3 discs, on a grid twice as fine, 32 starts per cell": {"starts_per_cell": 32},
+    # Whether the corner's shortfall is the planner's resolution or the wall: on seed 0
+    # the true model gave 81.8% on the runs' grid and 84.2% so (500 rollouts).
+    "starts in the corner, on a grid twice as fine, 32 starts per cell": {"starts_per_cell": 32},
 }
 
 
