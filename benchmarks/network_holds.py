@@ -80,8 +80,7 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "costs": [1.0, 2.0],
         # The config's own screening: 20 greedy rollouts every 25 episodes; at 0.2 s
         # seed 0 was at the target after 150, seed 1 not within 800 (602 s, 0%). At most
-        # 800 (the Zoo's 1e5 steps are 200 to 1,000 episodes). Not yet in the doc: the
-        # sweep's 40 runs did not fit the session that added it.
+        # 800 (the Zoo's 1e5 steps are 200 to 1,000 episodes).
         "episodes": 800,
         "check": 25,
         "check_rollouts": 20,
