@@ -281,8 +281,9 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"{temporl['seeds']} seeds (pooled success {_percent(temporl['success'])}, "
             f"{temporl['decisions']:.1f} decisions per episode over {temporl['primitive']:.1f} "
             f"primitive steps), {fewest['name']} on {fewest['seeds_at_target']}/"
-            f"{fewest['seeds']} ({_percent(fewest['success'])}): fewer decisions of episodes "
-            "that fail are no saving, so the two are not compared on decisions here."
+            f"{fewest['seeds']} ({_percent(fewest['success'])}): by this page's rule (both at "
+            "the target on every seed) the two are not compared on decisions; the looser "
+            "reading below compares them."
         )
     elif fewest is not None and temporl is not None:
         fewer = fewest["decisions"] <= temporl["decisions"]
