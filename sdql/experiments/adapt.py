@@ -1,13 +1,15 @@
 """A new query served from what a run learned: ``sdql adapt RUN --set task.goal=…``.
 
-A run that learned its dynamics (FODL's τ, SODL's (ω_n, ζ)) knows more than its one
-query: its model answers a new goal or new starts with no real episode, by planning on
-the Q grid (:mod:`sdql.learn.planning`). A new query is the run's config with the
-overrides given, learned at the run's chosen T by fixed-T Q-learning (the dynamics
-learning and the choice of T are done). Its Q table starts from one of:
+A run that learned its dynamics (FODL's τ, SODL's (ω_n, ζ), a linear plant's modes)
+knows more than its one query: its model answers a new goal, new starts or a new target
+with no real episode, by planning (:mod:`sdql.learn.planning`). A new query is the run's
+config with the overrides given, learned at the run's chosen T by fixed-T Q-learning
+(the dynamics learning and the choice of T are done). Its Q table starts from one of:
 
-* ``"plan"``: value iteration on the model, the plant with the run's learned dynamics
-  (``model = "learned"``) or with its true ones (``"true"``, the ceiling);
+* ``"plan"``: a plan on the model, the plant with the run's learned dynamics
+  (``model = "learned"``) or with its true ones (``"true"``, the ceiling): value
+  iteration on the Q grid where a grid point is a state (the robots), else Q-learning
+  from the run's table on ``model_episodes`` episodes of the model (the 747's pitch);
 * ``"warm"``: the run's own Q table at its T (transfer as a warm start; on another
   grid each grid point takes the values of the run's nearest one);
 * ``"scratch"``: zeros, as a new run would start.
