@@ -377,21 +377,16 @@ def model_error_lines(config: str, stored: dict[str, Any], seeds: list[str]) -> 
     if system["kind"] != "linear":
         return []
     a, b = np.array(system["A"]), np.array(system["B"])
-    errors = []
-    for s in seeds:
-        plant = next(
-            r[s]["start"]["plant"] for q in stored["queries"].values()
-            for label, r in q["methods"].items() if label == PLAN and s in r
-        )  # fmt: skip
-        errors.append((
-            np.linalg.norm(np.array(plant["A"]) - a) / np.linalg.norm(a),
-            np.linalg.norm(np.array(plant["B"]) - b) / np.linalg.norm(b),
-        ))  # fmt: skip
-    worst_a, worst_b = (max(e[i] for e in errors) for i in (0, 1))
-    plans = [
-        r[s] for q in stored["queries"].values() for label, r in q["methods"].items()
-        if label == PLAN for s in seeds if s in r
-    ]  # fmt: skip
+    plans = [r for q in stored["queries"].values() for r in _seeds_at(q["methods"], PLAN, seeds)]
+
+    def error(p: dict[str, Any], key: str, truth: np.ndarray) -> float:
+        return float(
+            np.linalg.norm(np.array(p["start"]["plant"][key]) - truth) / np.linalg.norm(truth)
+        )
+
+    # A seed's model is the same for every query (one run, one fit): the worst over all.
+    worst_a = max(error(p, "A", a) for p in plans)
+    worst_b = max(error(p, "B", b) for p in plans)
     episodes = sorted({p["start"]["model_episodes"] for p in plans})
     return [
         f"The model the plan learns on: A and B from the learned modes; on every seed "
