@@ -88,6 +88,18 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "grid": _steps(0.02, [1, 2, 3]),
         "rules": ("workable", "auto"),
     },
+    "quadrotor": {
+        "config": "quadrotor-network",
+        # The auto search alone (its lattice is its own); the ladder is network-holds'.
+        "ladder": [0.01, 0.02, 0.04, 0.08],
+        # Trial runs from scratch on seed 0 (4,000 episodes each): 0.04 s confirmed, 0.06 s
+        # not (57.5% at the end); 10% apart around them.
+        "grid": [0.036, 0.04, 0.044, 0.048, 0.053, 0.058, 0.064],
+        "rules": ("auto",),
+        # network-holds' budget per candidate, not the config's 20,000: every run here
+        # stops at its first confirmed check (range_study._fixed_t_rule).
+        "overrides": ["learning.episodes=4000"],
+    },
 }
 EVALUATION = ["evaluation.episodes=500"]
 

@@ -168,3 +168,15 @@ def test_the_page_says_which_grid_points_were_added_later(page_module):
     wider = ws.extend(result, [_row(24.0, seed, 1.0) for seed in range(3)], [1.0] * 3, 3000)
     text = "\n".join(page_module.system_markdown("mountaincar", wider))
     assert "Grid points 24 steps were added to the stored range study later" in text
+
+
+def test_a_range_run_trains_a_table_to_its_budget_and_a_network_to_its_first_confirmation(
+    tmp_path,
+):
+    """A table's range run is fixed-T learning judged at the end; a network's stops at its
+    first confirmed check and keeps that network (range_study._fixed_t_rule)."""
+    table, _ = rs.plan_range("cartpole-v1", [0.02, 0.04], 1, None, [], tmp_path / "t")
+    network, _ = rs.plan_range("cartpole-v1-network", [0.02, 0.04], 1, None, [], tmp_path / "n")
+    assert {s.config["sdql"]["selection"] for s in table} == {"value"}
+    assert {s.config["sdql"]["selection"] for s in network} == {"workable"}
+    assert sorted(s.config["sdql"]["sample_times"][0] for s in network) == [0.02, 0.04]

@@ -9,7 +9,10 @@ whose median lower bound over the seeds reaches the target (at least half the se
 workable). This is what ``sdql.selection = "workable"`` should find in one run, and what
 the value rule of Alg. 3.1 is judged against. Each run here trains from scratch; the
 workable search warm-starts each T from a smaller T's policy, so it can confirm a T that
-fixed-T learning from scratch does not reach within the same episodes.
+fixed-T learning from scratch does not reach within the same episodes. A table's run
+trains all its episodes; a network's (a ``[network]`` config) trains as the search
+trains one candidate, until a check is confirmed or its episodes are spent, since a
+network's greedy policy at the end of a fixed budget need not be its best.
 
 The runs are one sweep (:mod:`sdql.experiments.sweep`) over ``sdql.sample_times = [T]``
 × seeds, so they run on the local pool or on Ray, resume when interrupted, and keep
@@ -201,6 +204,15 @@ def parse_sample_times(text: str) -> list[float]:
     return sorted(times)
 
 
+def _fixed_t_rule(config: dict[str, Any]) -> str:
+    """How a range run trains its one T. A table trains every episode and is judged at
+    the end, where its greedy policy has settled. A network's greedy policy swings from
+    one check to the next (docs/network-holds.md), so it trains as the workable search
+    trains each of its candidates, from scratch: until a screening check is confirmed,
+    keeping that network, or its episodes are spent."""
+    return "workable" if "network" in config else "value"
+
+
 def plan_range(
     source: str,
     sample_times: Sequence[float] | None,
@@ -218,7 +230,7 @@ def plan_range(
     # whatever its candidates: "auto" too, which each run's own T replaces).
     if sample_times is not None:
         base_overrides.append(f"sdql.sample_times=[{float(min(sample_times))!r}]")
-    base_overrides.append("sdql.selection=value")
+    base_overrides.append(f"sdql.selection={_fixed_t_rule(cfg.load(source, base_overrides))}")
     base = cfg.load(source, base_overrides)
     if sample_times is None and base["sdql"]["sample_times"] == cfg.AUTO:
         raise ConfigError('--sample-times is required: the config\'s sample times are "auto"')
