@@ -52,6 +52,21 @@ def _steps(dt: float, holds: list[int]) -> list[float]:
     return [round(dt * k, 10) for k in holds]
 
 
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+
+
+def _lunar_target() -> str:
+    """Why LunarLander's target is below 95%: the landing success one frame reached in
+    ``docs/network-q.json`` (every seed and budget of sdql's config)."""
+    runs = json.loads((DOCS / "network-q.json").read_text("utf-8"))["lunarlander"]["runs"]
+    rates = [b["evaluation"]["success"] for r in runs["sdql"] for b in r["budgets"]]
+    return (
+        f"at one frame per decision, the network's landing success on {len(runs['sdql'])} "
+        f"seeds at 1e5 to 3e5 steps was {100 * min(rates):.0f}% to {100 * max(rates):.0f}% "
+        "([network-q.md](network-q.md)), so at 95% no hold would be workable"
+    )
+
+
 #: Per system: config, ladder, fine grid around the boundary, rules, extra overrides.
 SYSTEMS: dict[str, dict[str, Any]] = {
     "pendulum": {
@@ -100,16 +115,42 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # stops at its first confirmed check (range_study._fixed_t_rule).
         "overrides": ["learning.episodes=4000"],
     },
+    "lunarlander": {
+        "config": "lunarlander-v3-network",
+        "ladder": _steps(0.02, [1, 2, 4, 8]),
+        # A trial of the auto search on seed 0 (the overrides below) confirmed 7 frames and
+        # not 8; every frame around there, 2 and 10 for the ends.
+        "grid": _steps(0.02, [2, 4, 5, 6, 7, 8, 10]),
+        "rules": ("auto",),
+        # A landing (the lander at rest) on half the episodes, not 95% (why: the page says,
+        # from docs/network-q.json).
+        "target": 0.5,
+        "target_reason": _lunar_target,
+        # Checks every 25 episodes of the config's 550 (3e5 steps at one frame), on 50
+        # rollouts, confirmed on 100; 200 final rollouts (an episode is up to 1,000 frames).
+        "overrides": [
+            "sdql.check_every=25",
+            "sdql.check_episodes=50",
+            "sdql.confirm_episodes=100",
+            "evaluation.episodes=200",
+        ],
+    },
 }
 EVALUATION = ["evaluation.episodes=500"]
+
+
+def _extra(s: dict[str, Any]) -> list[str]:
+    """The overrides of every run of system ``s``: the evaluation, then its own."""
+    return [*EVALUATION, *s.get("overrides", [])]
 
 
 def finished_only(name: str, seeds: int, out: Path) -> dict[str, Any] | None:
     """:func:`ws.collect` over the runs of ``name`` that have finished, without running
     any: the grid points every seed finished, and each rule's finished seeds."""
     s = SYSTEMS[name]
+    target = s.get("target", rs.DEFAULT_TARGET)
     range_specs, rule_specs = ws.plan_study(
-        s["config"], s["ladder"], seeds, out / name, list(EVALUATION),
+        s["config"], s["ladder"], seeds, out / name, _extra(s), target,
         range_times=s["grid"], rules=s["rules"],
     )  # fmt: skip
 
@@ -125,7 +166,7 @@ def finished_only(name: str, seeds: int, out: Path) -> dict[str, Any] | None:
     rule_specs = [x for x in rule_specs if done(x)]
     if not range_specs or not rule_specs:
         return None
-    return ws.collect(range_specs, rule_specs, ladder=sorted(s["ladder"]))
+    return ws.collect(range_specs, rule_specs, target, ladder=sorted(s["ladder"]))
 
 
 def bench(out: Path, seeds: int, backend: Any, result: dict[str, Any]) -> dict[str, Any]:
@@ -245,6 +286,28 @@ def _earlier(r: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _network_note(name: str) -> list[str]:
+    """On a ``[network]`` config, how its range runs train (range_study._fixed_t_rule)."""
+    if name not in SYSTEMS or "network" not in cfg.load_raw(SYSTEMS[name]["config"]):
+        return []
+    return [
+        "On the network, each range run trains its T from scratch as the search trains one "
+        "candidate: a screening check every `sdql.check_every` episodes, and the first check "
+        "its confirmation accepts ends the run with that network (its episodes are spent "
+        "otherwise); the final evaluation is of that network.",
+        "",
+    ]
+
+
+def _target_note(name: str, r: dict[str, Any]) -> list[str]:
+    """A sentence when a system's target is not the page's, with its reason."""
+    if r["target"] == rs.DEFAULT_TARGET:
+        return []
+    reason = SYSTEMS.get(name, {}).get("target_reason")
+    why = f": {reason()}" if reason is not None else ""
+    return [f"The target here is greedy success >= {r['target']:g}{why}.", ""]
+
+
 def _overrides_note(r: dict[str, Any], hold: Any) -> list[str]:
     lines = []
     if r.get("overrides"):
@@ -286,6 +349,8 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         f"fixed-T run.{where} Largest workable T (ground truth, trained from scratch): "
         f"**{truth}**.",
         "",
+        *_network_note(name),
+        *_target_note(name, r),
         *_overrides_note(r, hold),
         *_spacing_note(times, SYSTEMS.get(name, {}).get("grid", times), hold),
         *_added_note(r, hold),
@@ -357,7 +422,8 @@ def markdown(
         "made by that script (the same seeds for every column; each table counts the seeds",
         "whose runs had finished when it was written).",
         "",
-        f"*Workable* means greedy success >= {first['target']:g} at {first['confidence']:g} "
+        f"*Workable* means greedy success >= {rs.DEFAULT_TARGET:g} (where a system says "
+        f"otherwise, its own target) at {first['confidence']:g} "
         "confidence: the one-sided Clopper–Pearson lower bound of the measured success reaches "
         "the target. The *ground truth* is a range study: fixed-T Q-learning **from scratch** at "
         "every point of a grid fine around the boundary (at most about 10% apart there, or "
@@ -415,7 +481,7 @@ def extend(name: str, r: dict[str, Any], out: Path, backend: Any) -> dict[str, A
     new = [t for t in s["grid"] if t not in r["sample_times"]]
     if not new:
         return r
-    extra = [*EVALUATION, f"sdql.success_target={r['target']}"]
+    extra = [*_extra(s), f"sdql.success_target={r['target']}"]
     specs, _ = rs.plan_range(
         s["config"], new, r["range"]["seeds"], None, extra, out / name / "range"
     )
@@ -556,13 +622,14 @@ def main() -> int:
                 s = SYSTEMS[name]
                 if name in results and results[name].get("overrides", []) != s.get("overrides", []):
                     results[name] = {**results[name], "earlier": _earlier(results[name])}
-                extra = [*EVALUATION, *s.get("overrides", [])] + (
+                extra = _extra(s) + (
                     [] if args.episodes is None else [f"learning.episodes={args.episodes}"]
                 )
                 earlier = results.get(name, {}).get("earlier")
                 results[name] = ws.compare(
                     s["config"], s["ladder"], args.seeds, args.out / name, backend, extra,
-                    range_times=s["grid"], rules=s["rules"],
+                    target=s.get("target", rs.DEFAULT_TARGET), range_times=s["grid"],
+                    rules=s["rules"],
                 )  # fmt: skip
                 results[name]["overrides"] = s.get("overrides", [])
                 if earlier is not None:
