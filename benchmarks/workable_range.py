@@ -144,6 +144,13 @@ def _extra(s: dict[str, Any]) -> list[str]:
     return [*EVALUATION, *s.get("overrides", [])]
 
 
+def _rollouts(name: str | None) -> int:
+    """The final evaluation's rollouts of system ``name`` (None: the default's)."""
+    extra = EVALUATION if name not in SYSTEMS else _extra(SYSTEMS[name])
+    asked = [o.split("=", 1)[1] for o in extra if o.startswith("evaluation.episodes=")]
+    return int(asked[-1])
+
+
 def finished_only(name: str, seeds: int, out: Path) -> dict[str, Any] | None:
     """:func:`ws.collect` over the runs of ``name`` that have finished, without running
     any: the grid points every seed finished, and each rule's finished seeds."""
@@ -373,7 +380,8 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
     lines += [
         "",
         "Per seed and rule: the T chosen, the success the search confirmed there (its",
-        "confirmation rollouts, 95% Wilson interval), the final evaluation (500 rollouts)",
+        f"confirmation rollouts, 95% Wilson interval), the final evaluation ({_rollouts(name)} "
+        "rollouts)",
         "and the training episodes used, also as a multiple of one fixed-T run's:",
         "",
         f"| rule | seed | T chosen [{unit}] | confirmed | final evaluation | episodes (× one fixed-T run) | T tried, in order [{unit}] |",
@@ -427,7 +435,8 @@ def markdown(
         "confidence: the one-sided Clopper–Pearson lower bound of the measured success reaches "
         "the target. The *ground truth* is a range study: fixed-T Q-learning **from scratch** at "
         "every point of a grid fine around the boundary (at most about 10% apart there, or "
-        "every whole step), `learning.episodes` each, evaluated on 500 rollouts; the largest "
+        f"every whole step), `learning.episodes` each, evaluated on {_rollouts(None)} rollouts "
+        "(where a system says otherwise, its own number); the largest "
         "T whose median lower bound over the seeds reaches the target. The *ladder rule* "
         '(`sdql.selection = "workable"`) and the *auto search* (`sdql.sample_times = "auto"`) '
         "**warm-start** each T from a smaller T's policy, and may confirm a T that learning "
