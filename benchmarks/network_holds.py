@@ -31,7 +31,9 @@ Everything is measured here; nothing is copied from elsewhere.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
+import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -86,7 +88,29 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "check_rollouts": 20,
         "rollouts": 200,
     },
+    "lunarlander-v3-network": {
+        # Holds of 1, 2, 4 and 8 frames: the auto search confirmed 7 on a trial seed
+        # (docs/workable-range.md measures the from-scratch truth).
+        "times": [0.02, 0.04, 0.08, 0.16],
+        # Per frame the shaping moves the return by about one and the main engine costs
+        # 0.3 (Gymnasium's LunarLander): a cost of 0.3 prices a decision at a frame of it.
+        "costs": [0.3, 1.0],
+        # A landing on half the episodes, as in docs/workable-range.md (the page gives the
+        # reason): at one frame no seed reached 95%.
+        "target": 0.5,
+        # 550 episodes: the config's, about 3e5 steps at one frame; a check of 50 greedy
+        # rollouts every 25.
+        "episodes": 550,
+        "check": 25,
+        "check_rollouts": 50,
+        "rollouts": 200,
+    },
 }
+
+
+def target_of(spec: dict[str, Any]) -> float:
+    """The greedy success a system's runs must reach: its own, else ``TARGET``."""
+    return float(spec.get("target", TARGET))
 
 
 def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> dict[str, Any]:
@@ -98,7 +122,7 @@ def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> di
     while learner.episodes_ < spec["episodes"]:
         learner.learn(min(spec["check"], spec["episodes"] - learner.episodes_))
         check = learner.evaluate(spec["check_rollouts"], seed=CHECK_SEED + learner.episodes_)
-        if check.success_rate >= TARGET:
+        if check.success_rate >= target_of(spec):
             first_held = learner.episodes_
             break
     wall = time.perf_counter() - began
@@ -123,10 +147,22 @@ def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> di
     }
 
 
+#: Processes that run a method's seeds at once (``--workers``); each seed's run is the
+#: same whichever process runs it.
+WORKERS = 1
+
+
 def runs(system: str, spec: dict[str, Any], seeds: int, sets: list[str]) -> list[dict[str, Any]]:
+    args = [(system, spec, seed, sets) for seed in range(seeds)]
+    if WORKERS > 1:
+        # Spawned, not forked: every worker imports torch afresh.
+        context = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(WORKERS, mp_context=context) as pool:
+            done = list(pool.map(one_run, *zip(*args, strict=True)))
+    else:
+        done = [one_run(*a) for a in args]
     out = []
-    for seed in range(seeds):
-        run = one_run(system, spec, seed, sets)
+    for seed, run in enumerate(done):
         print(
             f"  {system} {' '.join(sets)} seed {seed}: success {run['success']:.3f}, "
             f"decisions {np.mean(run['decisions']):.1f}, {run['episodes']} episodes, "
@@ -141,11 +177,11 @@ def _times(values: list[float]) -> str:
     return "[" + ", ".join(f"{t:g}" for t in values) + "]"
 
 
-def workable(fixed: list[dict[str, Any]]) -> bool:
+def workable(fixed: list[dict[str, Any]], target: float) -> bool:
     """The range study's criterion over one candidate's seeds."""
     level = 1.0 - CONFIDENCE
     bounds = [conf.lower_bound(r["successes"], r["rollouts"], level) for r in fixed]
-    return float(np.median(bounds)) >= TARGET
+    return float(np.median(bounds)) >= target
 
 
 def measure(
@@ -164,7 +200,7 @@ def measure(
         "system": system,
         "candidates": times,
         "seeds": seeds,
-        "target": TARGET,
+        "target": target_of(spec),
         "confidence": CONFIDENCE,
         "spec": spec,
         "truth": None,
@@ -183,7 +219,7 @@ def measure(
     for t in times:
         kept("fixed", f"{t:g}", ["sdql.selection=value", f"sdql.sample_times=[{t:g}]"])
     fixed = result["fixed"]
-    good = [t for t in times if workable(fixed[f"{t:g}"])]
+    good = [t for t in times if workable(fixed[f"{t:g}"], target_of(spec))]
     truth = max(good) if good else None
     gamma = float(load(system)["learning"]["gamma"])
     per_state_gamma = gamma ** (min(times) / truth) if truth else gamma
@@ -204,7 +240,7 @@ def measure(
 
 
 # ----------------------------------------------------------------------- the doc
-def row(name: str, seeds: list[dict[str, Any]]) -> dict[str, Any]:
+def row(name: str, seeds: list[dict[str, Any]], target: float) -> dict[str, Any]:
     """One method's runs pooled: success and its interval, decisions, training."""
     successes = sum(r["successes"] for r in seeds)
     n = sum(r["rollouts"] for r in seeds)
@@ -214,7 +250,7 @@ def row(name: str, seeds: list[dict[str, Any]]) -> dict[str, Any]:
         "name": name,
         "success": successes / n,
         "interval": wilson_interval(successes, n),
-        "seeds_at_target": sum(r["success"] >= TARGET for r in seeds),
+        "seeds_at_target": sum(r["success"] >= target for r in seeds),
         "seeds": len(seeds),
         "decisions": float(decisions.mean()),
         "primitive": float(primitive.mean()),
@@ -227,13 +263,13 @@ def row(name: str, seeds: list[dict[str, Any]]) -> dict[str, Any]:
 def rows(result: dict[str, Any]) -> dict[str, Any]:
     """``table``: every row; ``best_fixed``: the best fixed hold's; ``fewest``: the
     adaptive cost with the fewest decisions at the target on every seed; ``temporl``."""
-    truth = result["truth"]
+    truth, target = result["truth"], result["target"]
     fixed = [
-        row(f"fixed T = {t}" + (" (best fixed hold)" if float(t) == truth else ""), r)
+        row(f"fixed T = {t}" + (" (best fixed hold)" if float(t) == truth else ""), r, target)
         for t, r in result["fixed"].items()
     ]
-    adaptive = [row(f"adaptive, cost {c}", r) for c, r in result["adaptive"].items()]
-    temporl = row("TempoRL t-DQN", result["temporl"]) if result.get("temporl") else None
+    adaptive = [row(f"adaptive, cost {c}", r, target) for c, r in result["adaptive"].items()]
+    temporl = row("TempoRL t-DQN", result["temporl"], target) if result.get("temporl") else None
     best_fixed = next((r for r in fixed if r["name"].endswith("(best fixed hold)")), None)
     reaching = [r for r in adaptive if r["seeds_at_target"] == r["seeds"]]
     fewest = min(reaching, key=lambda r: r["decisions"]) if reaching else None
@@ -338,7 +374,8 @@ def render(results: list[dict[str, Any]]) -> str:
         "from the measurements in `docs/network-holds.json` (`python "
         "benchmarks/network_holds.py` measures them). Each run is the system's `[network]` "
         "config from scratch, trained until a greedy check reaches the target of "
-        f"{TARGET:.0%} (or its episodes are spent), then evaluated on its final greedy "
+        f"{TARGET:.0%}, or a system's own where it states one, or until its episodes are "
+        "spent, then evaluated on its final greedy "
         "rollouts; a fixed T is workable when the median over the seeds of the one-sided "
         f"Clopper–Pearson lower bound at {CONFIDENCE:.0%} confidence reaches the target, "
         "and the best fixed hold is the largest workable T. The adaptive rows hold per "
@@ -365,7 +402,14 @@ def render(results: list[dict[str, Any]]) -> str:
             f"every {spec['check']} episodes, at most {spec['episodes']:,}; "
             f"{spec['rollouts']} final rollouts per run; per-state γ "
             f"{result['per_state_gamma']:g} per primitive step of "
-            f"{min(result['candidates']):g} s.",
+            f"{min(result['candidates']):g} s."
+            + (
+                ""
+                if result["target"] == TARGET
+                else f" The target here is greedy success >= {result['target']:g}"
+                + (f": {_lunar_reason()}" if result["system"].startswith("lunarlander") else "")
+                + "."
+            ),
             "",
             "| method | final success (95% interval) | seeds at target | decisions per "
             "episode (mean) | primitive steps | checks at the target | episodes (median) "
@@ -384,6 +428,14 @@ def render(results: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _lunar_reason() -> str:
+    """Why LunarLander's target is below 95%, from docs/network-q.json."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from workable_range import _lunar_target
+
+    return _lunar_target()
+
+
 def _order(result: dict[str, Any]) -> int:
     return list(SYSTEMS).index(result["system"])
 
@@ -394,7 +446,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--out", default="docs/network-holds.json")
     parser.add_argument("--render", default=None, help="render the doc from this JSON, no runs")
+    parser.add_argument("--workers", type=int, default=1, help="processes running seeds at once")
     args = parser.parse_args(argv)
+    global WORKERS
+    WORKERS = args.workers
     if args.render:
         results = json.loads(Path(args.render).read_text("utf-8"))
         Path(args.render).with_suffix(".md").write_text(render(results), "utf-8")
