@@ -32,6 +32,7 @@ import multiprocessing
 import os
 import re
 import signal
+import sys
 import tempfile
 import time
 from collections import deque
@@ -166,10 +167,16 @@ class SerialBackend(Backend):
         return "serial"
 
 
+#: Names the local pool's start method when the code does not (a test whose workers
+#: must inherit a patch asks for ``fork``).
+START_METHOD_VARIABLE = "SDQL_START_METHOD"
+
+
 class PoolBackend(Backend):
     """A pool of ``workers`` local processes (default: one per core).
 
-    On Linux the workers are forked, so they start with the parent's imports; the
+    On Linux the workers are forked, so they start with the parent's imports (once
+    torch is imported, from a fork server instead: see ``_context``); the
     compiled loops they need come from numba's disk cache, which the sweep fills once
     before it fans out (:func:`sdql.experiments.sweep.compile_ahead`), so a spawned
     worker or a Ray worker on this machine loads them too instead of compiling.
@@ -184,13 +191,34 @@ class PoolBackend(Backend):
     def __init__(self, workers: int | None = None, start_method: str | None = None):
         self.workers = max(1, workers or os.cpu_count() or 1)
         methods = multiprocessing.get_all_start_methods()
-        if start_method is None:
-            start_method = "fork" if "fork" in methods else "spawn"
-        if start_method not in methods:
+        if start_method is not None and start_method not in methods:
             raise ConfigError(
                 f"start_method must be one of {', '.join(methods)}, got {start_method!r}"
             )
-        self._context = multiprocessing.get_context(start_method)
+        self._start_method = start_method
+
+    def _context(self) -> Any:
+        """The start method of the workers started now: the one asked for (by the
+        argument, else the environment variable ``SDQL_START_METHOD``), else fork
+        while no process-wide thread pool that a fork breaks is loaded. Once torch is
+        imported (a ``[network]`` run built here, or a caller's), forked workers hang in
+        their first parallel operation on a copy of the parent's OpenMP pool
+        (tests/test_distribute.py), so they start from a fork server, a process of its
+        own that never imports torch."""
+        methods = multiprocessing.get_all_start_methods()
+        method = self._start_method or os.environ.get(START_METHOD_VARIABLE) or None
+        if method is not None and method not in methods:
+            raise ConfigError(
+                f"{START_METHOD_VARIABLE} must be one of {', '.join(methods)}, got {method!r}"
+            )
+        if method is None:
+            if "fork" not in methods:
+                method = "spawn"
+            elif "torch" in sys.modules and "forkserver" in methods:
+                method = "forkserver"
+            else:
+                method = "fork"
+        return multiprocessing.get_context(method)
 
     def describe(self) -> str:
         return f"local pool ({self.workers} workers)"
@@ -218,7 +246,7 @@ class PoolBackend(Backend):
                     if worker.task is None and pending:
                         worker.give(pending.popleft(), fn, items)
                 while pending and len(workers) < min(self.workers, len(items)):
-                    workers.append(_Worker(self._context))
+                    workers.append(_Worker(self._context()))
                     workers[-1].give(pending.popleft(), fn, items)
                 busy = [w for w in workers if w.task is not None]
                 ready = set(wait([x for w in busy for x in (w.connection, w.process.sentinel)]))

@@ -216,7 +216,7 @@ def test_a_folder_of_another_sweep_is_refused_untouched(local_sweep, capsys):
 
 
 # ------------------------------------------------------------------ failures
-@pytest.mark.parametrize("backend", [SerialBackend, lambda: PoolBackend(2)])
+@pytest.mark.parametrize("backend", [SerialBackend, lambda: PoolBackend(2, start_method="fork")])
 def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch, backend):
     real_train = runner.train
 
@@ -321,6 +321,7 @@ def test_a_crashed_run_is_named_in_the_table_and_the_other_workers_stay_quiet(
         return real_train(config, out, *args, **kwargs)
 
     monkeypatch.setattr(runner, "train", train)  # forked workers inherit the patch
+    monkeypatch.setenv(distribute.START_METHOD_VARIABLE, "fork")  # forked, torch or not
     out = tmp_path / "crashing"
     assert main(sweep_argv(out, "--workers", "2")) == 1
     err = capfd.readouterr().err  # the workers' output too

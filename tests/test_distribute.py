@@ -1,0 +1,72 @@
+"""The local pool's workers start safely after torch has run in the driver."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+pytest.importorskip("torch")
+
+TASK = textwrap.dedent(
+    """
+    import torch
+
+    def layer_sum(n):
+        # What a network run's first step does: a layer made, a product taken.
+        layer = torch.nn.Linear(128, 128)
+        x = torch.randn(256, 128)
+        return float(layer(x).shape[0] * n)
+    """
+)
+
+DRIVER = textwrap.dedent(
+    """
+    import torch
+    from sdql import distribute
+    import pool_task
+
+    x = torch.randn(512, 512)
+    (x @ x).sum()  # the driver's OpenMP pool is running now
+    outcomes = distribute.PoolBackend(workers=2).map(pool_task.layer_sum, [1, 2, 3])
+    print([o.value for o in outcomes], [o.error for o in outcomes])
+    """
+)
+
+
+def test_pool_workers_finish_a_torch_task_after_the_driver_ran_torch(tmp_path):
+    """Forked after torch's OpenMP pool ran, a worker hangs in its first parallel
+    operation; the pool then starts its workers from a fork server instead."""
+    (tmp_path / "pool_task.py").write_text(TASK)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    # A session of its own: on a hang, the driver and its workers are killed together.
+    driver = subprocess.Popen(
+        [sys.executable, "-c", DRIVER],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+    try:
+        out, err = driver.communicate(timeout=90)
+    except subprocess.TimeoutExpired:
+        os.killpg(driver.pid, signal.SIGKILL)
+        driver.communicate()
+        pytest.fail("the pool's workers hung on their first torch operation")
+    assert driver.returncode == 0, err
+    assert out.strip() == "[256.0, 512.0, 768.0] [None, None, None]"
+
+
+def test_an_unknown_start_method_in_the_environment_is_refused_in_one_line(monkeypatch):
+    from sdql import distribute
+    from sdql.errors import ConfigError
+
+    monkeypatch.setenv(distribute.START_METHOD_VARIABLE, "telepathy")
+    with pytest.raises(ConfigError, match=r"^SDQL_START_METHOD must be one of .*fork") as caught:
+        distribute.PoolBackend(workers=1).map(abs, [-1])
+    assert "\n" not in str(caught.value)
