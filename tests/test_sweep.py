@@ -434,3 +434,17 @@ def test_per_goal_agent_training_runs_as_a_sweep(tmp_path):
     for row in rows:
         assert profiles[row["agent"]].sample_times[row["goal"]] == row["best_sample_time"]
     assert (tmp_path / "profiles.json").is_file()
+
+
+def test_a_finished_gymnasium_run_whose_success_auto_chose_is_read_back(tmp_path):
+    """The run's config states the rule ``task.success = "auto"`` chose (and the grid of
+    a discrete observation); planned again with "auto", the folder is the same run."""
+    argv = ["sweep", "frozenlake-v1", "--seeds", "1", "--out", str(tmp_path), "--no-figures"]
+    argv += ["--grid", "learning.alpha=0.1,0.2", "--set", "task.success=auto"]
+    argv += ["--set", "learning.episodes=20", "--set", "evaluation.episodes=5"]
+    assert main(argv) == 0
+    stored = (tmp_path / "learning.alpha=0.1,seed0" / "config.toml").read_text()
+    assert 'success = "auto"' not in stored and "grid = {" in stored  # stated
+    assert main(argv) == 0
+    assert json.loads((tmp_path / sw.TABLE_JSON).read_text())["meta"]["skipped"] == 2
+    assert main([*argv, "--set", "task.success=terminated"]) == 2  # another run

@@ -195,6 +195,7 @@ def check_folders(specs: list[RunSpec]) -> None:
         if not stored_path.is_file():
             continue
         stored = cfg.resolve(read_toml_file(stored_path, "run config"))
+        stored = cfg.unstated(stored, spec.config)  # the rule "auto" chose, as "auto"
         difference = runner.config_difference(stored, spec.config)
         if difference is not None:
             raise ConfigError(

@@ -22,6 +22,7 @@ from sdql.experiments.config.building import (
     learner_arguments,
     make_env,
     stated,
+    unstated,
 )
 from sdql.experiments.config.loading import (
     annotated_text,
@@ -55,4 +56,5 @@ __all__ = [
     "parse_text",
     "resolve",
     "stated",
+    "unstated",
 ]

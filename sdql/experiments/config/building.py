@@ -100,6 +100,26 @@ def stated(config: dict[str, Any], learner: Any) -> dict[str, Any]:
     return config
 
 
+def unstated(stored: dict[str, Any], config: dict[str, Any]) -> dict[str, Any]:
+    """A run's ``stored`` config with what :func:`stated` wrote in for a Gymnasium
+    environment put back as ``config`` leaves it (``task.success = "auto"`` and its
+    threshold, a grid left out): to compare a planned run with a finished one before
+    any learner is built. Resuming compares the stated configs themselves."""
+    if not is_gymnasium(config):
+        return stored
+    stored = {**stored, "learning": dict(stored["learning"]), "task": dict(stored["task"])}
+    if config["learning"].get("grid") is None:
+        stored["learning"]["grid"] = config["learning"].get("grid")
+    if config["task"].get("success") == "auto":
+        stored["task"]["success"] = "auto"
+        for key in success_rules.THRESHOLD_KEYS.values():
+            if key in config["task"]:
+                stored["task"][key] = config["task"][key]
+            else:
+                stored["task"].pop(key, None)
+    return stored
+
+
 def _plain(value: Any) -> Any:
     """A task field as TOML holds it: tuples and arrays as lists, all the way down."""
     if isinstance(value, np.ndarray):
