@@ -175,8 +175,8 @@ START_METHOD_VARIABLE = "SDQL_START_METHOD"
 class PoolBackend(Backend):
     """A pool of ``workers`` local processes (default: one per core).
 
-    On Linux the workers are forked, so they start with the parent's imports (once
-    torch is imported, from a fork server instead: see ``_context``); the
+    On Linux the workers are forked, so they start with the parent's imports (while
+    torch runs here on several threads, from a fork server instead: see ``_context``); the
     compiled loops they need come from numba's disk cache, which the sweep fills once
     before it fans out (:func:`sdql.experiments.sweep.compile_ahead`), so a spawned
     worker or a Ray worker on this machine loads them too instead of compiling.
@@ -199,12 +199,14 @@ class PoolBackend(Backend):
 
     def _context(self) -> Any:
         """The start method of the workers started now: the one asked for (by the
-        argument, else the environment variable ``SDQL_START_METHOD``), else fork
-        while no process-wide thread pool that a fork breaks is loaded. Once torch is
-        imported (a ``[network]`` run built here, or a caller's), forked workers hang in
-        their first parallel operation on a copy of the parent's OpenMP pool
-        (tests/test_distribute.py), so they start from a fork server, a process of its
-        own that never imports torch."""
+        argument, else the environment variable ``SDQL_START_METHOD``), else fork, the
+        cheapest, whose workers inherit the parent's state (a patch, an environment
+        registered in-process), unless torch runs here on more than one thread: a
+        worker forked then hangs in its first parallel operation on its copy of the
+        parent's OpenMP team (tests/test_distribute.py), so it starts from a fork
+        server, a process of its own that has not run torch. On one thread the team is
+        never used, and a forked worker that keeps to one thread (``network.threads``,
+        1 by default) runs."""
         methods = multiprocessing.get_all_start_methods()
         method = self._start_method or os.environ.get(START_METHOD_VARIABLE) or None
         if method is not None and method not in methods:
@@ -212,9 +214,10 @@ class PoolBackend(Backend):
                 f"{START_METHOD_VARIABLE} must be one of {', '.join(methods)}, got {method!r}"
             )
         if method is None:
+            torch = sys.modules.get("torch")
             if "fork" not in methods:
                 method = "spawn"
-            elif "torch" in sys.modules and "forkserver" in methods:
+            elif torch is not None and torch.get_num_threads() > 1 and "forkserver" in methods:
                 method = "forkserver"
             else:
                 method = "fork"

@@ -30,22 +30,31 @@ DRIVER = textwrap.dedent(
     from sdql import distribute
     import pool_task
 
+    torch.set_num_threads({threads})
     x = torch.randn(512, 512)
-    (x @ x).sum()  # the driver's OpenMP pool is running now
-    outcomes = distribute.PoolBackend(workers=2).map(pool_task.layer_sum, [1, 2, 3])
+    (x @ x).sum()  # the driver's OpenMP team has run
+    torch.set_num_threads({then})
+    pool = distribute.PoolBackend(workers=2)
+    outcomes = pool.map(pool_task.layer_sum, [1, 2, 3])
+    print(pool._context().get_start_method())
     print([o.value for o in outcomes], [o.error for o in outcomes])
     """
 )
 
 
-def test_pool_workers_finish_a_torch_task_after_the_driver_ran_torch(tmp_path):
-    """Forked after torch's OpenMP pool ran, a worker hangs in its first parallel
-    operation; the pool then starts its workers from a fork server instead."""
+@pytest.mark.parametrize(
+    ("threads", "then", "method"), [(2, 2, "forkserver"), (2, 1, "fork"), (1, 1, "fork")]
+)
+def test_pool_workers_finish_a_torch_task_after_the_driver_ran_torch(
+    tmp_path, threads, then, method
+):
+    """Forked while torch runs on several threads, a worker hangs in its first parallel
+    operation: the pool starts it from a fork server then, and forks it otherwise."""
     (tmp_path / "pool_task.py").write_text(TASK)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
     # A session of its own: on a hang, the driver and its workers are killed together.
     driver = subprocess.Popen(
-        [sys.executable, "-c", DRIVER],
+        [sys.executable, "-c", DRIVER.format(threads=threads, then=then)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -59,7 +68,7 @@ def test_pool_workers_finish_a_torch_task_after_the_driver_ran_torch(tmp_path):
         driver.communicate()
         pytest.fail("the pool's workers hung on their first torch operation")
     assert driver.returncode == 0, err
-    assert out.strip() == "[256.0, 512.0, 768.0] [None, None, None]"
+    assert out.split("\n")[:2] == [method, "[256.0, 512.0, 768.0] [None, None, None]"]
 
 
 def test_an_unknown_start_method_in_the_environment_is_refused_in_one_line(monkeypatch):
