@@ -119,8 +119,9 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "config": "lunarlander-v3-network",
         "ladder": _steps(0.02, [1, 2, 4, 8]),
         # A trial of the auto search on seed 0 (the overrides below) confirmed 7 frames and
-        # not 8; every frame around there, 2 and 10 for the ends.
-        "grid": _steps(0.02, [2, 4, 5, 6, 7, 8, 10]),
+        # not 8; every frame around there, 2 and 10 for the ends (9 added with --extend
+        # when the truth came out at 8).
+        "grid": _steps(0.02, [2, 4, 5, 6, 7, 8, 9, 10]),
         "rules": ("auto",),
         # A landing (the lander at rest) on half the episodes, not 95% (why: the page says,
         # from docs/network-q.json).
