@@ -89,11 +89,13 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "rollouts": 200,
     },
     "lunarlander-v3-network": {
-        # Holds of 1, 2, 4 and 8 frames: the auto search confirmed 7 on a trial seed
-        # (docs/workable-range.md measures the from-scratch truth).
-        "times": [0.02, 0.04, 0.08, 0.16],
+        # Holds of 2, 4, 8 and 16 frames: from scratch, 8 frames was the largest hold
+        # workable at this target and 10 was not (docs/workable-range.md), so the
+        # candidates reach past it, where a hold per state may go.
+        "times": [0.04, 0.08, 0.16, 0.32],
         # Per frame the shaping moves the return by about one and the main engine costs
-        # 0.3 (Gymnasium's LunarLander): a cost of 0.3 prices a decision at a frame of it.
+        # 0.3 (Gymnasium's LunarLander): a cost of 0.3 prices a decision at a frame of
+        # the main engine, 1 at about a frame of the shaping.
         "costs": [0.3, 1.0],
         # A landing on half the episodes, as in docs/workable-range.md (the page gives the
         # reason): at one frame no seed reached 95%.
