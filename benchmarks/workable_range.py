@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -45,6 +46,7 @@ from sdql.experiments import config as cfg
 from sdql.experiments import range_study as rs
 from sdql.experiments import runner
 from sdql.experiments import workable_study as ws
+from sdql.learn.selection import confidence as conf
 from sdql.progress import plural
 
 
@@ -114,6 +116,9 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # network-holds' budget per candidate, not the config's 20,000: every run here
         # stops at its first confirmed check (range_study._fixed_t_rule).
         "overrides": ["learning.episodes=4000"],
+        # The searches confirmed 0.08 s and above, far past the from-scratch truth: the
+        # same fixed-T runs from scratch with a whole search's episodes (--budget-check).
+        "budget_check": {"times": [0.08], "episodes": 12000},
     },
     "lunarlander": {
         "config": "lunarlander-v3-network",
@@ -150,6 +155,46 @@ def _rollouts(name: str | None) -> int:
     extra = EVALUATION if name not in SYSTEMS else _extra(SYSTEMS[name])
     asked = [o.split("=", 1)[1] for o in extra if o.startswith("evaluation.episodes=")]
     return int(asked[-1])
+
+
+def budget_check(name: str, r: dict[str, Any], out: Path, backend: Any) -> dict[str, Any]:
+    """Fixed-T runs from scratch at ``SYSTEMS[name]["budget_check"]["times"]`` with its
+    episodes (a whole search's budget, not one run's), on the range study's seeds: is
+    the from-scratch truth short of the searches' picks for want of episodes?"""
+    s, check = SYSTEMS[name], SYSTEMS[name]["budget_check"]
+    extra = [*_extra(s), f"sdql.success_target={r['target']}"]
+    specs, _ = rs.plan_range(
+        s["config"], check["times"], r["range"]["seeds"], check["episodes"], extra,
+        out / name / "budget-check",
+    )  # fmt: skip
+    ws.check_folders(specs)
+    ws.run(specs, out / name / "budget-check", backend, None, {"study": "budget check"})
+    rows = [rs.row_of(x) for x in specs]
+    return {**r, "budget_check": {"episodes": check["episodes"], "runs": rows}}
+
+
+def _budget_note(r: dict[str, Any], hold: Any) -> list[str]:
+    """The budget check's sentence (:func:`budget_check`), from its runs."""
+    check = r.get("budget_check")
+    if check is None:
+        return []
+    level = 1.0 - r["confidence"]
+    parts = []
+    for t in sorted({x["sample_time"] for x in check["runs"]}):
+        runs = sorted((x for x in check["runs"] if x["sample_time"] == t), key=lambda x: x["seed"])
+        bounds = [
+            conf.lower_bound(round(x["success"] * x["rollouts"]), x["rollouts"], level)
+            for x in runs
+        ]
+        ok = float(np.median(bounds)) >= r["target"]
+        cells = ", ".join(f"{100 * x['success']:.1f}%" for x in runs)
+        parts.append(f"at {hold(t)}, {cells} ({'workable' if ok else 'not workable'})")
+    return [
+        f"Budget check: the same fixed-T runs from scratch with a whole search's "
+        f"{check['episodes']:,} episodes instead of one run's {r['episodes_per_run']:,}, on "
+        f"the same seeds: {'; '.join(parts)}.",
+        "",
+    ]
 
 
 def finished_only(name: str, seeds: int, out: Path) -> dict[str, Any] | None:
@@ -364,6 +409,7 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         *_added_note(r, hold),
         *_truth_spacing(r, hold),
         *_gaps_below(r, hold),
+        *_budget_note(r, hold),
         "Range study (greedy success of fixed-T Q-learning from scratch, per seed; ✔ workable):",
         "",
         f"| T [{unit}] | " + " | ".join(f"seed {s}" for s in range(seeds)) + " | median |",
@@ -604,6 +650,11 @@ def main() -> int:
         help="run nothing: write the docs again from DOCS/workable-range.json",
     )
     parser.add_argument(
+        "--budget-check",
+        action="store_true",
+        help="run only each system's budget check (SYSTEMS) against its stored result",
+    )
+    parser.add_argument(
         "--extend",
         action="store_true",
         help="run only the grid points SYSTEMS lists that DOCS/workable-range.json lacks, "
@@ -622,7 +673,9 @@ def main() -> int:
             r["hold_step"] = stored_hold_step(SYSTEMS[name]["config"])
     with make_backend(args.address, args.workers) as backend:
         for name in [] if args.render_only else names:
-            if args.extend:
+            if args.budget_check:
+                results[name] = budget_check(name, results[name], args.out, backend)
+            elif args.extend:
                 results[name] = extend(name, results[name], args.out, backend)
             elif args.finished_only:
                 partial = finished_only(name, args.seeds, args.out)
