@@ -397,7 +397,12 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
     lines = [
         f"## {name}: `{r['config']}`",
         "",
-        f"Ladder {', '.join(bare(t) for t in r['ladder'])} {unit}; ground-truth grid "
+        (
+            f"Ladder {', '.join(bare(t) for t in r['ladder'])} {unit}; "
+            if set(r["rules"]) - {"auto"}
+            else "The auto search alone (no ladder); "
+        )
+        + "ground-truth grid "
         f"{', '.join(bare(t) for t in times)} {unit}; {per_run:,} episodes per "
         f"fixed-T run.{where} Largest workable T (ground truth, trained from scratch): "
         f"**{truth}**.",
@@ -457,8 +462,14 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         )
     lines += [
         "",
-        f"The range study used {r['range_episodes'] // seeds:,} episodes per seed "
-        f"({len(times)} runs of {per_run:,}).",
+        (
+            f"The range study used {r['range_episodes'] // seeds:,} episodes per seed "
+            f"({len(times)} runs of {per_run:,})."
+            if not _network_note(name)
+            else f"The range study allowed {r['range_episodes'] // seeds:,} episodes per "
+            f"seed ({len(times)} runs of up to {per_run:,}, each stopping at its first "
+            "confirmed check)."
+        ),
         "",
         f"![{name}: success against T](workable-range/{name}.png)",
         "",
