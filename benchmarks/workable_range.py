@@ -116,9 +116,10 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # network-holds' budget per candidate, not the config's 20,000: every run here
         # stops at its first confirmed check (range_study._fixed_t_rule).
         "overrides": ["learning.episodes=4000"],
-        # The searches confirmed 0.08 s and above, far past the from-scratch truth: the
-        # same fixed-T runs from scratch with a whole search's episodes (--budget-check).
-        "budget_check": {"times": [0.08], "episodes": 12000},
+        # The searches confirmed 0.073 to 0.113 s, far past the from-scratch truth: the
+        # same fixed-T runs from scratch with a whole search's episodes (--budget-check),
+        # at 0.08 s and at two of the searches' own picks.
+        "budget_check": {"times": [0.08, 0.0951366, 0.113137], "episodes": 12000},
     },
     "lunarlander": {
         "config": "lunarlander-v3-network",
