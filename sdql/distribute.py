@@ -298,7 +298,9 @@ class _Worker:
         os.close(handle)
         self.fault_log = Path(fault_log)
         self.process = context.Process(
-            target=_worker_main, args=(child, self.connection, str(fault_log)), daemon=False
+            target=_worker_main,
+            args=(child, self.connection, str(fault_log), context.get_start_method()),
+            daemon=False,
         )
         self.process.start()
         child.close()
@@ -341,10 +343,16 @@ class _Worker:
         self.fault_log.unlink(missing_ok=True)
 
 
-def _worker_main(connection: Any, driver_end: Any, fault_log: str) -> None:
+def _worker_main(connection: Any, driver_end: Any, fault_log: str, method: str = "fork") -> None:
     """A pool worker's life: tasks from the pipe, one at a time, until told to leave."""
     if driver_end is not None:
         driver_end.close()  # a forked worker's copy: the driver's end must be the driver's
+    if method == "fork" and "torch" in sys.modules:
+        # Forked from a driver whose torch was on one thread (PoolBackend._context): more
+        # threads here would wait forever on the copy of a team the driver may have run.
+        from sdql.learn.network import torch_setup
+
+        torch_setup.ONE_THREAD_ONLY = True
     interrupts.reset()
     with open(fault_log, "w") as log:
         # A crash in compiled code writes the Python stack into the log, for the driver.

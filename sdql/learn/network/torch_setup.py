@@ -28,12 +28,23 @@ def torch() -> Any:
     return module
 
 
+#: Set in a pool worker forked from a process that had imported torch
+#: (:mod:`sdql.distribute`): more than one thread there can hang, so it is refused.
+ONE_THREAD_ONLY = False
+
+
 @contextlib.contextmanager
 def threads(count: int) -> Iterator[None]:
     """PyTorch's intra-op threads set to ``count`` inside, the process's own setting
     given back after. The network's products are small (a batch of 128 through 256 ×
     256 units): on this machine's 2 shared cores one gradient step took 3.4 ms on one
     thread and 25.7 ms on two, whose threads wait on each other and on other work."""
+    if count > 1 and ONE_THREAD_ONLY:
+        raise ConfigError(
+            f"network.threads = {count} in a pool worker forked from a process that had "
+            "imported torch, where more than one thread can hang; use network.threads = 1 "
+            "or SDQL_START_METHOD=forkserver"
+        )
     module = torch()
     before = module.get_num_threads()
     if before == count:
