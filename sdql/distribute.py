@@ -171,6 +171,11 @@ class SerialBackend(Backend):
 #: must inherit a patch asks for ``fork``).
 START_METHOD_VARIABLE = "SDQL_START_METHOD"
 
+#: True in a pool worker forked from a process that had imported torch: torch on more
+#: than one thread there can hang (:func:`sdql.learn.network.torch_setup.threads`
+#: refuses it).
+FORKED_AFTER_TORCH = False
+
 
 class PoolBackend(Backend):
     """A pool of ``workers`` local processes (default: one per core).
@@ -347,12 +352,10 @@ def _worker_main(connection: Any, driver_end: Any, fault_log: str, method: str =
     """A pool worker's life: tasks from the pipe, one at a time, until told to leave."""
     if driver_end is not None:
         driver_end.close()  # a forked worker's copy: the driver's end must be the driver's
-    if method == "fork" and "torch" in sys.modules:
-        # Forked from a driver whose torch was on one thread (PoolBackend._context): more
-        # threads here would wait forever on the copy of a team the driver may have run.
-        from sdql.learn.network import torch_setup
-
-        torch_setup.ONE_THREAD_ONLY = True
+    global FORKED_AFTER_TORCH
+    # Forked from a driver whose torch was on one thread (PoolBackend._context): more
+    # threads here would wait forever on the copy of a team the driver may have run.
+    FORKED_AFTER_TORCH = method == "fork" and "torch" in sys.modules
     interrupts.reset()
     with open(fault_log, "w") as log:
         # A crash in compiled code writes the Python stack into the log, for the driver.

@@ -7,6 +7,7 @@ import functools
 from collections.abc import Iterator
 from typing import Any
 
+from sdql import distribute
 from sdql.errors import ConfigError
 
 #: The extra that installs PyTorch.
@@ -28,18 +29,13 @@ def torch() -> Any:
     return module
 
 
-#: Set in a pool worker forked from a process that had imported torch
-#: (:mod:`sdql.distribute`): more than one thread there can hang, so it is refused.
-ONE_THREAD_ONLY = False
-
-
 @contextlib.contextmanager
 def threads(count: int) -> Iterator[None]:
     """PyTorch's intra-op threads set to ``count`` inside, the process's own setting
     given back after. The network's products are small (a batch of 128 through 256 ×
     256 units): on this machine's 2 shared cores one gradient step took 3.4 ms on one
     thread and 25.7 ms on two, whose threads wait on each other and on other work."""
-    if count > 1 and ONE_THREAD_ONLY:
+    if count > 1 and distribute.FORKED_AFTER_TORCH:
         raise ConfigError(
             f"network.threads = {count} in a pool worker forked from a process that had "
             "imported torch, where more than one thread can hang; use network.threads = 1 "
