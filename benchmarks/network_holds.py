@@ -90,8 +90,9 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     },
     "lunarlander-v3-network": {
         # Holds of 2, 4, 8 and 16 frames: from scratch, 8 frames was the largest hold
-        # workable at this target and 10 was not (docs/workable-range.md), so the
-        # candidates reach past it, where a hold per state may go.
+        # workable at this target on the grid measured when these were chosen (9, added
+        # later, is too; 10 is not: docs/workable-range.md), so the candidates reach past
+        # it, where a hold per state may go.
         "times": [0.04, 0.08, 0.16, 0.32],
         # Per frame the shaping moves the return by about one and the main engine costs
         # 0.3 (Gymnasium's LunarLander): a cost of 0.3 prices a decision at a frame of
@@ -149,17 +150,16 @@ def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> di
     }
 
 
-#: Processes that run a method's seeds at once (``--workers``); each seed's run is the
-#: same whichever process runs it.
-WORKERS = 1
-
-
-def runs(system: str, spec: dict[str, Any], seeds: int, sets: list[str]) -> list[dict[str, Any]]:
+def runs(
+    system: str, spec: dict[str, Any], seeds: int, sets: list[str], workers: int = 1
+) -> list[dict[str, Any]]:
+    """One method's runs, ``workers`` seeds at once (each seed's run is the same
+    whichever process runs it)."""
     args = [(system, spec, seed, sets) for seed in range(seeds)]
-    if WORKERS > 1:
+    if workers > 1:
         # Spawned, not forked: every worker imports torch afresh.
         context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(WORKERS, mp_context=context) as pool:
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
             done = list(pool.map(one_run, *zip(*args, strict=True)))
     else:
         done = [one_run(*a) for a in args]
@@ -187,12 +187,12 @@ def workable(fixed: list[dict[str, Any]], target: float) -> bool:
 
 
 def measure(
-    system: str, seeds: int, earlier: dict[str, Any] | None, save: Any = None
+    system: str, seeds: int, earlier: dict[str, Any] | None, save: Any = None, workers: int = 1
 ) -> dict[str, Any]:
-    """Every run of ``system``; an ``earlier`` result's runs of the same candidates and
-    seeds are kept (a longer sweep adds only its new costs, a killed one resumes after
-    its last method). ``save(partial)``, when given, keeps the result so far after each
-    method's runs."""
+    """Every run of ``system``, ``workers`` seeds at once; an ``earlier`` result's runs
+    of the same candidates and seeds are kept (a longer sweep adds only its new costs, a
+    killed one resumes after its last method). ``save(partial)``, when given, keeps the
+    result so far after each method's runs."""
     spec = SYSTEMS[system]
     times = spec["times"]
     if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
@@ -214,7 +214,9 @@ def measure(
 
     def kept(section: str, key: str, sets: list[str]) -> None:
         """``section``'s runs of ``key``: the earlier result's, or measured now."""
-        result[section][key] = (old.get(section) or {}).get(key) or runs(system, spec, seeds, sets)
+        result[section][key] = (old.get(section) or {}).get(key) or runs(
+            system, spec, seeds, sets, workers
+        )
         if save is not None:
             save(result)
 
@@ -237,7 +239,7 @@ def measure(
     for c in [0.0, *spec["costs"]]:
         kept("adaptive", f"{c:g}", [*per_state, f"sdql.decision_cost={c:g}"])
     temporl_sets = [*per_state[1:], "sdql.selection=temporl"]
-    result["temporl"] = old.get("temporl") or runs(system, spec, seeds, temporl_sets)
+    result["temporl"] = old.get("temporl") or runs(system, spec, seeds, temporl_sets, workers)
     return result
 
 
@@ -409,7 +411,11 @@ def render(results: list[dict[str, Any]]) -> str:
                 ""
                 if result["target"] == TARGET
                 else f" The target here is greedy success >= {result['target']:g}"
-                + (f": {_lunar_reason()}" if result["system"].startswith("lunarlander") else "")
+                + (
+                    f": {TARGET_REASONS[result['system']]()}"
+                    if result["system"] in TARGET_REASONS
+                    else ""
+                )
                 + "."
             ),
             "",
@@ -431,11 +437,17 @@ def render(results: list[dict[str, Any]]) -> str:
 
 
 def _lunar_reason() -> str:
-    """Why LunarLander's target is below 95%, from docs/network-q.json."""
+    """Why LunarLander's target is below 95%, from docs/network-q.json (the reason the
+    workable-range page gives, from the same function)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from workable_range import _lunar_target
 
     return _lunar_target()
+
+
+#: Why a system's target is not ``TARGET``, where the page says so (kept apart from
+#: ``SYSTEMS``, whose entries are stored in the JSON).
+TARGET_REASONS = {"lunarlander-v3-network": _lunar_reason}
 
 
 def _order(result: dict[str, Any]) -> int:
@@ -450,8 +462,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--render", default=None, help="render the doc from this JSON, no runs")
     parser.add_argument("--workers", type=int, default=1, help="processes running seeds at once")
     args = parser.parse_args(argv)
-    global WORKERS
-    WORKERS = args.workers
     if args.render:
         results = json.loads(Path(args.render).read_text("utf-8"))
         Path(args.render).with_suffix(".md").write_text(render(results), "utf-8")
@@ -473,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
             done = sorted([*others, partial], key=_order)
             out.write_text(json.dumps(done, indent=1, default=float) + "\n", "utf-8")
 
-        results.append(measure(system, args.seeds, earlier, save))
+        results.append(measure(system, args.seeds, earlier, save, args.workers))
         results.sort(key=_order)
         out.write_text(json.dumps(results, indent=1, default=float) + "\n", "utf-8")
         out.with_suffix(".md").write_text(render(results), "utf-8")

@@ -340,9 +340,14 @@ def _earlier(r: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _network_note(name: str) -> list[str]:
+def _is_network(name: str) -> bool:
+    """Whether system ``name`` runs a ``[network]`` config."""
+    return name in SYSTEMS and "network" in cfg.load_raw(SYSTEMS[name]["config"])
+
+
+def _network_note(network: bool) -> list[str]:
     """On a ``[network]`` config, how its range runs train (range_study._fixed_t_rule)."""
-    if name not in SYSTEMS or "network" not in cfg.load_raw(SYSTEMS[name]["config"]):
+    if not network:
         return []
     return [
         "On the network, each range run trains its T from scratch as the search trains one "
@@ -385,6 +390,7 @@ def _overrides_note(r: dict[str, Any], hold: Any) -> list[str]:
 
 def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
     times, seeds, step = r["sample_times"], r["range"]["seeds"], r.get("hold_step")
+    network = _is_network(name)
     hold = hold_text(step)
     bare = rs.hold_label(step)
     unit = "s" if step is None else "steps"
@@ -408,7 +414,7 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         f"fixed-T run.{where} Largest workable T (ground truth, trained from scratch): "
         f"**{truth}**.",
         "",
-        *_network_note(name),
+        *_network_note(network),
         *_target_note(name, r),
         *_overrides_note(r, hold),
         *_spacing_note(times, SYSTEMS.get(name, {}).get("grid", times), hold),
@@ -466,7 +472,7 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         (
             f"The range study used {r['range_episodes'] // seeds:,} episodes per seed "
             f"({len(times)} runs of {per_run:,})."
-            if not _network_note(name)
+            if not network
             else f"The range study allowed {r['range_episodes'] // seeds:,} episodes per "
             f"seed ({len(times)} runs of up to {per_run:,}, each stopping at its first "
             "confirmed check)."
