@@ -381,3 +381,13 @@ def test_picks_are_scored_by_grid_cell_also_beyond_the_grid():
     grid = [24.0, 28.0]  # a truth at 28: its cell reaches one step of 28/24 above it
     assert [grid_cell(grid, t) for t in (24.0, 27.9, 28.0, 32.0)] == [0, 0, 1, 1]
     assert grid_cell(grid, 54.0) == 5 and grid_cell(grid, 20.0) == -2
+
+
+def test_a_grid_point_written_to_six_digits_holds_the_search_lattice_value_it_rounds():
+    from sdql.experiments.workable_study import grid_cell
+
+    # The auto lattice's 0.08 * 2**(5/8) is 0.12337686..., a range grid stores 0.123377.
+    grid = [0.103747, 0.113137, 0.123377]
+    assert grid_cell(grid, 0.08 * 2 ** (5 / 8)) == 2
+    assert grid_cell(grid, 0.123377 * (1 - 1e-4)) == 1  # a real gap below stays below
+    assert grid_cell(grid, 0.1233) == 1

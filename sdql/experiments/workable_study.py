@@ -137,7 +137,10 @@ def grid_cell(grid: Sequence[float], t: float) -> int:
     """The index of the largest grid point at or below ``t``; beyond either end the grid
     goes on geometrically with its end ratio (so a T far above the top is cells away)."""
     points = np.asarray(grid, dtype=np.float64)
-    slack = 1 + 1e-9
+    # A grid point written to 6 significant digits (0.123377) is the search's T there
+    # (0.12337686...; rounding moves it by up to 5e-6 relative): within this slack a T
+    # is at the point, not below it. Distinct grid points lie percents apart.
+    slack = 1 + 1e-5
     if len(points) > 1 and t > points[-1] * slack:
         ratio = points[-1] / points[-2]
         return len(points) - 1 + int(np.floor(np.log(t / points[-1]) / np.log(ratio) + 1e-9))
