@@ -96,6 +96,7 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         # keeps the points next to the from-scratch truth (50) within 10%.
         "grid": _steps(1.0, [16, 17, 18, 20, 22, 24, 26, 28, 30, 32, 36, 40, 45, 48, 50, 54, 60]),
         "rules": ("workable", "auto"),
+        "earlier_differs": "the same seeds and grid, initial states from another generator",
         # The compiled twin: MountainCar-v0 bit for bit (tests/test_twins.py), ~100× faster.
         "overrides": ["system.compiled=true"],
     },
@@ -109,17 +110,22 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "config": "quadrotor-network",
         # The auto search alone (its lattice is its own); the ladder is network-holds'.
         "ladder": [0.01, 0.02, 0.04, 0.08],
-        # Trial runs from scratch on seed 0 (4,000 episodes each): 0.04 s confirmed, 0.06 s
-        # not (57.5% at the end); 10% apart around them.
-        "grid": [0.036, 0.04, 0.044, 0.048, 0.053, 0.058, 0.064],
+        # The auto search's own lattice (2^(1/8) apart, 9% steps) from its lowest pick at
+        # 4,000 episodes (0.0734 s) past the first T that 12,000 episodes from scratch did
+        # not make workable (0.113 s).
+        "grid": [0.0733603, 0.08, 0.0872406, 0.0951366, 0.103747, 0.113137, 0.123377],
         "rules": ("auto",),
-        # network-holds' budget per candidate, not the config's 20,000: every run here
-        # stops at its first confirmed check (range_study._fixed_t_rule).
-        "overrides": ["learning.episodes=4000"],
-        # The searches confirmed 0.073 to 0.113 s, far past the from-scratch truth: the
-        # same fixed-T runs from scratch with a whole search's episodes (--budget-check),
-        # at 0.08 s and at two of the searches' own picks.
-        "budget_check": {"times": [0.08, 0.0951366, 0.113137], "episodes": 12000},
+        # Every run stops at its first confirmed check (range_study._fixed_t_rule). At
+        # 4,000 episodes per T (network-holds' budget) the truth came out at 0.053 s while
+        # every search confirmed 0.073 s to 0.113 s, and from scratch 12,000 episodes made
+        # 0.08 s and 0.095 s workable on every seed: the truth there was short of
+        # episodes, not of control. Here one fixed-T run has 12,000 and a search 36,000.
+        "overrides": ["learning.episodes=12000"],
+        # What the earlier measurement (kept in the JSON) did otherwise.
+        "earlier_differs": "the same seeds",
+        # Is 12,000 enough? The first two points past the truth from scratch with a whole
+        # search's 36,000 episodes (--budget-check).
+        "budget_check": {"times": [0.113137, 0.123377], "episodes": 36000},
     },
     "lunarlander": {
         "config": "lunarlander-v3-network",
@@ -331,6 +337,7 @@ def _earlier(r: dict[str, Any]) -> dict[str, Any]:
     """What a stored result measured, kept when its system is measured again another way."""
     return {
         "overrides": r.get("overrides", []),
+        "grid": r["sample_times"],
         "largest_workable": r["largest_workable"],
         "seeds": r["range"]["seeds"],
         "rules": {
@@ -367,7 +374,7 @@ def _target_note(name: str, r: dict[str, Any]) -> list[str]:
     return [f"The target here is greedy success >= {r['target']:g}{why}.", ""]
 
 
-def _overrides_note(r: dict[str, Any], hold: Any) -> list[str]:
+def _overrides_note(name: str, r: dict[str, Any], hold: Any) -> list[str]:
     lines = []
     if r.get("overrides"):
         lines.append(f"Every run here with `{'`, `'.join(r['overrides'])}`.")
@@ -380,10 +387,14 @@ def _overrides_note(r: dict[str, Any], hold: Any) -> list[str]:
             f"({v['exact']} exact)"
             for rule, v in e["rules"].items()
         )
+        # Stored before the grid was kept: the system's own words say whether it differed.
+        grid = e.get("grid", r["sample_times"])
+        about = [f"{e['seeds']} seeds", SYSTEMS.get(name, {}).get("earlier_differs", "")]
+        if grid != r["sample_times"]:
+            about.append(f"grid {hold(grid[0])} to {hold(grid[-1])}")
         lines.append(
-            f"An earlier measurement with {how} ({e['seeds']} seeds, the same seeds and "
-            f"grid, initial states from another generator) found the truth at {truth}; "
-            f"{scores}."
+            f"An earlier measurement with {how} ({', '.join(a for a in about if a)}) found "
+            f"the truth at {truth}; {scores}."
         )
     return [*lines, ""] if lines else []
 
@@ -416,7 +427,7 @@ def system_markdown(name: str, r: dict[str, Any]) -> list[str]:
         "",
         *_network_note(network),
         *_target_note(name, r),
-        *_overrides_note(r, hold),
+        *_overrides_note(name, r, hold),
         *_spacing_note(times, SYSTEMS.get(name, {}).get("grid", times), hold),
         *_added_note(r, hold),
         *_truth_spacing(r, hold),
@@ -692,6 +703,9 @@ def main() -> int:
     with make_backend(args.address, args.workers) as backend:
         for name in [] if args.render_only else names:
             if args.budget_check:
+                if "budget_check" not in SYSTEMS[name]:
+                    print(f"{name}: no budget check in SYSTEMS, skipped", flush=True)
+                    continue
                 results[name] = budget_check(name, results[name], args.out, backend)
             elif args.extend:
                 results[name] = extend(name, results[name], args.out, backend)

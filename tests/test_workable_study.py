@@ -170,6 +170,25 @@ def test_the_page_says_which_grid_points_were_added_later(page_module):
     assert "Grid points 24 steps were added to the stored range study later" in text
 
 
+def test_the_page_keeps_an_earlier_measurement_and_says_how_it_differed(page_module):
+    old = _result([16.0, 20.0], {16.0: 1.0, 20.0: 0.5}, [16.0, 20.0, 20.0])
+    old["overrides"] = ["learning.episodes=1000"]
+    result = _result([20.0, 24.0], {20.0: 1.0, 24.0: 0.5}, [20.0, 20.0, 24.0])
+    result["overrides"] = ["learning.episodes=3000"]
+    result["earlier"] = page_module._earlier(old)
+    text = "\n".join(page_module.system_markdown("quadrotor", result))
+    assert "Every run here with `learning.episodes=3000`." in text
+    assert (
+        "An earlier measurement with `learning.episodes=1000` (3 seeds, the same seeds, grid "
+        "16 steps to 20 steps) found the truth at 16 steps; auto within one grid step on 3/3 "
+        "(1 exact)."
+    ) in text
+    # Stored before the grid was kept: no grid is claimed, the system's own words stand.
+    del result["earlier"]["grid"]
+    text = "\n".join(page_module.system_markdown("mountaincar", result))
+    assert "(3 seeds, the same seeds and grid, initial states from another generator)" in text
+
+
 def test_a_range_run_trains_a_table_to_its_budget_and_a_network_to_its_first_confirmation(
     tmp_path,
 ):
