@@ -199,9 +199,35 @@ def _budget_note(r: dict[str, Any], hold: Any) -> list[str]:
     return [
         f"Budget check: the same fixed-T runs from scratch with a whole search's "
         f"{check['episodes']:,} episodes instead of one run's {r['episodes_per_run']:,}, on "
-        f"the same seeds: {'; '.join(parts)}.",
+        f"the same seeds: {'; '.join(parts)}.{_budget_truth(r, check, hold)}",
         "",
     ]
+
+
+def _budget_truth(r: dict[str, Any], check: dict[str, Any], hold: Any) -> str:
+    """The truth and the rules' scores with the budget check's runs read in place of the
+    range study's at the grid points both have (the others keep one run's episodes)."""
+    checked = {x["sample_time"] for x in check["runs"]}
+    if not checked <= set(r["sample_times"]):
+        return ""
+    study = ws.study_of(r)
+    study.rows = [x for x in study.rows if x["sample_time"] not in checked] + check["runs"]
+    truth = study.largest_workable
+    if truth is None:
+        return " Read in place of the range study's runs there, no grid point is workable."
+    times = r["sample_times"]
+    scores = []
+    for rule, v in r["rules"].items():
+        cells = [abs(ws.grid_cell(times, x["chosen"]) - times.index(truth)) for x in v["seeds"]]
+        scores.append(
+            f"{rule} within one grid step on {sum(c <= 1 for c in cells)}/{len(cells)} "
+            f"({sum(c == 0 for c in cells)} exact)"
+        )
+    return (
+        f" Read in place of the range study's runs at {', '.join(hold(t) for t in sorted(checked))}"
+        f" (the other grid points keep their {r['episodes_per_run']:,} episodes), the largest "
+        f"workable T is {hold(truth)}: {'; '.join(scores)}."
+    )
 
 
 def finished_only(name: str, seeds: int, out: Path) -> dict[str, Any] | None:

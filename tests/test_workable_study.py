@@ -189,6 +189,21 @@ def test_the_page_keeps_an_earlier_measurement_and_says_how_it_differed(page_mod
     assert "(3 seeds, the same seeds and grid, initial states from another generator)" in text
 
 
+def test_the_budget_check_reads_its_runs_in_place_of_the_range_studys(page_module):
+    result = _result([16.0, 20.0, 24.0], {16.0: 1.0, 20.0: 1.0, 24.0: 0.5}, [24.0, 24.0, 20.0])
+    assert result["largest_workable"] == 20.0
+    result["budget_check"] = {"episodes": 9000, "runs": [_row(24.0, k, 1.0) for k in range(3)]}
+    text = "\n".join(page_module.system_markdown("mountaincar", result))
+    assert "with a whole search's 9,000 episodes instead of one run's 3,000" in text
+    assert "at 24 steps, 100.0%, 100.0%, 100.0% (workable)" in text
+    # With 9,000 episodes 24 is workable too: the picks at 24 are exact, 20 a neighbour.
+    assert (
+        "Read in place of the range study's runs at 24 steps (the other grid points keep "
+        "their 3,000 episodes), the largest workable T is 24 steps: auto within one grid "
+        "step on 3/3 (2 exact)."
+    ) in text
+
+
 def test_a_range_run_trains_a_table_to_its_budget_and_a_network_to_its_first_confirmation(
     tmp_path,
 ):
