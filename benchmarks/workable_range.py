@@ -204,6 +204,11 @@ def _budget_note(r: dict[str, Any], hold: Any) -> list[str]:
     ]
 
 
+def _within(rule: str, exact: int, neighbour: int, n: int) -> str:
+    """A rule's score in words: within one grid step, and how many of those exact."""
+    return f"{rule} within one grid step on {exact + neighbour}/{n} ({exact} exact)"
+
+
 def _budget_truth(r: dict[str, Any], check: dict[str, Any], hold: Any) -> str:
     """The truth and the rules' scores with the budget check's runs read in place of the
     range study's at the grid points both have (the others keep one run's episodes)."""
@@ -212,17 +217,15 @@ def _budget_truth(r: dict[str, Any], check: dict[str, Any], hold: Any) -> str:
         return ""
     study = ws.study_of(r)
     study.rows = [x for x in study.rows if x["sample_time"] not in checked] + check["runs"]
-    truth = study.largest_workable
+    chosen = {rule: v["seeds"] for rule, v in r["rules"].items()}
+    scored = ws.score(study, chosen, r["ladder"], r["range_wall_time_s"], r["hold_step"])
+    truth = scored["largest_workable"]
     if truth is None:
         return " Read in place of the range study's runs there, no grid point is workable."
-    times = r["sample_times"]
-    scores = []
-    for rule, v in r["rules"].items():
-        cells = [abs(ws.grid_cell(times, x["chosen"]) - times.index(truth)) for x in v["seeds"]]
-        scores.append(
-            f"{rule} within one grid step on {sum(c <= 1 for c in cells)}/{len(cells)} "
-            f"({sum(c == 0 for c in cells)} exact)"
-        )
+    scores = [
+        _within(rule, v["exact"], v["neighbour"], len(v["seeds"]))
+        for rule, v in scored["rules"].items()
+    ]
     return (
         f" Read in place of the range study's runs at {', '.join(hold(t) for t in sorted(checked))}"
         f" (the other grid points keep their {r['episodes_per_run']:,} episodes), the largest "
@@ -409,9 +412,7 @@ def _overrides_note(name: str, r: dict[str, Any], hold: Any) -> list[str]:
         how = f"`{'`, `'.join(e['overrides'])}`" if e["overrides"] else "the config as shipped"
         truth = "none" if e["largest_workable"] is None else hold(e["largest_workable"])
         scores = "; ".join(
-            f"{rule} within one grid step on {v['exact'] + v['neighbour']}/{v['n']} "
-            f"({v['exact']} exact)"
-            for rule, v in e["rules"].items()
+            _within(rule, v["exact"], v["neighbour"], v["n"]) for rule, v in e["rules"].items()
         )
         # Stored before the grid was kept: the system's own words say whether it differed.
         grid = e.get("grid", r["sample_times"])
