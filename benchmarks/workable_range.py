@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -46,7 +45,6 @@ from sdql.experiments import config as cfg
 from sdql.experiments import range_study as rs
 from sdql.experiments import runner
 from sdql.experiments import workable_study as ws
-from sdql.learn.selection import confidence as conf
 from sdql.progress import plural
 
 
@@ -185,15 +183,13 @@ def _budget_note(r: dict[str, Any], hold: Any) -> list[str]:
     check = r.get("budget_check")
     if check is None:
         return []
-    level = 1.0 - r["confidence"]
+    # The range study's own criterion (median one-sided lower bound) over the check's runs.
+    times = sorted({x["sample_time"] for x in check["runs"]})
+    study = rs.RangeStudy(r["config"], times, r["range"]["seeds"], r["target"], check["episodes"])
+    study.confidence, study.rows = r["confidence"], list(check["runs"])
     parts = []
-    for t in sorted({x["sample_time"] for x in check["runs"]}):
+    for t, ok in zip(times, study.workable, strict=True):
         runs = sorted((x for x in check["runs"] if x["sample_time"] == t), key=lambda x: x["seed"])
-        bounds = [
-            conf.lower_bound(round(x["success"] * x["rollouts"]), x["rollouts"], level)
-            for x in runs
-        ]
-        ok = float(np.median(bounds)) >= r["target"]
         cells = ", ".join(f"{100 * x['success']:.1f}%" for x in runs)
         parts.append(f"at {hold(t)}, {cells} ({'workable' if ok else 'not workable'})")
     return [
