@@ -296,3 +296,18 @@ def test_the_lower_bound_a_pool_prunes_by_is_never_above_a_prediction():
     bound = source.lower_bound(range(n), starts, range(n))
     assert np.isfinite(times).sum() > n  # enough pairs arrive to test
     assert (times >= bound).all()
+
+
+def test_a_killed_ray_leaf_is_lost_to_the_very_next_request():
+    """ray.kill only asks; RayLeaves.kill returns once the actor is down, so no request
+    after it is answered (the fault test's heartbeat had found a killed leaf alive)."""
+    from sdql.multiagent.layers.backends import RayLeaves
+    from sdql.multiagent.layers.messages import SupervisorLost
+
+    with local_ray():
+        leaves = RayLeaves(["R1", "R2"], None)
+        leaves.kill("R1")
+        answers = leaves.deliver_many([("R1", "status", {}), ("R2", "status", {})])
+        leaves.close()
+    assert isinstance(answers[0], SupervisorLost)
+    assert not isinstance(answers[1], SupervisorLost)

@@ -8,6 +8,7 @@ actor, the requests of a round run at the same time, and a kill is ``ray.kill``.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,6 +17,9 @@ from sdql.multiagent.layers.messages import SupervisorLost
 from sdql.multiagent.layers.region import RegionSupervisor
 
 BACKENDS = ("local", "ray")
+
+#: How long a killed Ray actor may go on answering before the kill is an error.
+KILL_WAIT_S = 30.0
 
 
 class LocalLeaves:
@@ -88,7 +92,23 @@ class RayLeaves:
         return out
 
     def kill(self, name: str) -> None:
-        self._ray.kill(self.actors[name], no_restart=True)
+        """``ray.kill``, then wait until the actor is down: the kill only asks, and until
+        it takes effect the actor still answers, so a heartbeat right after could find
+        it alive, against this class's promise that every later request is lost."""
+        ray, actor = self._ray, self.actors[name]
+        ray.kill(actor, no_restart=True)
+        deadline = time.monotonic() + KILL_WAIT_S
+        while time.monotonic() < deadline:
+            try:
+                ray.get(actor.__ray_ready__.remote(), timeout=1.0)
+            except (ray.exceptions.RayActorError, ray.exceptions.ActorDiedError):
+                return
+            except ray.exceptions.GetTimeoutError:
+                continue
+            time.sleep(0.05)
+        raise RuntimeError(
+            f"region supervisor {name} (a Ray actor) still answers {KILL_WAIT_S} s after ray.kill"
+        )
 
     def close(self) -> None:
         for actor in self.actors.values():
