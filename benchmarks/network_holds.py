@@ -16,8 +16,9 @@ Per system (a ``[network]`` config), one candidate set, ``--seeds`` seeds each:
 * **TempoRL's t-DQN** (``"temporl"``, :mod:`sdql.learn.network.temporl`) over the same
   candidates.
 
-Every run trains the same way: ``check`` episodes at a time, then ``check_rollouts``
-greedy rollouts, until one such check reaches the target or ``episodes`` are spent
+Every run trains the same way: ``min_episodes`` first (a system's own, else none), then
+``check`` episodes at a time, each followed by ``check_rollouts`` greedy rollouts, until
+one such check reaches the target or ``episodes`` are spent
 (DQN's greedy policy swings from one check to the next; the first check at the target
 is where a user would stop it). Then ``rollouts`` greedy rollouts, of seeds other than
 the checks', give its success and decisions. The per-state rule discounts per
@@ -75,14 +76,23 @@ SYSTEMS: dict[str, dict[str, Any]] = {
         "rollouts": 200,
     },
     "acrobot-v1-network": {
-        # Holds of 1, 2, 4 and 8 of Acrobot-v1's 0.2 s steps.
-        "times": [0.2, 0.4, 0.8, 1.6],
+        # Holds of 1, 2, 4, 8 and 16 of Acrobot-v1's 0.2 s steps. 16 (3.2 s) was added
+        # when 8, the largest candidate then, was the best fixed hold: a hold per state
+        # can only make fewer decisions than the best fixed hold with longer ones to
+        # choose from, as on LunarLander (at 3.2 s alone, seeds 0 and 1 reached 56% and
+        # 20% within 800 episodes).
+        "times": [0.2, 0.4, 0.8, 1.6, 3.2],
         # Acrobot pays -1 a step: a cost of 1 prices a decision at one step's reward.
-        # Costs 0.5 and 4 are left out of this sweep for time (cost 0 runs as everywhere).
-        "costs": [1.0, 2.0],
-        # The config's own screening: 20 greedy rollouts every 25 episodes; at 0.2 s
-        # seed 0 was at the target after 150, seed 1 not within 800 (602 s, 0%). At most
-        # 800 (the Zoo's 1e5 steps are 200 to 1,000 episodes).
+        # Cost 0.5 is left out of this sweep for time (cost 0 runs as everywhere); 8 made
+        # more decisions than 4 when first measured (checks from the first episode).
+        "costs": [1.0, 2.0, 4.0],
+        # The config's own screening: 20 greedy rollouts every 25 episodes, from episode
+        # 300 on. With checks from the first episodes, the runs at 1.6 s and per state
+        # stopped after 25 to 250 episodes (medians 50 to 100), ε (1 to 0.1 over the
+        # first 50) often still falling and the holds not yet shaped by their cost (the
+        # earlier measurement, on the page). 300 lies within the 200 to 1,000 episodes of
+        # the Zoo's 1e5 steps. At most 800.
+        "min_episodes": 300,
         "episodes": 800,
         "check": 25,
         "check_rollouts": 20,
@@ -122,6 +132,8 @@ def one_run(system: str, spec: dict[str, Any], seed: int, sets: list[str]) -> di
     learner = build_learner(load(system, [f"run.seed={seed}", *sets]))
     first_held: int | None = None
     began = time.perf_counter()
+    # A system's ``min_episodes`` are trained before the first check (none by default).
+    learner.learn(spec.get("min_episodes", 0))
     while learner.episodes_ < spec["episodes"]:
         learner.learn(min(spec["check"], spec["episodes"] - learner.episodes_))
         check = learner.evaluate(spec["check_rollouts"], seed=CHECK_SEED + learner.episodes_)
@@ -195,7 +207,13 @@ def measure(
     result so far after each method's runs."""
     spec = SYSTEMS[system]
     times = spec["times"]
-    if earlier is not None and (earlier["candidates"] != times or earlier["seeds"] != seeds):
+    before = None
+    if earlier is not None and (
+        earlier["candidates"] != times
+        or earlier["seeds"] != seeds
+        or earlier["spec"].get("min_episodes", 0) != spec.get("min_episodes", 0)
+    ):
+        before = earlier.get("earlier") or summary(earlier)
         earlier = None
     old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
     result: dict[str, Any] = {
@@ -211,6 +229,9 @@ def measure(
         "adaptive": {},
         "temporl": None,
     }
+    carried = before or (earlier or {}).get("earlier")
+    if carried:
+        result["earlier"] = carried
 
     def kept(section: str, key: str, sets: list[str]) -> None:
         """``section``'s runs of ``key``: the earlier result's, or measured now."""
@@ -283,6 +304,48 @@ def rows(result: dict[str, Any]) -> dict[str, Any]:
     return {"table": table, "best_fixed": best_fixed, "fewest": fewest, "temporl": temporl}
 
 
+def summary(result: dict[str, Any]) -> dict[str, Any]:
+    """What a stored result measured, kept when its system is measured another way."""
+    found = rows(result)
+
+    def brief(r: dict[str, Any] | None) -> dict[str, Any] | None:
+        keys = ("name", "decisions", "success", "seeds_at_target", "seeds")
+        return None if r is None else {k: r[k] for k in keys}
+
+    return {
+        "candidates": result["candidates"],
+        "costs": [float(c) for c in result["adaptive"]],
+        "min_episodes": result["spec"].get("min_episodes", 0),
+        "episodes": result["spec"]["episodes"],
+        "truth": result["truth"],
+        "best_fixed": brief(found["best_fixed"]),
+        "fewest": brief(found["fewest"]),
+    }
+
+
+def earlier_sentence(system: str, e: dict[str, Any]) -> list[str]:
+    """One sentence on what an earlier measurement of ``system`` found."""
+    how = (
+        f"candidates {', '.join(f'{t:g}' for t in e['candidates'])} s, costs "
+        f"{', '.join(f'{c:g}' for c in e['costs'])}"
+    ) + (
+        f", at least {e['min_episodes']:,} episodes before the first check"
+        if e["min_episodes"]
+        else ", checks from the first episodes on"
+    )
+    best, fewest = e["best_fixed"], e["fewest"]
+    if best is None or fewest is None:
+        found = "no best fixed hold" if best is None else "no cost at the target on every seed"
+    else:
+        found = (
+            f"the best fixed hold T = {e['truth']:g} with {best['decisions']:.1f} decisions per "
+            f"episode at {_percent(best['success'])}, and {fewest['name']} with "
+            f"{fewest['decisions']:.1f} at {_percent(fewest['success'])}: "
+            f"{fewest['decisions'] / best['decisions']:.2f}x"
+        )
+    return [f"{system}: an earlier measurement ({how}) found {found}."]
+
+
 def _percent(x: float) -> str:
     return f"{100 * x:.1f}%"
 
@@ -337,6 +400,8 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"({_percent(fewest['success'])})."
         )
     lines += against_temporl(system, found)
+    if result.get("earlier"):
+        lines += earlier_sentence(system, result["earlier"])
     return lines
 
 
@@ -377,7 +442,8 @@ def render(results: list[dict[str, Any]]) -> str:
         "Generated by `python benchmarks/network_holds.py --render docs/network-holds.json` "
         "from the measurements in `docs/network-holds.json` (`python "
         "benchmarks/network_holds.py` measures them). Each run is the system's `[network]` "
-        "config from scratch, trained until a greedy check reaches the target of "
+        "config from scratch, trained (past a system's minimum episodes, where it states "
+        "one) until a greedy check reaches the target of "
         f"{TARGET:.0%}, or a system's own where it states one, or until its episodes are "
         "spent, then evaluated on its final greedy "
         "rollouts; a fixed T is workable when the median over the seeds of the one-sided "
@@ -403,7 +469,9 @@ def render(results: list[dict[str, Any]]) -> str:
             "",
             f"Candidates {', '.join(f'{t:g}' for t in result['candidates'])} s; "
             f"{result['seeds']} seeds; a check of {spec['check_rollouts']} greedy rollouts "
-            f"every {spec['check']} episodes, at most {spec['episodes']:,}; "
+            f"every {spec['check']} episodes"
+            + (f" from episode {spec['min_episodes']:,} on" if spec.get("min_episodes") else "")
+            + f", at most {spec['episodes']:,}; "
             f"{spec['rollouts']} final rollouts per run; per-state γ "
             f"{result['per_state_gamma']:g} per primitive step of "
             f"{min(result['candidates']):g} s."

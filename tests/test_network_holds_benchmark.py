@@ -1,0 +1,136 @@
+"""benchmarks/network_holds.py's protocol: a system's minimum episodes come before its
+first check, and a system measured again another way keeps what it found before."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "network_holds.py"
+
+
+@pytest.fixture()
+def nh():
+    spec = importlib.util.spec_from_file_location("network_holds", BENCHMARK)
+    module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+    sys.modules["network_holds"] = module
+    try:
+        spec.loader.exec_module(module)  # type: ignore[union-attr]
+        yield module
+    finally:
+        del sys.modules["network_holds"]
+
+
+class _Learner:
+    """Greedy success 1 from episode ``good_from`` on; records what it was asked."""
+
+    def __init__(self, good_from: int) -> None:
+        self.episodes_ = 0
+        self.good_from = good_from
+        self.learned: list[int] = []
+        self.checked_at: list[int] = []
+
+    def learn(self, episodes: int) -> _Learner:
+        self.learned.append(episodes)
+        self.episodes_ += episodes
+        return self
+
+    def evaluate(self, n: int, seed: int | None = None) -> SimpleNamespace:
+        if seed is not None:
+            self.checked_at.append(self.episodes_)
+        ok = self.episodes_ >= self.good_from
+        return SimpleNamespace(
+            success_rate=float(ok),
+            successes=np.full(n, ok),
+            n=n,
+            steps=np.full(n, 7),
+            hold_counts=None,
+            sample_time=0.2,
+            to_dict=dict,
+        )
+
+
+def _spec() -> dict:
+    return {"times": [0.2], "episodes": 100, "check": 10, "check_rollouts": 5, "rollouts": 8}
+
+
+@pytest.mark.parametrize("min_episodes, first_check", [(0, 10), (40, 50)])
+def test_a_run_checks_only_after_its_minimum_episodes(nh, monkeypatch, min_episodes, first_check):
+    learner = _Learner(good_from=0)  # at the target at any check
+    monkeypatch.setattr(nh, "load", lambda *a, **k: {})
+    monkeypatch.setattr(nh, "build_learner", lambda config: learner)
+    spec = {**_spec(), "min_episodes": min_episodes}
+    run = nh.one_run("toy", spec, 0, [])
+    assert learner.checked_at == [first_check]
+    assert run["first_held"] == first_check == run["episodes"]
+
+
+def _runs(success: float, decisions: int) -> list[dict]:
+    return [
+        {
+            "seed": seed,
+            "successes": round(200 * success),
+            "rollouts": 200,
+            "success": success,
+            "decisions": [decisions] * 200,
+            "primitive": [8 * decisions] * 200,
+            "first_held": 50,
+            "episodes": 50,
+            "wall_s": 1.0,
+            "holds": None,
+        }
+        for seed in range(2)
+    ]
+
+
+def _stored(times: list[float], min_episodes: int) -> dict:
+    return {
+        "system": "toy",
+        "candidates": times,
+        "seeds": 2,
+        "target": 0.95,
+        "spec": {"times": times, "episodes": 100, "min_episodes": min_episodes},
+        "truth": 1.6,
+        "per_state_gamma": 0.99,
+        "fixed": {"1.6": _runs(1.0, 25)},
+        "adaptive": {"4": _runs(1.0, 26)},
+        "temporl": _runs(0.9, 40),
+    }
+
+
+def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch):
+    measured: list[list[str]] = []
+
+    def fake_runs(system, spec, seeds, sets, workers=1):
+        measured.append(sets)
+        return _runs(1.0, 25 if "sdql.selection=value" in sets else 14)
+
+    monkeypatch.setattr(nh, "runs", fake_runs)
+    monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
+    monkeypatch.setitem(
+        nh.SYSTEMS, "toy", {**_spec(), "times": [1.6], "costs": [4.0], "min_episodes": 30}
+    )
+    earlier = _stored([1.6], 0)
+    result = nh.measure("toy", 2, earlier)
+    # Another protocol: every method ran again, and the earlier finding is kept.
+    assert len(measured) == 1 + 2 + 1
+    assert result["earlier"]["min_episodes"] == 0
+    assert result["earlier"]["fewest"]["decisions"] == 26
+    lines = nh.verdict(result)
+    assert lines[-1] == (
+        "toy: an earlier measurement (candidates 1.6 s, costs 4, checks from the first "
+        "episodes on) "
+        "found the best fixed hold T = 1.6 with 25.0 decisions per episode at 100.0%, and "
+        "adaptive, cost 4 with 26.0 at 100.0%: 1.04x."
+    )
+    assert "0.56x (meets the 0.7x target)" in lines[0]
+    # Measured again the same way: nothing runs, and the finding is still there.
+    measured.clear()
+    again = nh.measure("toy", 2, result)
+    assert measured == []
+    assert again["earlier"] == result["earlier"]
