@@ -334,15 +334,21 @@ def earlier_sentence(system: str, e: dict[str, Any]) -> list[str]:
         else ", checks from the first episodes on"
     )
     best, fewest = e["best_fixed"], e["fewest"]
-    if best is None or fewest is None:
-        found = "no best fixed hold" if best is None else "no cost at the target on every seed"
+    found = (
+        "no best fixed hold"
+        if best is None
+        else f"the best fixed hold T = {e['truth']:g} with {best['decisions']:.1f} decisions "
+        f"per episode at {_percent(best['success'])}"
+    )
+    if fewest is None:
+        found += ", and no decision cost at the target on every seed"
     else:
-        found = (
-            f"the best fixed hold T = {e['truth']:g} with {best['decisions']:.1f} decisions per "
-            f"episode at {_percent(best['success'])}, and {fewest['name']} with "
-            f"{fewest['decisions']:.1f} at {_percent(fewest['success'])}: "
-            f"{fewest['decisions'] / best['decisions']:.2f}x"
+        found += (
+            f", and {fewest['name']} with {fewest['decisions']:.1f} at "
+            f"{_percent(fewest['success'])}"
         )
+        if best is not None:
+            found += f": {fewest['decisions'] / best['decisions']:.2f}x"
     return [f"{system}: an earlier measurement ({how}) found {found}."]
 
 

@@ -134,3 +134,13 @@ def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch
     again = nh.measure("toy", 2, result)
     assert measured == []
     assert again["earlier"] == result["earlier"]
+
+
+def test_an_earlier_finding_without_a_cost_at_the_target_still_names_its_best_fixed_hold(nh):
+    stored = _stored([1.6], 0)
+    stored["adaptive"] = {"4": _runs(0.5, 10)}  # below the target on every seed
+    line = nh.earlier_sentence("toy", nh.summary(stored))[0]
+    assert line.endswith(
+        "found the best fixed hold T = 1.6 with 25.0 decisions per episode at 100.0%, and "
+        "no decision cost at the target on every seed."
+    )
