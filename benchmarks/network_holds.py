@@ -66,10 +66,15 @@ SYSTEMS: dict[str, dict[str, Any]] = {
     "quadrotor-network": {
         "times": [0.01, 0.02, 0.04, 0.08],
         # The hover pays 100 at the goal and a small cost per step of distance before it.
-        # 0.5 and 2 were added after 1 reached the target on 3 of 5 seeds and 4 on none.
-        "costs": [0.5, 1.0, 2.0, 4.0],
-        # The config's screening: 50 greedy rollouts every 250 episodes; at 0.01 s its
-        # workable rule confirmed after about 1,250 (docs/network-q.md).
+        # With checks from the first episodes, 1 reached the target on 3 of 5 seeds and
+        # 0.5, 2 and 4 on at most 1; 0.5 and 4 are left out of this sweep for time.
+        "costs": [1.0, 2.0],
+        # The config's screening: 50 greedy rollouts every 250 episodes, from episode
+        # 3,000 on, where ε (1 to 0.05 over the first 3,000) ends. With checks from the
+        # first episodes (at 0.01 s its workable rule confirmed after about 1,250:
+        # docs/network-q.md), the runs stopped after 1,000 to 4,000 episodes, most
+        # with ε still falling (the earlier measurement, on the page).
+        "min_episodes": 3000,
         "episodes": 4000,
         "check": 250,
         "check_rollouts": 50,
@@ -320,6 +325,8 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
         "truth": result["truth"],
         "best_fixed": brief(found["best_fixed"]),
         "fewest": brief(found["fewest"]),
+        "temporl": brief(found["temporl"]),
+        "against_temporl": brief(as_good_as_temporl(found)),
     }
 
 
@@ -349,6 +356,18 @@ def earlier_sentence(system: str, e: dict[str, Any]) -> list[str]:
         )
         if best is not None:
             found += f": {fewest['decisions'] / best['decisions']:.2f}x"
+    temporl, rival = e.get("temporl"), e.get("against_temporl")
+    if temporl is not None:
+        found += (
+            f"; TempoRL's t-DQN made {temporl['decisions']:.1f} at "
+            f"{_percent(temporl['success'])}, "
+            + (
+                "no decision cost reaching that success"
+                if rival is None
+                else f"and of the costs at least as successful, {rival['name']} the fewest, "
+                f"{rival['decisions']:.1f} at {_percent(rival['success'])}"
+            )
+        )
     return [f"{system}: an earlier measurement ({how}) found {found}."]
 
 
@@ -406,9 +425,44 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"({_percent(fewest['success'])})."
         )
     lines += against_temporl(system, found)
+    lines += ended_early(system, result, found)
     if result.get("earlier"):
         lines += earlier_sentence(system, result["earlier"])
     return lines
+
+
+def ended_early(system: str, result: dict[str, Any], found: dict[str, Any]) -> list[str]:
+    """A sentence per decision cost below the target whose episodes last at most half the
+    best fixed hold's primitive steps: a failure ends an episode, so a policy that fails
+    at once pays fewer decision costs than one that flies to the goal."""
+    best = found["best_fixed"]
+    if best is None:
+        return []
+    short = [
+        r
+        for r in found["table"]
+        if r["name"].startswith("adaptive, cost")
+        and float(r["name"].split("cost ")[1]) > 0
+        and r["success"] < result["target"]
+        and r["primitive"] <= 0.5 * best["primitive"]
+    ]
+    return [
+        f"{system}: {r['name']}'s episodes last {r['primitive']:.1f} primitive steps on "
+        f"average ({r['decisions']:.1f} decisions), against {best['primitive']:.1f} at the best "
+        f"fixed hold, at a pooled success of {_percent(r['success'])}: a failure ends the "
+        "episode, and failing within a few decisions pays fewer decision costs than "
+        "reaching the goal."
+        for r in short
+    ]
+
+
+def as_good_as_temporl(found: dict[str, Any]) -> dict[str, Any] | None:
+    """The decision cost with the fewest decisions among those whose pooled success is
+    at least TempoRL's (no rule on seeds), or None."""
+    temporl = found["temporl"]
+    adaptive = [r for r in found["table"] if r["name"].startswith("adaptive, cost")]
+    as_good = [r for r in adaptive if temporl is not None and r["success"] >= temporl["success"]]
+    return min(as_good, key=lambda r: r["decisions"]) if as_good else None
 
 
 def against_temporl(system: str, found: dict[str, Any]) -> list[str]:
@@ -420,13 +474,12 @@ def against_temporl(system: str, found: dict[str, Any]) -> list[str]:
     adaptive = [r for r in found["table"] if r["name"].startswith("adaptive, cost")]
     if temporl is None or not adaptive:
         return []
-    as_good = [r for r in adaptive if r["success"] >= temporl["success"]]
-    if not as_good:
+    best = as_good_as_temporl(found)
+    if best is None:
         return [
             f"{system}, any cost against TempoRL's t-DQN: no decision cost reaches its "
             f"pooled success of {_percent(temporl['success'])}."
         ]
-    best = min(as_good, key=lambda r: r["decisions"])
 
     def rate(r: dict[str, Any]) -> float:
         return 100 * r["decisions"] / r["primitive"]

@@ -126,7 +126,8 @@ def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch
         "toy: an earlier measurement (candidates 1.6 s, costs 4, checks from the first "
         "episodes on) "
         "found the best fixed hold T = 1.6 with 25.0 decisions per episode at 100.0%, and "
-        "adaptive, cost 4 with 26.0 at 100.0%: 1.04x."
+        "adaptive, cost 4 with 26.0 at 100.0%: 1.04x; TempoRL's t-DQN made 40.0 at 90.0%, "
+        "and of the costs at least as successful, adaptive, cost 4 the fewest, 26.0 at 100.0%."
     )
     assert "0.56x (meets the 0.7x target)" in lines[0]
     # Measured again the same way: nothing runs, and the finding is still there.
@@ -142,5 +143,6 @@ def test_an_earlier_finding_without_a_cost_at_the_target_still_names_its_best_fi
     line = nh.earlier_sentence("toy", nh.summary(stored))[0]
     assert line.endswith(
         "found the best fixed hold T = 1.6 with 25.0 decisions per episode at 100.0%, and "
-        "no decision cost at the target on every seed."
+        "no decision cost at the target on every seed; TempoRL's t-DQN made 40.0 at 90.0%, "
+        "no decision cost reaching that success."
     )
