@@ -433,8 +433,8 @@ def verdict(result: dict[str, Any]) -> list[str]:
 
 def ended_early(system: str, result: dict[str, Any], found: dict[str, Any]) -> list[str]:
     """A sentence per decision cost below the target whose episodes last at most half the
-    best fixed hold's primitive steps: a failure ends an episode, so a policy that fails
-    at once pays fewer decision costs than one that flies to the goal."""
+    best fixed hold's primitive steps: its greedy policy fails early (a failure ends an
+    episode), which its decision count alone would not show."""
     best = found["best_fixed"]
     if best is None:
         return []
@@ -449,9 +449,9 @@ def ended_early(system: str, result: dict[str, Any], found: dict[str, Any]) -> l
     return [
         f"{system}: {r['name']}'s episodes last {r['primitive']:.1f} primitive steps on "
         f"average ({r['decisions']:.1f} decisions), against {best['primitive']:.1f} at the best "
-        f"fixed hold, at a pooled success of {_percent(r['success'])}: a failure ends the "
-        "episode, and failing within a few decisions pays fewer decision costs than "
-        "reaching the goal."
+        f"fixed hold, at a pooled success of {_percent(r['success'])}: its greedy policy "
+        "fails within a few decisions (a failure ends the episode), so its few decisions "
+        "are no saving."
         for r in short
     ]
 

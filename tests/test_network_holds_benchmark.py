@@ -146,3 +146,14 @@ def test_an_earlier_finding_without_a_cost_at_the_target_still_names_its_best_fi
         "no decision cost at the target on every seed; TempoRL's t-DQN made 40.0 at 90.0%, "
         "no decision cost reaching that success."
     )
+
+
+def test_a_cost_whose_episodes_fail_early_is_flagged_and_one_that_flies_is_not(nh):
+    stored = _stored([1.6], 0)
+    stored["adaptive"] = {"0": _runs(0.9, 30), "2": _runs(0.1, 2), "4": _runs(0.5, 20)}
+    lines = nh.ended_early("toy", stored, nh.rows(stored))
+    # Cost 2: 16 primitive steps against the best fixed hold's 200; cost 4's 160 are more
+    # than half of them, and cost 0 is not a decision cost.
+    assert len(lines) == 1 and lines[0].startswith(
+        "toy: adaptive, cost 2's episodes last 16.0 primitive steps on average (2.0 decisions)"
+    )
