@@ -438,20 +438,21 @@ def ended_early(system: str, result: dict[str, Any], found: dict[str, Any]) -> l
     best = found["best_fixed"]
     if best is None:
         return []
+    costs = [
+        row(f"adaptive, cost {c}", runs, result["target"])
+        for c, runs in result["adaptive"].items()
+        if float(c) > 0
+    ]
     short = [
         r
-        for r in found["table"]
-        if r["name"].startswith("adaptive, cost")
-        and float(r["name"].split("cost ")[1]) > 0
-        and r["success"] < result["target"]
-        and r["primitive"] <= 0.5 * best["primitive"]
+        for r in costs
+        if r["success"] < result["target"] and r["primitive"] <= 0.5 * best["primitive"]
     ]
     return [
         f"{system}: {r['name']}'s episodes last {r['primitive']:.1f} primitive steps on "
         f"average ({r['decisions']:.1f} decisions), against {best['primitive']:.1f} at the best "
         f"fixed hold, at a pooled success of {_percent(r['success'])}: its greedy policy "
-        "fails within a few decisions (a failure ends the episode), so its few decisions "
-        "are no saving."
+        "fails early (a failure ends the episode), so its few decisions are no saving."
         for r in short
     ]
 
