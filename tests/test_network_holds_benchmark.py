@@ -27,26 +27,22 @@ def nh():
 
 
 class _Learner:
-    """Greedy success 1 from episode ``good_from`` on; records what it was asked."""
+    """At the target at every evaluation; records the episodes of its checks."""
 
-    def __init__(self, good_from: int) -> None:
+    def __init__(self) -> None:
         self.episodes_ = 0
-        self.good_from = good_from
-        self.learned: list[int] = []
         self.checked_at: list[int] = []
 
     def learn(self, episodes: int) -> _Learner:
-        self.learned.append(episodes)
         self.episodes_ += episodes
         return self
 
     def evaluate(self, n: int, seed: int | None = None) -> SimpleNamespace:
         if seed is not None:
             self.checked_at.append(self.episodes_)
-        ok = self.episodes_ >= self.good_from
         return SimpleNamespace(
-            success_rate=float(ok),
-            successes=np.full(n, ok),
+            success_rate=1.0,
+            successes=np.full(n, True),
             n=n,
             steps=np.full(n, 7),
             hold_counts=None,
@@ -61,7 +57,7 @@ def _spec() -> dict:
 
 @pytest.mark.parametrize("min_episodes, first_check", [(0, 10), (40, 50)])
 def test_a_run_checks_only_after_its_minimum_episodes(nh, monkeypatch, min_episodes, first_check):
-    learner = _Learner(good_from=0)  # at the target at any check
+    learner = _Learner()
     monkeypatch.setattr(nh, "load", lambda *a, **k: {})
     monkeypatch.setattr(nh, "build_learner", lambda config: learner)
     spec = {**_spec(), "min_episodes": min_episodes}
