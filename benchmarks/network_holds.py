@@ -21,10 +21,12 @@ Every run trains the same way: ``min_episodes`` first (a system's own, else none
 one such check reaches the target or ``episodes`` are spent
 (DQN's greedy policy swings from one check to the next; the first check at the target
 is where a user would stop it). Then ``rollouts`` greedy rollouts, of seeds other than
-the checks', give its success and decisions. The per-state rule discounts per
-primitive step (the smallest candidate); so that a second counts the same for every
-run, its γ is the config's γ per decision raised to T_min / T*, T* the best fixed hold
-measured in the same run (adaptive_hold.py's convention).
+the checks', give its success and decisions. The per-state rules (adaptive and
+TempoRL) discount per primitive step (the smallest candidate) by the config's γ
+(``GAMMA_RULE``), as TempoRL's t-DQN and Dynamic Frame-skip DQN do, and as each fixed T
+discounts per its own decision. Earlier measurements raised it to T_min / T*, T* the
+best fixed hold, so that a second counted as at T* (adaptive_hold.py's convention); the
+page keeps what they found.
 
 Everything is measured here; nothing is copied from elsewhere.
 """
@@ -51,6 +53,19 @@ CONFIDENCE = 0.95
 #: Seeds of the checks' rollouts: 10_000 + the episodes trained (the final rollouts
 #: take the learner's own evaluation stream).
 CHECK_SEED = 10_000
+
+#: The per-state runs' γ per primitive step: "primitive", the config's γ (the field's
+#: convention); "matched", γ^(T_min / T*), a second discounted as at the best fixed hold
+#: T*. Matched, the quadrotor's per-primitive-step horizon was 400 steps (γ 0.9975 per
+#: 0.01 s), and its adaptive runs at cost 0 reached the target on 2 of 5 seeds; on seed 0,
+#: which failed both ways under it (2.0%, and 2.5% with the distance cost scaled to a
+#: second at T*), γ 0.99 per primitive step reached 89% at cost 0 and 90.5% at cost 1.
+GAMMA_RULE = "primitive"
+#: How the page names each rule.
+GAMMA_RULES = {
+    "primitive": "the config's γ",
+    "matched": "matched: a second discounted as at the best fixed hold",
+}
 
 SYSTEMS: dict[str, dict[str, Any]] = {
     "cartpole-v1-network": {
@@ -212,15 +227,19 @@ def measure(
     result so far after each method's runs."""
     spec = SYSTEMS[system]
     times = spec["times"]
-    before = None
+    findings = earlier_findings(earlier)
+    old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
     if earlier is not None and (
         earlier["candidates"] != times
         or earlier["seeds"] != seeds
         or earlier["spec"].get("min_episodes", 0) != spec.get("min_episodes", 0)
     ):
-        before = earlier.get("earlier") or summary(earlier)
+        findings.append(summary(earlier))  # another protocol: every method runs again
         earlier = None
-    old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
+        old = {"fixed": {}, "adaptive": {}, "temporl": None}
+    elif earlier is not None and earlier.get("gamma_rule", "matched") != GAMMA_RULE:
+        findings.append(summary(earlier))  # another γ: the per-state methods run again
+        old = {**old, "adaptive": {}, "temporl": None}
     result: dict[str, Any] = {
         "system": system,
         "candidates": times,
@@ -229,14 +248,14 @@ def measure(
         "confidence": CONFIDENCE,
         "spec": spec,
         "truth": None,
+        "gamma_rule": GAMMA_RULE,
         "per_state_gamma": None,
         "fixed": {},
         "adaptive": {},
         "temporl": None,
     }
-    carried = before or (earlier or {}).get("earlier")
-    if carried:
-        result["earlier"] = carried
+    if findings:
+        result["earlier"] = findings
 
     def kept(section: str, key: str, sets: list[str]) -> None:
         """``section``'s runs of ``key``: the earlier result's, or measured now."""
@@ -251,8 +270,7 @@ def measure(
     fixed = result["fixed"]
     good = [t for t in times if workable(fixed[f"{t:g}"], target_of(spec))]
     truth = max(good) if good else None
-    gamma = float(load(system)["learning"]["gamma"])
-    per_state_gamma = gamma ** (min(times) / truth) if truth else gamma
+    per_state_gamma = state_gamma(float(load(system)["learning"]["gamma"]), times, truth)
     per_state = [
         "sdql.selection=adaptive",
         f"sdql.sample_times={_times(times)}",
@@ -267,6 +285,21 @@ def measure(
     temporl_sets = [*per_state[1:], "sdql.selection=temporl"]
     result["temporl"] = old.get("temporl") or runs(system, spec, seeds, temporl_sets, workers)
     return result
+
+
+def state_gamma(gamma: float, times: list[float], truth: float | None, rule: str = GAMMA_RULE):
+    """The per-state runs' γ per primitive step under ``rule`` (:data:`GAMMA_RULES`),
+    from the config's ``gamma`` per decision and the best fixed hold ``truth``."""
+    if rule == "matched" and truth:
+        return gamma ** (min(times) / truth)
+    return gamma
+
+
+def earlier_findings(result: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """What earlier measurements of a stored ``result``'s system found, oldest first
+    (one, unlisted, in results stored before there could be several)."""
+    found = (result or {}).get("earlier")
+    return [] if not found else [found] if isinstance(found, dict) else list(found)
 
 
 # ----------------------------------------------------------------------- the doc
@@ -322,6 +355,8 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
         "costs": [float(c) for c in result["adaptive"]],
         "min_episodes": result["spec"].get("min_episodes", 0),
         "episodes": result["spec"]["episodes"],
+        "gamma_rule": result.get("gamma_rule", "matched"),
+        "per_state_gamma": result["per_state_gamma"],
         "truth": result["truth"],
         "best_fixed": brief(found["best_fixed"]),
         "fewest": brief(found["fewest"]),
@@ -333,12 +368,18 @@ def summary(result: dict[str, Any]) -> dict[str, Any]:
 def earlier_sentence(system: str, e: dict[str, Any]) -> list[str]:
     """One sentence on what an earlier measurement of ``system`` found."""
     how = (
-        f"candidates {', '.join(f'{t:g}' for t in e['candidates'])} s, costs "
-        f"{', '.join(f'{c:g}' for c in e['costs'])}"
-    ) + (
-        f", at least {e['min_episodes']:,} episodes before the first check"
-        if e["min_episodes"]
-        else ", checks from the first episodes on"
+        (
+            f"candidates {', '.join(f'{t:g}' for t in e['candidates'])} s, costs "
+            f"{', '.join(f'{c:g}' for c in e['costs'])}"
+        )
+        + (
+            f", at least {e['min_episodes']:,} episodes before the first check"
+            if e["min_episodes"]
+            else ", checks from the first episodes on"
+        )
+        + ", per-state γ "
+        + (f"{e['per_state_gamma']:g} per primitive step " if e.get("per_state_gamma") else "")
+        + f"({GAMMA_RULES[e.get('gamma_rule', 'matched')]})"
     )
     best, fewest = e["best_fixed"], e["fewest"]
     found = (
@@ -426,8 +467,8 @@ def verdict(result: dict[str, Any]) -> list[str]:
         )
     lines += against_temporl(system, found)
     lines += ended_early(system, result, found)
-    if result.get("earlier"):
-        lines += earlier_sentence(system, result["earlier"])
+    for finding in earlier_findings(result):
+        lines += earlier_sentence(system, finding)
     return lines
 
 
@@ -509,9 +550,9 @@ def render(results: list[dict[str, Any]]) -> str:
         "rollouts; a fixed T is workable when the median over the seeds of the one-sided "
         f"Clopper–Pearson lower bound at {CONFIDENCE:.0%} confidence reaches the target, "
         "and the best fixed hold is the largest workable T. The adaptive rows hold per "
-        "state over the same candidates, γ per primitive step chosen so that a second "
-        'is discounted as at the best fixed hold; "adaptive, fewest" is the cost with the '
-        "fewest decisions whose final success reaches the target on every seed; TempoRL's "
+        "state over the same candidates, discounted per primitive step as each section "
+        'states; "adaptive, fewest" is the cost with the fewest decisions whose final '
+        "success reaches the target on every seed; TempoRL's "
         "t-DQN holds per state over the same candidates. Success is pooled over the seeds "
         "with its Wilson 95% interval; a comparison at equal or better success (a pooled "
         "success at least the other's) is made only where both reach the target on every "
@@ -534,7 +575,8 @@ def render(results: list[dict[str, Any]]) -> str:
             + f", at most {spec['episodes']:,}; "
             f"{spec['rollouts']} final rollouts per run; per-state γ "
             f"{result['per_state_gamma']:g} per primitive step of "
-            f"{min(result['candidates']):g} s."
+            f"{min(result['candidates']):g} s "
+            f"({GAMMA_RULES[result.get('gamma_rule', 'matched')]})."
             + (
                 ""
                 if result["target"] == TARGET

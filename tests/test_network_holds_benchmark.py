@@ -115,12 +115,14 @@ def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch
     result = nh.measure("toy", 2, earlier)
     # Another protocol: every method ran again, and the earlier finding is kept.
     assert len(measured) == 1 + 2 + 1
-    assert result["earlier"]["min_episodes"] == 0
-    assert result["earlier"]["fewest"]["decisions"] == 26
+    [finding] = result["earlier"]
+    assert finding["min_episodes"] == 0
+    assert finding["fewest"]["decisions"] == 26
     lines = nh.verdict(result)
     assert lines[-1] == (
         "toy: an earlier measurement (candidates 1.6 s, costs 4, checks from the first "
-        "episodes on) "
+        "episodes on, per-state γ 0.99 per primitive step (matched: a second discounted as "
+        "at the best fixed hold)) "
         "found the best fixed hold T = 1.6 with 25.0 decisions per episode at 100.0%, and "
         "adaptive, cost 4 with 26.0 at 100.0%: 1.04x; TempoRL's t-DQN made 40.0 at 90.0%, "
         "and of the costs at least as successful, adaptive, cost 4 the fewest, 26.0 at 100.0%."
@@ -153,3 +155,37 @@ def test_a_cost_whose_episodes_fail_early_is_flagged_and_one_that_flies_is_not(n
     assert len(lines) == 1 and lines[0].startswith(
         "toy: adaptive, cost 2's episodes last 16.0 primitive steps on average (2.0 decisions)"
     )
+
+
+def test_another_gamma_rule_reruns_only_the_per_state_methods_and_stacks_the_findings(
+    nh, monkeypatch
+):
+    measured: list[list[str]] = []
+
+    def fake_runs(system, spec, seeds, sets, workers=1):
+        measured.append(sets)
+        return _runs(1.0, 14)
+
+    monkeypatch.setattr(nh, "runs", fake_runs)
+    monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
+    monkeypatch.setitem(nh.SYSTEMS, "toy", {**_spec(), "times": [0.2, 1.6], "costs": [4.0]})
+    stored = _stored([0.2, 1.6], 0)
+    stored["fixed"]["0.2"] = _runs(1.0, 200)
+    stored["per_state_gamma"] = 0.99 ** (0.2 / 1.6)  # the matched rule's, stored before
+    oldest = nh.summary(_stored([1.6], 0))
+    stored["earlier"] = oldest  # one finding, unlisted, as results were stored before
+    result = nh.measure("toy", 2, stored)
+    # The fixed holds are kept; adaptive at costs 0 and 4 and TempoRL ran again at the
+    # config's γ per primitive step.
+    assert [s[0] for s in measured] == ["sdql.selection=adaptive"] * 2 + [
+        "sdql.sample_times=[0.2, 1.6]"
+    ]
+    assert all("learning.gamma=0.99" in s for s in measured)
+    assert result["fixed"] == stored["fixed"] and result["gamma_rule"] == "primitive"
+    assert result["per_state_gamma"] == 0.99
+    assert result["earlier"][0] == oldest
+    assert result["earlier"][1]["gamma_rule"] == "matched"
+    assert result["earlier"][1]["fewest"]["decisions"] == 26
+    lines = nh.verdict(result)
+    assert len([line for line in lines if "an earlier measurement" in line]) == 2
+    assert "per-state γ 0.998744 per primitive step (matched: a second" in lines[-1]
