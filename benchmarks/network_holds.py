@@ -312,6 +312,8 @@ def row(name: str, seeds: list[dict[str, Any]], target: float) -> dict[str, Any]
     return {
         "name": name,
         "success": successes / n,
+        "successes": successes,
+        "rollouts": n,
         "interval": wilson_interval(successes, n),
         "seeds_at_target": sum(r["success"] >= target for r in seeds),
         "seeds": len(seeds),
@@ -442,8 +444,17 @@ def verdict(result: dict[str, Any]) -> list[str]:
             f"against {best_fixed['decisions']:.1f} at the best fixed hold, T = "
             f"{result['truth']:g}: {ratio:.2f}x ({'meets' if ratio <= 0.7 else 'misses'} the "
             f"0.7x target), at a pooled success of {_percent(fewest['success'])} against "
-            f"{_percent(best_fixed['success'])} ({'no lower' if as_good else 'lower'})."
+            f"{_percent(best_fixed['success'])} ("
+            + (
+                "no lower"
+                if as_good
+                else f"lower: {fewest['successes']:,} of {fewest['rollouts']:,} rollouts "
+                f"against {best_fixed['successes']:,} of {best_fixed['rollouts']:,}"
+            )
+            + ")."
         )
+        if not as_good:
+            lines += fewest_no_lower(system, found)
     if fewest is not None and temporl is not None and temporl["seeds_at_target"] < temporl["seeds"]:
         lines.append(
             f"{system}: TempoRL's t-DQN reaches the target on {temporl['seeds_at_target']}/"
@@ -470,6 +481,83 @@ def verdict(result: dict[str, Any]) -> list[str]:
     for finding in earlier_findings(result):
         lines += earlier_sentence(system, finding)
     return lines
+
+
+def _reaching(found: dict[str, Any]) -> list[dict[str, Any]]:
+    """The decision costs whose final success reaches the target on every seed."""
+    return [
+        r
+        for r in found["table"]
+        if r["name"].startswith("adaptive, cost") and r["seeds_at_target"] == r["seeds"]
+    ]
+
+
+def fewest_no_lower(system: str, found: dict[str, Any]) -> list[str]:
+    """Where the fewest decisions come at a lower success than the best fixed hold's:
+    the cost with the fewest among those at the target on every seed and at a pooled
+    success no lower."""
+    best = found["best_fixed"]
+    level = [r for r in _reaching(found) if r["success"] >= best["success"]]
+    if not level:
+        return [
+            f"{system}: no decision cost at the target on every seed has a pooled success "
+            f"as high as the best fixed hold's {_percent(best['success'])}."
+        ]
+    r = min(level, key=lambda r: r["decisions"])
+    ratio = r["decisions"] / best["decisions"]
+    return [
+        f"{system}: at a pooled success no lower, the fewest decisions are {r['name']}'s, "
+        f"{r['decisions']:.1f} per episode at {_percent(r['success'])}: {ratio:.2f}x "
+        f"({'meets' if ratio <= 0.7 else 'misses'} the 0.7x target)."
+    ]
+
+
+def targets(results: list[dict[str, Any]]) -> list[str]:
+    """Over the systems: where a hold per state makes at most 0.7x the best fixed hold's
+    decisions at a success no lower (a cost at the target on every seed), and where no
+    more than TempoRL's t-DQN at an equal or better success, by this page's rule and by
+    the looser reading."""
+    fewer, strict, compared, loose = [], [], [], []
+    for result in results:
+        system, found = result["system"], rows(result)
+        best, temporl = found["best_fixed"], found["temporl"]
+        if best is not None and any(
+            r["decisions"] <= 0.7 * best["decisions"] and r["success"] >= best["success"]
+            for r in _reaching(found)
+        ):
+            fewer.append(system)
+        fewest = found["fewest"]
+        if fewest is not None and temporl is not None:
+            if temporl["seeds_at_target"] == temporl["seeds"]:
+                compared.append(system)
+                if (
+                    fewest["decisions"] <= temporl["decisions"]
+                    and fewest["success"] >= temporl["success"]
+                ):
+                    strict.append(system)
+        rival = as_good_as_temporl(found)
+        if temporl is not None and rival is not None and rival["decisions"] <= temporl["decisions"]:
+            loose.append(system)
+    n = len(results)
+
+    def named(systems: list[str]) -> str:
+        return f" ({', '.join(systems)})" if systems else ""
+
+    return [
+        "Over the systems, a hold per state makes at most 0.7x the decisions per episode of "
+        "the best fixed hold, at a pooled success no lower, by a cost at the target on "
+        f"every seed, on {len(fewer)} of {n}{named(fewer)}. It makes no more decisions "
+        "than TempoRL's t-DQN at an equal or better pooled success by the looser reading "
+        f"on {len(loose)} of {n}{named(loose)}; this page's rule compares the two only "
+        "where TempoRL too reaches the target on every seed, "
+        + (
+            "which it does on none here."
+            if not compared
+            else f"which it does on {len(compared)}{named(compared)}, and there it holds "
+            f"on {len(strict)}{named(strict)}."
+        ),
+        "",
+    ]
 
 
 def ended_early(system: str, result: dict[str, Any], found: dict[str, Any]) -> list[str]:
@@ -561,6 +649,7 @@ def render(results: list[dict[str, Any]]) -> str:
         "with decisions per 100 primitive steps beside decisions per episode (an episode "
         "that fails early is short, and makes few decisions for that).",
         "",
+        *targets([r for r in results if r["adaptive"]]),
     ]
     for result in results:
         spec = result["spec"]
@@ -573,10 +662,15 @@ def render(results: list[dict[str, Any]]) -> str:
             f"every {spec['check']} episodes"
             + (f" from episode {spec['min_episodes']:,} on" if spec.get("min_episodes") else "")
             + f", at most {spec['episodes']:,}; "
-            f"{spec['rollouts']} final rollouts per run; per-state γ "
-            f"{result['per_state_gamma']:g} per primitive step of "
-            f"{min(result['candidates']):g} s "
-            f"({GAMMA_RULES[result.get('gamma_rule', 'matched')]})."
+            f"{spec['rollouts']} final rollouts per run"
+            + (
+                ""  # a result saved before its fixed holds were all measured
+                if result["per_state_gamma"] is None
+                else f"; per-state γ {result['per_state_gamma']:g} per primitive step of "
+                f"{min(result['candidates']):g} s "
+                f"({GAMMA_RULES[result.get('gamma_rule', 'matched')]})"
+            )
+            + "."
             + (
                 ""
                 if result["target"] == TARGET

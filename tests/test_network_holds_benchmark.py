@@ -189,3 +189,28 @@ def test_another_gamma_rule_reruns_only_the_per_state_methods_and_stacks_the_fin
     lines = nh.verdict(result)
     assert len([line for line in lines if "an earlier measurement" in line]) == 2
     assert "per-state γ 0.998744 per primitive step (matched: a second" in lines[-1]
+
+
+def test_fewest_decisions_at_a_lower_success_name_the_fewest_at_a_success_no_lower(nh):
+    stored = _stored([1.6], 0)
+    stored["adaptive"] = {"2": _runs(1.0, 16), "4": _runs(0.99, 13)}
+    lines = nh.verdict(stored)
+    # Cost 4 has the fewest decisions at the target on every seed, but 396 of 400 against
+    # the best fixed hold's 400 of 400: cost 2 is the fewest at a success no lower.
+    assert lines[0].endswith("(lower: 396 of 400 rollouts against 400 of 400).")
+    assert lines[1] == (
+        "toy: at a pooled success no lower, the fewest decisions are adaptive, cost 2's, "
+        "16.0 per episode at 100.0%: 0.64x (meets the 0.7x target)."
+    )
+    [over] = nh.targets([stored])[:1]
+    assert "by a cost at the target on every seed, on 1 of 1 (toy)" in over
+    # TempoRL (90% on each seed) is below the target: the page's rule compares nothing,
+    # the looser one compares cost 4 (13 decisions at 99%) with its 40.
+    assert "by the looser reading on 1 of 1 (toy)" in over
+    assert over.endswith("which it does on none here.")
+    stored["adaptive"] = {"4": _runs(0.99, 13)}
+    assert nh.fewest_no_lower("toy", nh.rows(stored)) == [
+        "toy: no decision cost at the target on every seed has a pooled success as high as "
+        "the best fixed hold's 100.0%."
+    ]
+    assert "on 0 of 1." in nh.targets([stored])[0]
