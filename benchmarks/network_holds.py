@@ -230,9 +230,7 @@ def measure(
     findings = earlier_findings(earlier)
     old = earlier or {"fixed": {}, "adaptive": {}, "temporl": None}
     if earlier is not None and (
-        earlier["candidates"] != times
-        or earlier["seeds"] != seeds
-        or earlier["spec"].get("min_episodes", 0) != spec.get("min_episodes", 0)
+        earlier["seeds"] != seeds or protocol(earlier["spec"]) != protocol(spec)
     ):
         findings.append(summary(earlier))  # another protocol: every method runs again
         earlier = None
@@ -285,6 +283,12 @@ def measure(
     temporl_sets = [*per_state[1:], "sdql.selection=temporl"]
     result["temporl"] = old.get("temporl") or runs(system, spec, seeds, temporl_sets, workers)
     return result
+
+
+def protocol(spec: dict[str, Any]) -> dict[str, Any]:
+    """What a system's runs depend on: its spec but the costs (a longer sweep adds only
+    its new costs), with no minimum episodes stated as none."""
+    return {"min_episodes": 0} | {k: v for k, v in spec.items() if k != "costs"}
 
 
 def state_gamma(gamma: float, times: list[float], truth: float | None, rule: str = GAMMA_RULE):

@@ -168,8 +168,9 @@ def test_another_gamma_rule_reruns_only_the_per_state_methods_and_stacks_the_fin
 
     monkeypatch.setattr(nh, "runs", fake_runs)
     monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
-    monkeypatch.setitem(nh.SYSTEMS, "toy", {**_spec(), "times": [0.2, 1.6], "costs": [4.0]})
-    stored = _stored([0.2, 1.6], 0)
+    spec = {**_spec(), "times": [0.2, 1.6], "costs": [4.0]}
+    monkeypatch.setitem(nh.SYSTEMS, "toy", spec)
+    stored = _stored([0.2, 1.6], 0) | {"spec": spec}
     stored["fixed"]["0.2"] = _runs(1.0, 200)
     stored["per_state_gamma"] = 0.99 ** (0.2 / 1.6)  # the matched rule's, stored before
     oldest = nh.summary(_stored([1.6], 0))
@@ -214,3 +215,27 @@ def test_fewest_decisions_at_a_lower_success_name_the_fewest_at_a_success_no_low
         "the best fixed hold's 100.0%."
     ]
     assert "on 0 of 1." in nh.targets([stored])[0]
+
+
+@pytest.mark.parametrize(
+    "change, reruns",
+    [({"episodes": 200}, 4), ({"rollouts": 16}, 4), ({"costs": [4.0, 8.0]}, 1)],
+)
+def test_a_changed_budget_reruns_every_method_and_a_longer_sweep_only_its_new_cost(
+    nh, monkeypatch, change, reruns
+):
+    measured: list[list[str]] = []
+
+    def fake_runs(system, spec, seeds, sets, workers=1):
+        measured.append(sets)
+        return _runs(1.0, 14)
+
+    monkeypatch.setattr(nh, "runs", fake_runs)
+    monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
+    spec = {**_spec(), "times": [1.6], "costs": [4.0]}
+    stored = _stored([1.6], 0) | {"spec": spec, "gamma_rule": "primitive"}
+    stored["adaptive"]["0"] = _runs(1.0, 20)
+    monkeypatch.setitem(nh.SYSTEMS, "toy", spec | change)
+    result = nh.measure("toy", 2, stored)
+    assert len(measured) == reruns  # fixed, costs 0 and 4, TempoRL; or cost 8 alone
+    assert ("earlier" in result) == (reruns > 1)
