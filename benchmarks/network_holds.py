@@ -519,8 +519,9 @@ def fewest_no_lower(system: str, found: dict[str, Any]) -> list[str]:
 def targets(results: list[dict[str, Any]]) -> list[str]:
     """Over the systems: where a hold per state makes at most 0.7x the best fixed hold's
     decisions at a success no lower (a cost at the target on every seed), and where no
-    more than TempoRL's t-DQN at an equal or better success, by this page's rule and by
-    the looser reading."""
+    more than TempoRL's t-DQN at an equal or better success, by this page's rule (the
+    fewest cost and TempoRL both at the target on every seed) and by the looser
+    reading."""
     fewer, strict, compared, loose = [], [], [], []
     for result in results:
         system, found = result["system"], rows(result)
@@ -553,11 +554,11 @@ def targets(results: list[dict[str, Any]]) -> list[str]:
         f"every seed, on {len(fewer)} of {n}{named(fewer)}. It makes no more decisions "
         "than TempoRL's t-DQN at an equal or better pooled success by the looser reading "
         f"on {len(loose)} of {n}{named(loose)}; this page's rule compares the two only "
-        "where TempoRL too reaches the target on every seed, "
+        "where both reach the target on every seed, "
         + (
-            "which it does on none here."
+            "which they do on none here."
             if not compared
-            else f"which it does on {len(compared)}{named(compared)}, and there it holds "
+            else f"which they do on {len(compared)}{named(compared)}, and there it holds "
             f"on {len(strict)}{named(strict)}."
         ),
         "",

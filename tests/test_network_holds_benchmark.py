@@ -208,7 +208,7 @@ def test_fewest_decisions_at_a_lower_success_name_the_fewest_at_a_success_no_low
     # TempoRL (90% on each seed) is below the target: the page's rule compares nothing,
     # the looser one compares cost 4 (13 decisions at 99%) with its 40.
     assert "by the looser reading on 1 of 1 (toy)" in over
-    assert over.endswith("which it does on none here.")
+    assert over.endswith("which they do on none here.")
     stored["adaptive"] = {"4": _runs(0.99, 13)}
     assert nh.fewest_no_lower("toy", nh.rows(stored)) == [
         "toy: no decision cost at the target on every seed has a pooled success as high as "
