@@ -291,7 +291,9 @@ def protocol(spec: dict[str, Any]) -> dict[str, Any]:
     return {"min_episodes": 0} | {k: v for k, v in spec.items() if k != "costs"}
 
 
-def state_gamma(gamma: float, times: list[float], truth: float | None, rule: str = GAMMA_RULE):
+def state_gamma(
+    gamma: float, times: list[float], truth: float | None, rule: str = GAMMA_RULE
+) -> float:
     """The per-state runs' γ per primitive step under ``rule`` (:data:`GAMMA_RULES`),
     from the config's ``gamma`` per decision and the best fixed hold ``truth``."""
     if rule == "matched" and truth:
