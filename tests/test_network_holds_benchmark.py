@@ -99,15 +99,22 @@ def _stored(times: list[float], min_episodes: int) -> dict:
     }
 
 
-def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch):
-    measured: list[list[str]] = []
+@pytest.fixture()
+def measured(nh, monkeypatch) -> list[list[str]]:
+    """The settings of every method ``nh.measure`` runs (each run a stand-in: 25 decisions
+    at a fixed T, 14 per state, at the target on every seed)."""
+    calls: list[list[str]] = []
 
     def fake_runs(system, spec, seeds, sets, workers=1):
-        measured.append(sets)
+        calls.append(sets)
         return _runs(1.0, 25 if "sdql.selection=value" in sets else 14)
 
     monkeypatch.setattr(nh, "runs", fake_runs)
     monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
+    return calls
+
+
+def test_a_system_measured_another_way_keeps_its_earlier_finding(nh, monkeypatch, measured):
     monkeypatch.setitem(
         nh.SYSTEMS, "toy", {**_spec(), "times": [1.6], "costs": [4.0], "min_episodes": 30}
     )
@@ -158,16 +165,8 @@ def test_a_cost_whose_episodes_fail_early_is_flagged_and_one_that_flies_is_not(n
 
 
 def test_another_gamma_rule_reruns_only_the_per_state_methods_and_stacks_the_findings(
-    nh, monkeypatch
+    nh, monkeypatch, measured
 ):
-    measured: list[list[str]] = []
-
-    def fake_runs(system, spec, seeds, sets, workers=1):
-        measured.append(sets)
-        return _runs(1.0, 14)
-
-    monkeypatch.setattr(nh, "runs", fake_runs)
-    monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
     spec = {**_spec(), "times": [0.2, 1.6], "costs": [4.0]}
     monkeypatch.setitem(nh.SYSTEMS, "toy", spec)
     stored = _stored([0.2, 1.6], 0) | {"spec": spec}
@@ -222,16 +221,8 @@ def test_fewest_decisions_at_a_lower_success_name_the_fewest_at_a_success_no_low
     [({"episodes": 200}, 4), ({"rollouts": 16}, 4), ({"costs": [4.0, 8.0]}, 1)],
 )
 def test_a_changed_budget_reruns_every_method_and_a_longer_sweep_only_its_new_cost(
-    nh, monkeypatch, change, reruns
+    nh, monkeypatch, measured, change, reruns
 ):
-    measured: list[list[str]] = []
-
-    def fake_runs(system, spec, seeds, sets, workers=1):
-        measured.append(sets)
-        return _runs(1.0, 14)
-
-    monkeypatch.setattr(nh, "runs", fake_runs)
-    monkeypatch.setattr(nh, "load", lambda *a, **k: {"learning": {"gamma": 0.99}})
     spec = {**_spec(), "times": [1.6], "costs": [4.0]}
     stored = _stored([1.6], 0) | {"spec": spec, "gamma_rule": "primitive"}
     stored["adaptive"]["0"] = _runs(1.0, 20)
