@@ -268,14 +268,14 @@ def measure(
     fixed = result["fixed"]
     good = [t for t in times if workable(fixed[f"{t:g}"], target_of(spec))]
     truth = max(good) if good else None
-    per_state_gamma = state_gamma(float(load(system)["learning"]["gamma"]), times, truth)
+    per_state_gamma = float(load(system)["learning"]["gamma"])  # GAMMA_RULE's
     per_state = [
         "sdql.selection=adaptive",
         f"sdql.sample_times={_times(times)}",
         f"learning.gamma={per_state_gamma:.6g}",
     ]
     if earlier is not None and earlier.get("per_state_gamma") != float(f"{per_state_gamma:.6g}"):
-        old = {**old, "adaptive": {}, "temporl": None}  # another truth: another γ
+        old = {**old, "adaptive": {}, "temporl": None}  # the config's γ changed
     result["truth"] = truth
     result["per_state_gamma"] = float(f"{per_state_gamma:.6g}")
     for c in [0.0, *spec["costs"]]:
@@ -289,16 +289,6 @@ def protocol(spec: dict[str, Any]) -> dict[str, Any]:
     """What a system's runs depend on: its spec but the costs (a longer sweep adds only
     its new costs), with no minimum episodes stated as none."""
     return {"min_episodes": 0} | {k: v for k, v in spec.items() if k != "costs"}
-
-
-def state_gamma(
-    gamma: float, times: list[float], truth: float | None, rule: str = GAMMA_RULE
-) -> float:
-    """The per-state runs' γ per primitive step under ``rule`` (:data:`GAMMA_RULES`),
-    from the config's ``gamma`` per decision and the best fixed hold ``truth``."""
-    if rule == "matched" and truth:
-        return gamma ** (min(times) / truth)
-    return gamma
 
 
 def earlier_findings(result: dict[str, Any] | None) -> list[dict[str, Any]]:
@@ -332,8 +322,9 @@ def row(name: str, seeds: list[dict[str, Any]], target: float) -> dict[str, Any]
 
 
 def rows(result: dict[str, Any]) -> dict[str, Any]:
-    """``table``: every row; ``best_fixed``: the best fixed hold's; ``fewest``: the
-    adaptive cost with the fewest decisions at the target on every seed; ``temporl``."""
+    """``table``: every row; ``best_fixed``: the best fixed hold's; ``reaching``: the
+    adaptive costs at the target on every seed; ``fewest``: the one of them with the
+    fewest decisions; ``temporl``."""
     truth, target = result["truth"], result["target"]
     fixed = [
         row(f"fixed T = {t}" + (" (best fixed hold)" if float(t) == truth else ""), r, target)
@@ -347,7 +338,13 @@ def rows(result: dict[str, Any]) -> dict[str, Any]:
     table = fixed + adaptive + ([temporl] if temporl else [])
     if fewest is not None:
         table.append(fewest | {"name": f"adaptive, fewest ({fewest['name'].split(', ')[1]})"})
-    return {"table": table, "best_fixed": best_fixed, "fewest": fewest, "temporl": temporl}
+    return {
+        "table": table,
+        "best_fixed": best_fixed,
+        "reaching": reaching,
+        "fewest": fewest,
+        "temporl": temporl,
+    }
 
 
 def summary(result: dict[str, Any]) -> dict[str, Any]:
@@ -489,21 +486,12 @@ def verdict(result: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _reaching(found: dict[str, Any]) -> list[dict[str, Any]]:
-    """The decision costs whose final success reaches the target on every seed."""
-    return [
-        r
-        for r in found["table"]
-        if r["name"].startswith("adaptive, cost") and r["seeds_at_target"] == r["seeds"]
-    ]
-
-
 def fewest_no_lower(system: str, found: dict[str, Any]) -> list[str]:
     """Where the fewest decisions come at a lower success than the best fixed hold's:
     the cost with the fewest among those at the target on every seed and at a pooled
     success no lower."""
     best = found["best_fixed"]
-    level = [r for r in _reaching(found) if r["success"] >= best["success"]]
+    level = [r for r in found["reaching"] if r["success"] >= best["success"]]
     if not level:
         return [
             f"{system}: no decision cost at the target on every seed has a pooled success "
@@ -530,7 +518,7 @@ def targets(results: list[dict[str, Any]]) -> list[str]:
         best, temporl = found["best_fixed"], found["temporl"]
         if best is not None and any(
             r["decisions"] <= 0.7 * best["decisions"] and r["success"] >= best["success"]
-            for r in _reaching(found)
+            for r in found["reaching"]
         ):
             fewer.append(system)
         fewest = found["fewest"]
